@@ -1,0 +1,45 @@
+cmake_minimum_required(VERSION 3.25)
+project(anatomesh VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(ANATOMESH_WERROR "Treat warnings as errors" OFF)
+option(ANATOMESH_BUILD_TESTS "Build the test suite" ON)
+option(ANATOMESH_BUILD_BENCH "Build the benchmarks" ON)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(AnatomeshWarnings)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(TBB REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(fmt REQUIRED)
+find_package(OpenSSL REQUIRED)
+find_package(Threads REQUIRED)
+# ITK and VTK are found here but linked only by src/io, src/report and the tests (DESIGN.md §2).
+find_package(ITK 5 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIONIFTI ITKIONRRD ITKIOMeta
+             ITKIOPNG ITKIOTIFF ITKIOGDCM ITKImageIntensity)
+find_package(VTK 9 REQUIRED COMPONENTS CommonCore CommonDataModel IOLegacy IOXML IOGeometry IOPLY
+             IOImage FiltersCore)
+set(ANATOMESH_ITK_LIBRARIES ${ITK_LIBRARIES})
+set(ANATOMESH_ITK_INCLUDE_DIRS ${ITK_INCLUDE_DIRS})
+set(ANATOMESH_VTK_LIBRARIES ${VTK_LIBRARIES})
+
+# Library modules: dependencies point one way (core ← image ← segment; core ← mesh ← tetra; ...).
+add_subdirectory(src)
+add_subdirectory(apps/anatomesh)
+
+if(ANATOMESH_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(ANATOMESH_BUILD_BENCH AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,13 @@
+file(GLOB cmd_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/commands/*.cpp)
+add_executable(anatomesh ${cmd_srcs})
+target_include_directories(anatomesh PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+set(app_libs anatomesh_core anatomesh_image anatomesh_mesh anatomesh_io)
+foreach(m segment report)
+  if(TARGET anatomesh_${m})
+    list(APPEND app_libs anatomesh_${m})
+  endif()
+endforeach()
+target_link_libraries(anatomesh PRIVATE ${app_libs} CLI11::CLI11 fmt::fmt nlohmann_json::nlohmann_json)
+anatomesh_warnings(anatomesh)
+install(TARGETS anatomesh)

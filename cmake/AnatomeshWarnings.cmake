@@ -1,0 +1,22 @@
+# anatomesh_module(NAME <module> DEPS <targets...> [PRIVATE_DEPS <targets...>])
+# Declares library target anatomesh_<module> from src/<module>/*.cpp (and src/<module>/detail/*.cpp),
+# with the public headers in include/anatomesh/<module>/.
+function(anatomesh_warnings target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic)
+  if(ANATOMESH_WERROR)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+endfunction()
+
+function(anatomesh_module name)
+  cmake_parse_arguments(M "" "" "DEPS;PRIVATE_DEPS" ${ARGN})
+  file(GLOB srcs CONFIGURE_DEPENDS
+       ${CMAKE_CURRENT_SOURCE_DIR}/${name}/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/${name}/detail/*.cpp)
+  add_library(anatomesh_${name} STATIC ${srcs})
+  add_library(anatomesh::${name} ALIAS anatomesh_${name})
+  target_include_directories(anatomesh_${name} PUBLIC ${PROJECT_SOURCE_DIR}/include
+                                              PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(anatomesh_${name} PUBLIC ${M_DEPS} PRIVATE ${M_PRIVATE_DEPS})
+  set_target_properties(anatomesh_${name} PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  anatomesh_warnings(anatomesh_${name})
+endfunction()

@@ -1,0 +1,52 @@
+#pragma once
+/// \file
+/// Deterministic data parallelism on oneTBB. The range [begin, end) is cut into fixed chunks of
+/// `grain` items that do not depend on the thread count, and `parallel_reduce` combines the
+/// per-chunk results in chunk order, so results are bit-identical for any `--threads`.
+/// `set_threads(0)` or `set_threads(1)` makes everything serial.
+
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+namespace anatomesh {
+
+/// Sets the number of worker threads used by `parallel_for` (0 or 1 = serial; default: all cores).
+void set_threads(int n);
+/// The number of threads in use (1 when serial).
+int thread_count();
+
+/// Calls `body(chunk_begin, chunk_end)` for fixed chunks of at most `grain` items covering
+/// [begin, end), possibly concurrently. `body` must be safe to run concurrently on disjoint chunks.
+void parallel_for(std::int64_t begin, std::int64_t end, std::int64_t grain,
+                  const std::function<void(std::int64_t, std::int64_t)>& body);
+
+/// Maps each fixed chunk to a value with `map(chunk_begin, chunk_end)` and returns the values in
+/// chunk order, so that the caller can merge them deterministically.
+template <class T, class Map>
+std::vector<T> parallel_map_chunks(std::int64_t begin, std::int64_t end, std::int64_t grain,
+                                   Map&& map) {
+  if (grain < 1) grain = 1;
+  const std::int64_t n = end > begin ? end - begin : 0;
+  const std::int64_t chunks = (n + grain - 1) / grain;
+  std::vector<T> out(static_cast<std::size_t>(chunks));
+  parallel_for(0, chunks, 1, [&](std::int64_t c0, std::int64_t c1) {
+    for (std::int64_t c = c0; c < c1; ++c) {
+      const std::int64_t b = begin + c * grain;
+      const std::int64_t e = b + grain < end ? b + grain : end;
+      out[static_cast<std::size_t>(c)] = map(b, e);
+    }
+  });
+  return out;
+}
+
+/// Deterministic reduction: per-chunk `map`, then `combine` left to right in chunk order.
+template <class T, class Map, class Combine>
+T parallel_reduce(std::int64_t begin, std::int64_t end, std::int64_t grain, T init, Map&& map,
+                  Combine&& combine) {
+  auto parts = parallel_map_chunks<T>(begin, end, grain, map);
+  for (auto& p : parts) init = combine(init, p);
+  return init;
+}
+
+} // namespace anatomesh

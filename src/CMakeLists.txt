@@ -1,0 +1,20 @@
+# One static library per module. Public headers never include ITK or VTK.
+anatomesh_module(core DEPS Eigen3::Eigen PRIVATE_DEPS TBB::tbb OpenSSL::Crypto)
+target_compile_definitions(anatomesh_core PRIVATE ANATOMESH_VERSION="${PROJECT_VERSION}")
+anatomesh_module(image DEPS anatomesh_core)
+anatomesh_module(mesh DEPS anatomesh_core)
+
+# io: the only module that includes ITK (images) and, with report, VTK (meshes).
+anatomesh_module(io DEPS anatomesh_image anatomesh_mesh nlohmann_json::nlohmann_json
+                 PRIVATE_DEPS ${ITK_LIBRARIES} ${VTK_LIBRARIES} OpenSSL::Crypto)
+target_include_directories(anatomesh_io SYSTEM PRIVATE ${ITK_INCLUDE_DIRS})
+vtk_module_autoinit(TARGETS anatomesh_io MODULES ${VTK_LIBRARIES})
+
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/segment)
+  anatomesh_module(segment DEPS anatomesh_image)
+endif()
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/report)
+  anatomesh_module(report DEPS anatomesh_io anatomesh_image anatomesh_mesh
+                   PRIVATE_DEPS ${VTK_LIBRARIES})
+  vtk_module_autoinit(TARGETS anatomesh_report MODULES ${VTK_LIBRARIES})
+endif()

@@ -1,0 +1,32 @@
+#include "anatomesh/core/error.hpp"
+
+#include <exception>
+#include <new>
+
+namespace anatomesh {
+
+void rethrow_with_context(const std::string& context) {
+  try {
+    throw;
+  } catch (const Cancelled&) {
+    throw;
+  } catch (const InputError& e) {
+    throw InputError(context + ": " + e.what());
+  } catch (const FormatError& e) {
+    throw FormatError(context + ": " + e.what());
+  } catch (const ParameterError& e) {
+    throw ParameterError(context + ": " + e.what());
+  } catch (const TopologyError& e) {
+    throw TopologyError(context + ": " + e.what());
+  } catch (const IoError& e) {
+    throw IoError(context + ": " + e.what());
+  } catch (const Error& e) {
+    throw Error(context + ": " + e.what());
+  } catch (const std::bad_alloc&) {
+    throw Error(context + ": out of memory");
+  } catch (const std::exception& e) {
+    throw Error(context + ": " + e.what());
+  }
+}
+
+} // namespace anatomesh

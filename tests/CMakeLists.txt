@@ -1,0 +1,40 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# tests/support: shared helpers for tests (comparators, ITK/VTK bridges for in-test references).
+file(GLOB support_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/support/*.cpp)
+add_library(anatomesh_test_support STATIC ${support_srcs})
+target_include_directories(anatomesh_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}
+                           ${PROJECT_SOURCE_DIR}/src)
+target_include_directories(anatomesh_test_support SYSTEM PUBLIC ${ANATOMESH_ITK_INCLUDE_DIRS})
+set(all_libs anatomesh_core anatomesh_image anatomesh_mesh anatomesh_io)
+foreach(m segment report)
+  if(TARGET anatomesh_${m})
+    list(APPEND all_libs anatomesh_${m})
+  endif()
+endforeach()
+target_link_libraries(anatomesh_test_support PUBLIC ${all_libs} GTest::gtest
+                      ${ANATOMESH_ITK_LIBRARIES} ${ANATOMESH_VTK_LIBRARIES} TBB::tbb)
+target_compile_definitions(anatomesh_test_support PUBLIC
+  ANATOMESH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  ANATOMESH_CLI="$<TARGET_FILE:anatomesh>")
+add_dependencies(anatomesh_test_support anatomesh)
+vtk_module_autoinit(TARGETS anatomesh_test_support MODULES ${ANATOMESH_VTK_LIBRARIES})
+
+# One test executable per folder tests/<module>/ holding *_test.cpp files.
+file(GLOB test_dirs LIST_DIRECTORIES true ${CMAKE_CURRENT_SOURCE_DIR}/*)
+foreach(dir ${test_dirs})
+  get_filename_component(name ${dir} NAME)
+  if(NOT IS_DIRECTORY ${dir} OR name STREQUAL "support")
+    continue()
+  endif()
+  file(GLOB tsrcs CONFIGURE_DEPENDS ${dir}/*_test.cpp)
+  if(NOT tsrcs)
+    continue()
+  endif()
+  add_executable(anatomesh_tests_${name} ${tsrcs})
+  target_link_libraries(anatomesh_tests_${name} PRIVATE anatomesh_test_support GTest::gtest_main)
+  anatomesh_warnings(anatomesh_tests_${name})
+  gtest_discover_tests(anatomesh_tests_${name} DISCOVERY_TIMEOUT 120
+                       PROPERTIES LABELS ${name} TIMEOUT 600)
+endforeach()

@@ -1,0 +1,124 @@
+#include "anatomesh/core/error.hpp"
+#include "anatomesh/core/fs.hpp"
+#include "anatomesh/core/parallel.hpp"
+#include "anatomesh/core/progress.hpp"
+#include "anatomesh/image/image.hpp"
+#include "support/paths.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <numeric>
+
+using namespace anatomesh;
+namespace fs = std::filesystem;
+
+TEST(Geometry, IndexWorldRoundTripObliqueLeftHanded) {
+  ImageGeometry g;
+  g.size = {10, 20, 30, 1};
+  g.spacing = {0.5, 1.25, 3.0};
+  g.origin = {-10, 5, 2};
+  const double a = 0.3;
+  Mat3d R;
+  R << std::cos(a), -std::sin(a), 0, std::sin(a), std::cos(a), 0, 0, 0, -1; // det = -1
+  g.direction = R;
+  ASSERT_TRUE(g.valid());
+  EXPECT_NEAR(g.handedness(), -1.0, 1e-12);
+  const Vec3d ijk(1.5, 7.25, 20);
+  const Vec3d w = g.index_to_world(ijk);
+  EXPECT_LT((g.world_to_index(w) - ijk).norm(), 1e-12);
+  // Index axis 0 moves along direction column 0 by spacing[0].
+  EXPECT_LT(((g.index_to_world({1, 0, 0}) - g.origin) - R.col(0) * 0.5).norm(), 1e-12);
+}
+
+TEST(Geometry, InvalidRejected) {
+  ImageGeometry g;
+  g.spacing = {1, 0, 1};
+  EXPECT_FALSE(g.valid());
+  EXPECT_THROW(Image<float>{g}, ParameterError);
+}
+
+TEST(Image, CastRoundsAndClamps) {
+  ImageGeometry g;
+  g.size = {4, 1, 1, 1};
+  Image<float> f(g);
+  f[0] = -3.6f;
+  f[1] = 300.f;
+  f[2] = std::nanf("");
+  f[3] = 2.5f;
+  auto u = cast_image<std::uint8_t>(f);
+  EXPECT_EQ(u[0], 0);
+  EXPECT_EQ(u[1], 255);
+  EXPECT_EQ(u[2], 0);
+  EXPECT_EQ(u[3], 2); // round half to even
+  auto s = image_stats(AnyImage{f});
+  EXPECT_EQ(s.nan, 1);
+  EXPECT_EQ(s.finite, 3);
+  EXPECT_DOUBLE_EQ(s.max, 300.0);
+}
+
+TEST(Parallel, DeterministicReductionAnyThreadCount) {
+  std::vector<double> v(100000);
+  for (std::size_t i = 0; i < v.size(); ++i) v[i] = std::sin(static_cast<double>(i)) * 1e-3;
+  auto sum_with = [&](int threads) {
+    set_threads(threads);
+    return parallel_reduce<double>(
+        0, static_cast<std::int64_t>(v.size()), 1000, 0.0,
+        [&](std::int64_t b, std::int64_t e) {
+          double s = 0;
+          for (auto i = b; i < e; ++i) s += v[static_cast<std::size_t>(i)];
+          return s;
+        },
+        [](double a, double b) { return a + b; });
+  };
+  const double s1 = sum_with(1), s2 = sum_with(2), s4 = sum_with(4);
+  EXPECT_EQ(s1, s2);
+  EXPECT_EQ(s1, s4);
+  set_threads(0);
+}
+
+TEST(Progress, CancelThrows) {
+  Progress p;
+  p.report(0.5);
+  p.cancel();
+  EXPECT_THROW(p.report(0.6), Cancelled);
+}
+
+TEST(Fs, AtomicOutputLeavesNothingOnFailure) {
+  auto dir = test::scratch_dir("atomic");
+  const fs::path out = dir / "x.txt";
+  try {
+    AtomicOutput o(out, false);
+    std::ofstream(o.temp_path()) << "partial";
+    throw std::runtime_error("boom");
+  } catch (const std::runtime_error&) {
+  }
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_TRUE(fs::is_empty(dir));
+  {
+    AtomicOutput o(out, false);
+    std::ofstream(o.temp_path()) << "abc";
+    o.commit();
+  }
+  EXPECT_TRUE(fs::exists(out));
+  EXPECT_THROW(AtomicOutput(out, false), IoError);
+  EXPECT_NO_THROW(AtomicOutput(out, true));
+  EXPECT_THROW(AtomicOutput(dir / "missing" / "y.txt", true), IoError);
+  // SHA-256 of "abc" (FIPS 180-2 test vector).
+  EXPECT_EQ(sha256_file(out), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+}
+
+TEST(Errors, ContextKeepsType) {
+  try {
+    try {
+      throw FormatError("truncated");
+    } catch (...) {
+      rethrow_with_context("while reading 'a.nii'");
+    }
+  } catch (const FormatError& e) {
+    EXPECT_STREQ(e.what(), "while reading 'a.nii': truncated");
+    return;
+  }
+  FAIL();
+}
