@@ -1,0 +1,19 @@
+# Each bench/*_bench.cpp is one Google Benchmark executable that times ours against the peer
+# (ITK / VTK) in the same run. Run them all with `make bench` (bench/run prints the ratios).
+find_package(benchmark REQUIRED)
+file(GLOB bench_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cpp)
+set(bench_libs anatomesh_core anatomesh_image anatomesh_mesh anatomesh_io)
+foreach(m segment report)
+  if(TARGET anatomesh_${m})
+    list(APPEND bench_libs anatomesh_${m})
+  endif()
+endforeach()
+foreach(src ${bench_srcs})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests ${PROJECT_SOURCE_DIR}/src)
+  target_include_directories(${name} SYSTEM PRIVATE ${ANATOMESH_ITK_INCLUDE_DIRS})
+  target_link_libraries(${name} PRIVATE ${bench_libs} benchmark::benchmark
+                        ${ANATOMESH_ITK_LIBRARIES} ${ANATOMESH_VTK_LIBRARIES} TBB::tbb)
+  vtk_module_autoinit(TARGETS ${name} MODULES ${ANATOMESH_VTK_LIBRARIES})
+endforeach()
