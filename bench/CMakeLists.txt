@@ -2,12 +2,7 @@
 # (ITK / VTK) in the same run. Run them all with `make bench` (bench/run prints the ratios).
 find_package(benchmark REQUIRED)
 file(GLOB bench_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cpp)
-set(bench_libs anatomesh_core anatomesh_image anatomesh_mesh anatomesh_io)
-foreach(m segment report)
-  if(TARGET anatomesh_${m})
-    list(APPEND bench_libs anatomesh_${m})
-  endif()
-endforeach()
+get_property(bench_libs GLOBAL PROPERTY ANATOMESH_MODULE_TARGETS)
 foreach(src ${bench_srcs})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})

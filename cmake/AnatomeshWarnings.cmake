@@ -1,4 +1,6 @@
 # anatomesh_module(NAME <module> DEPS <targets...> [PRIVATE_DEPS <targets...>])
+# The global property ANATOMESH_MODULE_TARGETS lists every module target declared (for the CLI,
+# tests and benchmarks, which link them all).
 # Declares library target anatomesh_<module> from src/<module>/*.cpp (and src/<module>/detail/*.cpp),
 # with the public headers in include/anatomesh/<module>/.
 function(anatomesh_warnings target)
@@ -12,7 +14,11 @@ function(anatomesh_module name)
   cmake_parse_arguments(M "" "" "DEPS;PRIVATE_DEPS" ${ARGN})
   file(GLOB srcs CONFIGURE_DEPENDS
        ${CMAKE_CURRENT_SOURCE_DIR}/${name}/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/${name}/detail/*.cpp)
+  if(NOT srcs)
+    return() # a module folder without sources yet: no target
+  endif()
   add_library(anatomesh_${name} STATIC ${srcs})
+  set_property(GLOBAL APPEND PROPERTY ANATOMESH_MODULE_TARGETS anatomesh_${name})
   add_library(anatomesh::${name} ALIAS anatomesh_${name})
   target_include_directories(anatomesh_${name} PUBLIC ${PROJECT_SOURCE_DIR}/include
                                               PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

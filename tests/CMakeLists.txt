@@ -7,12 +7,7 @@ add_library(anatomesh_test_support STATIC ${support_srcs})
 target_include_directories(anatomesh_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}
                            ${PROJECT_SOURCE_DIR}/src)
 target_include_directories(anatomesh_test_support SYSTEM PUBLIC ${ANATOMESH_ITK_INCLUDE_DIRS})
-set(all_libs anatomesh_core anatomesh_image anatomesh_mesh anatomesh_io)
-foreach(m segment report)
-  if(TARGET anatomesh_${m})
-    list(APPEND all_libs anatomesh_${m})
-  endif()
-endforeach()
+get_property(all_libs GLOBAL PROPERTY ANATOMESH_MODULE_TARGETS)
 target_link_libraries(anatomesh_test_support PUBLIC ${all_libs} GTest::gtest
                       ${ANATOMESH_ITK_LIBRARIES} ${ANATOMESH_VTK_LIBRARIES} TBB::tbb)
 target_compile_definitions(anatomesh_test_support PUBLIC
