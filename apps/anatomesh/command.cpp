@@ -1,0 +1,319 @@
+#include "command.hpp"
+
+#include "anatomesh/core/error.hpp"
+#include "anatomesh/core/fs.hpp"
+#include "anatomesh/core/parallel.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <map>
+#include <mutex>
+#include <new>
+#include <sstream>
+
+#include <unistd.h>
+
+namespace fs = std::filesystem;
+
+namespace anatomesh::cli {
+
+namespace {
+
+std::map<std::string, CommandInfo>& registry() {
+  static std::map<std::string, CommandInfo> r;
+  return r;
+}
+
+// SIGINT → cancel the running command's progress (it throws Cancelled at its next check).
+std::atomic<Progress*> g_progress{nullptr};
+std::mutex g_stderr_mutex;
+
+extern "C" void on_sigint(int) {
+  if (Progress* p = g_progress.load()) p->cancel();
+  std::signal(SIGINT, SIG_DFL); // a second Ctrl-C kills immediately
+}
+
+std::string shell_quote(const std::string& s) {
+  const bool plain = !s.empty() && std::all_of(s.begin(), s.end(), [](unsigned char c) {
+    return std::isalnum(c) || std::string_view("-_./=,:+@%").find(static_cast<char>(c)) !=
+                                  std::string_view::npos;
+  });
+  if (plain) return s;
+  std::string out = "'";
+  for (char c : s) {
+    if (c == '\'')
+      out += "'\\''";
+    else
+      out += c;
+  }
+  return out + "'";
+}
+
+std::string help_footer(const CommandInfo& info) {
+  std::ostringstream f;
+  if (!info.description.empty()) f << "\n" << info.description << "\n";
+  f << "\nStandard options: --force --quiet --verbose --threads N --json --version --help.\n"
+       "Exit codes: 0 success, 1 runtime or input error, 2 usage error.\n";
+  if (!info.examples.empty()) {
+    f << "\nExamples:\n";
+    for (const auto& e : info.examples) f << "  " << e << "\n";
+  }
+  if (!info.references.empty()) {
+    f << "\nReferences:\n";
+    for (const auto& r : info.references) f << "  " << r << "\n";
+  }
+  return f.str();
+}
+
+} // namespace
+
+// ---------------------------------------------------------------------------------------------
+// CliProgress
+
+CliProgress::CliProgress(bool quiet, bool tty) : quiet_(quiet), tty_(tty) {}
+
+CliProgress::~CliProgress() { finish_line(); }
+
+void CliProgress::finish_line() {
+  std::lock_guard lock(g_stderr_mutex);
+  if (line_open_) {
+    std::fputc('\n', stderr);
+    std::fflush(stderr);
+    line_open_ = false;
+  }
+}
+
+void CliProgress::on_progress(double fraction, const std::string& stage) {
+  if (quiet_) return;
+  std::lock_guard lock(g_stderr_mutex);
+  const int pct = static_cast<int>(std::lround(std::clamp(fraction, 0.0, 1.0) * 100.0));
+  const std::string name = stage.empty() ? "working" : stage;
+  if (name != last_stage_) {
+    if (line_open_) std::fputc('\n', stderr);
+    line_open_ = false;
+    last_stage_ = name;
+    last_plain_ = -1;
+  }
+  if (tty_) {
+    constexpr int width = 30;
+    const int filled = pct * width / 100;
+    std::fprintf(stderr, "\r%s [%s%s] %3d%%", name.c_str(), std::string(filled, '#').c_str(),
+                 std::string(width - filled, '.').c_str(), pct);
+    line_open_ = true;
+    if (pct >= 100) {
+      std::fputc('\n', stderr);
+      line_open_ = false;
+    }
+  } else {
+    const int step = pct / 10 * 10; // plain lines every 10%
+    if (step > last_plain_) {
+      last_plain_ = step;
+      std::fprintf(stderr, "%s: %d%%\n", name.c_str(), step);
+    }
+  }
+  std::fflush(stderr);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Context
+
+Context::Context(std::string command, StandardOptions options, std::string command_line)
+    : command_(std::move(command)), options_(options), command_line_(std::move(command_line)),
+      progress_(options.quiet, ::isatty(STDERR_FILENO) != 0) {}
+
+Context::ScopedTimer::~ScopedTimer() {
+  const auto dt = std::chrono::steady_clock::now() - t0_;
+  ctx_.seconds_[static_cast<std::size_t>(phase_)] += std::chrono::duration<double>(dt).count();
+}
+
+nlohmann::json Context::summary() const {
+  nlohmann::json j;
+  j["command"] = command_;
+  j["version"] = std::string(version());
+  j["threads"] = thread_count();
+  j["seconds"] = {{"read", seconds(Phase::read)},
+                  {"compute", seconds(Phase::compute)},
+                  {"write", seconds(Phase::write)}};
+  return j;
+}
+
+void Context::finish(nlohmann::json j) const {
+  if (!options_.json) return;
+  const auto base = summary();
+  j["seconds"] = base["seconds"];
+  j["threads"] = base["threads"];
+  if (!j.contains("command")) j["command"] = command_;
+  std::cout << j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) << std::endl;
+}
+
+void Context::info(const std::string& msg) const {
+  if (options_.quiet) return;
+  std::lock_guard lock(g_stderr_mutex);
+  std::cerr << msg << "\n";
+}
+
+void Context::verbose(const std::string& msg) const {
+  if (!options_.verbose || options_.quiet) return;
+  std::lock_guard lock(g_stderr_mutex);
+  std::cerr << msg << "\n";
+}
+
+void Context::warn(const std::string& msg) const {
+  if (options_.quiet) return;
+  std::lock_guard lock(g_stderr_mutex);
+  std::cerr << "anatomesh: warning: " << msg << "\n";
+}
+
+void Context::check_output(const fs::path& path) const { check_output_path(path, options_.force); }
+
+void Context::write_sidecar(const fs::path& output, const std::vector<fs::path>& inputs,
+                            const nlohmann::json& parameters, const nlohmann::json& metrics,
+                            const std::string& coordinate_system) const {
+  Provenance p;
+  p.command_line = command_line_;
+  p.inputs = inputs;
+  p.parameters = parameters;
+  p.metrics = metrics;
+  p.coordinate_system = coordinate_system;
+  anatomesh::write_sidecar(output, p, options_.force);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Registry and helpers
+
+Registrar::Registrar(CommandInfo info) {
+  auto name = info.name;
+  registry().insert_or_assign(std::move(name), std::move(info));
+}
+
+std::vector<const CommandInfo*> registered_commands() {
+  std::vector<const CommandInfo*> out;
+  for (const auto& [name, info] : registry()) out.push_back(&info);
+  return out;
+}
+
+std::vector<double> parse_numbers(const std::string& text, std::size_t n, const std::string& what) {
+  std::vector<double> out;
+  std::string item;
+  std::istringstream in(text);
+  auto bad = [&] {
+    return ParameterError(what + ": expected " + std::to_string(n) +
+                          " comma-separated finite numbers, got '" + text + "'");
+  };
+  while (std::getline(in, item, ',')) {
+    const char* b = item.c_str();
+    char* e = nullptr;
+    errno = 0;
+    const double v = std::strtod(b, &e);
+    while (e != nullptr && (*e == ' ' || *e == '\t')) ++e;
+    if (e == b || (e != nullptr && *e != '\0') || errno == ERANGE || !std::isfinite(v)) throw bad();
+    out.push_back(v);
+  }
+  if (!text.empty() && text.back() == ',') throw bad();
+  if (out.size() != n) throw bad();
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// main
+
+int run_main(int argc, char** argv) {
+  CLI::App app{"anatomesh: anatomical models from medical images.\n"
+               "Run 'anatomesh COMMAND --help' for a command's options."};
+  app.name("anatomesh");
+  app.set_version_flag("--version", std::string(version()));
+  app.require_subcommand(1);
+
+  StandardOptions std_opts;
+  struct Entry {
+    const CommandInfo* info;
+    CLI::App* app;
+    std::unique_ptr<Command> command;
+  };
+  std::vector<Entry> entries;
+  for (const CommandInfo* info : registered_commands()) {
+    CLI::App* sub = app.add_subcommand(info->name, info->synopsis);
+    sub->footer(help_footer(*info));
+    sub->set_version_flag("--version", std::string(version()));
+    sub->add_flag("--force", std_opts.force, "overwrite existing outputs");
+    sub->add_flag("--quiet", std_opts.quiet, "no logs or progress on stderr");
+    sub->add_flag("--verbose", std_opts.verbose, "more logs on stderr");
+    sub->add_option("--threads", std_opts.threads, "worker threads (0 = serial; default all cores)")
+        ->check(CLI::Range(0, 4096));
+    sub->add_flag("--json", std_opts.json, "print a machine-readable JSON summary on stdout");
+    auto cmd = info->make();
+    cmd->add_options(*sub);
+    entries.push_back({info, sub, std::move(cmd)});
+  }
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::Success& e) {
+    return app.exit(e); // --help, --version: printed on stdout, exit 0
+  } catch (const CLI::ParseError& e) {
+    std::string msg = e.what();
+    while (!msg.empty() && msg.back() == '\n') msg.pop_back();
+    std::cerr << "anatomesh: usage error: " << msg << "\n";
+    std::string which;
+    for (const auto& en : entries)
+      if (en.app->parsed()) which = " " + en.info->name;
+    std::cerr << "Run 'anatomesh" << which << " --help' for usage.\n";
+    return 2;
+  }
+
+  Entry* chosen = nullptr;
+  for (auto& en : entries)
+    if (en.app->parsed()) chosen = &en;
+  if (chosen == nullptr) {
+    std::cerr << "anatomesh: usage error: a command is required\n";
+    return 2;
+  }
+
+  std::string command_line = "anatomesh";
+  for (int i = 1; i < argc; ++i) command_line += " " + shell_quote(argv[i]);
+
+  if (std_opts.quiet) std_opts.verbose = false;
+  try {
+    if (std_opts.threads >= 0) set_threads(std_opts.threads);
+    Context ctx(chosen->info->name, std_opts, command_line);
+    g_progress.store(&ctx.progress());
+    std::signal(SIGINT, on_sigint);
+    struct Unhook {
+      ~Unhook() {
+        std::signal(SIGINT, SIG_DFL);
+        g_progress.store(nullptr);
+      }
+    } unhook;
+    try {
+      chosen->command->run(ctx);
+    } catch (...) {
+      ctx.progress().finish_line();
+      throw;
+    }
+    std::cout.flush();
+    if (!std::cout) {
+      std::cerr << "anatomesh: error: cannot write to standard output\n";
+      return 1;
+    }
+    return 0;
+  } catch (const std::bad_alloc&) {
+    std::cerr << "anatomesh: error: out of memory\n";
+  } catch (const std::exception& e) {
+    std::string msg = e.what();
+    // One line: fold embedded newlines (ITK/VTK messages can have them).
+    std::replace(msg.begin(), msg.end(), '\n', ' ');
+    while (!msg.empty() && msg.back() == ' ') msg.pop_back();
+    std::cerr << "anatomesh: error: " << (msg.empty() ? "unknown error" : msg) << "\n";
+  } catch (...) {
+    std::cerr << "anatomesh: error: unknown error\n";
+  }
+  return 1;
+}
+
+} // namespace anatomesh::cli

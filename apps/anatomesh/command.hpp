@@ -1,0 +1,212 @@
+#pragma once
+/// \file
+/// The command framework of the `anatomesh` CLI (MRtrix3-style declarative commands on CLI11).
+///
+/// Every command lives in one file `apps/anatomesh/commands/<name>.cpp` and registers itself with
+/// a static `Registrar`: name, synopsis, description, examples, references, and a factory for a
+/// `Command` object whose members hold the parsed options. `main.cpp` builds one CLI11 subcommand
+/// per registered command, adds the standard options (--force --quiet --verbose --threads --json
+/// --version --help), parses, applies `--threads`, and calls `run(ctx)` inside one try block that
+/// turns every exception into `anatomesh: error: <message>` on stderr and exit code 1. CLI11
+/// parse errors exit with 2; --help and --version with 0. No CMake edit is needed: the app globs
+/// `commands/*.cpp`.
+///
+/// Conventions a command follows:
+///   - results to stdout (human text, or with --json exactly one JSON object from `ctx.finish`),
+///     logs and progress to stderr (`ctx.info`, `ctx.verbose`, `ctx.warn`, `ctx.progress()`);
+///   - time its phases with `auto t = ctx.time(Phase::read);` (scoped, accumulating), so that the
+///     --json summary carries "seconds": {"read", "compute", "write"} and "threads";
+///   - check outputs before computing (`ctx.check_output(path)`: refuses an existing file without
+///     --force), write them atomically (the io writers do; pass `.force = ctx.force()`), and write a
+///     provenance sidecar `<output>.json` with `ctx.write_sidecar(...)`;
+///   - throw anatomesh::ParameterError / InputError / ... with a one-line message naming the
+///     parameter (and its range) or the file. Never print the error yourself.
+///
+/// Adding a command — a complete example (`apps/anatomesh/commands/hello.cpp`):
+/// \code
+///   #include "command.hpp"
+///   #include "anatomesh/io/image_io.hpp"
+///
+///   namespace anatomesh::cli {
+///   namespace {
+///   class Hello final : public Command {
+///   public:
+///     void add_options(CLI::App& app) override {
+///       app.add_option("IMAGE", input_, "input image")->required();
+///       app.add_option("--times", times_, "repetitions (1..10)")->check(CLI::Range(1, 10));
+///     }
+///     void run(Context& ctx) override {
+///       AnyImage img;
+///       { auto t = ctx.time(Phase::read); img = read_image(input_); }
+///       nlohmann::json j = ctx.summary();   // has "command", "seconds", "threads", ...
+///       j["voxels"] = geometry(img).voxel_count();
+///       if (!ctx.json()) std::cout << "voxels: " << j["voxels"] << "\n";
+///       ctx.finish(j);                      // prints j on stdout when --json
+///     }
+///   private:
+///     std::string input_;
+///     int times_ = 1;
+///   };
+///   const Registrar reg{{
+///       .name = "hello",
+///       .synopsis = "count the voxels of an image",
+///       .description = "Longer text shown by --help.",
+///       .examples = {"anatomesh hello t1.nii.gz --json"},
+///       .references = {},
+///       .make = [] { return std::make_unique<Hello>(); },
+///   }};
+///   } // namespace
+///   } // namespace anatomesh::cli
+/// \endcode
+
+#include "anatomesh/core/progress.hpp"
+#include "anatomesh/io/provenance.hpp"
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include <array>
+#include <chrono>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace anatomesh::cli {
+
+/// The standard options every command has (filled by main before `run`).
+struct StandardOptions {
+  bool force = false;   ///< --force: overwrite existing outputs
+  bool quiet = false;   ///< --quiet: no logs, no progress (errors still printed)
+  bool verbose = false; ///< --verbose: extra logs on stderr
+  bool json = false;    ///< --json: one JSON summary object on stdout
+  int threads = -1;     ///< --threads N: 0 = serial; -1 (not given) = all cores
+};
+
+/// The timed phases of a command, reported as "seconds": {"read", "compute", "write"}.
+enum class Phase { read = 0, compute = 1, write = 2 };
+
+class Context;
+
+/// Progress renderer on stderr: a redrawn bar when stderr is a terminal, plain lines
+/// "stage: 40%" (every 10%) otherwise, nothing with --quiet. SIGINT cancels it.
+class CliProgress final : public Progress {
+public:
+  CliProgress(bool quiet, bool tty);
+  ~CliProgress() override;
+  /// Ends the current bar line (terminal mode) so that later output starts on a fresh line.
+  void finish_line();
+
+protected:
+  void on_progress(double fraction, const std::string& stage) override;
+
+private:
+  bool quiet_, tty_;
+  bool line_open_ = false;
+  int last_plain_ = -1;
+  std::string last_stage_;
+};
+
+/// What a command sees while running: standard options, timers, logging, progress, outputs.
+class Context {
+public:
+  Context(std::string command, StandardOptions options, std::string command_line);
+  Context(const Context&) = delete;
+  Context& operator=(const Context&) = delete;
+
+  const std::string& command() const { return command_; }
+  const StandardOptions& options() const { return options_; }
+  bool force() const { return options_.force; }
+  bool json() const { return options_.json; }
+  bool quiet() const { return options_.quiet; }
+  /// The command line as typed (arguments shell-quoted where needed), for provenance.
+  const std::string& command_line() const { return command_line_; }
+
+  /// Scoped timer: adds the seconds between construction and destruction to `phase`.
+  class ScopedTimer {
+  public:
+    ScopedTimer(Context& c, Phase p) : ctx_(c), phase_(p), t0_(std::chrono::steady_clock::now()) {}
+    ~ScopedTimer();
+    ScopedTimer(const ScopedTimer&) = delete;
+    ScopedTimer& operator=(const ScopedTimer&) = delete;
+
+  private:
+    Context& ctx_;
+    Phase phase_;
+    std::chrono::steady_clock::time_point t0_;
+  };
+  [[nodiscard]] ScopedTimer time(Phase p) { return ScopedTimer(*this, p); }
+  /// Accumulated seconds of `p`.
+  double seconds(Phase p) const { return seconds_[static_cast<std::size_t>(p)]; }
+
+  /// The base of every --json summary: {"command", "version", "threads", "seconds": {...}}.
+  /// "seconds" is refreshed by `finish`, so call `summary()` whenever convenient.
+  nlohmann::json summary() const;
+  /// Prints `j` (with "seconds" and "threads" updated) as one line of JSON on stdout when --json.
+  void finish(nlohmann::json j) const;
+
+  /// Log lines on stderr: `info` unless --quiet, `verbose` only with --verbose,
+  /// `warn` ("anatomesh: warning: ...") unless --quiet.
+  void info(const std::string& msg) const;
+  void verbose(const std::string& msg) const;
+  void warn(const std::string& msg) const;
+
+  /// The progress sink for library calls (renders on stderr; cancelled by SIGINT).
+  CliProgress& progress() { return progress_; }
+
+  /// Refuses (IoError) an output whose folder is missing, or which exists without --force.
+  /// Call for every output before the expensive work.
+  void check_output(const std::filesystem::path& path) const;
+
+  /// Writes the provenance sidecar `<output>.json` (command line, version, input SHA-256,
+  /// parameters, coordinate system, metrics); honours --force.
+  void write_sidecar(const std::filesystem::path& output,
+                     const std::vector<std::filesystem::path>& inputs,
+                     const nlohmann::json& parameters, const nlohmann::json& metrics,
+                     const std::string& coordinate_system = "LPS") const;
+
+private:
+  friend class ScopedTimer;
+  std::string command_;
+  StandardOptions options_;
+  std::string command_line_;
+  std::array<double, 3> seconds_{0, 0, 0};
+  CliProgress progress_;
+};
+
+/// A command: its members hold the parsed arguments; `add_options` binds them, `run` does the work.
+class Command {
+public:
+  virtual ~Command() = default;
+  /// Declares positional arguments and options on `app` (the standard ones are already there).
+  virtual void add_options(CLI::App& app) = 0;
+  /// Runs the command. Throw on failure (exit 1); return normally for success (exit 0).
+  virtual void run(Context& ctx) = 0;
+};
+
+/// The declaration of one command, shown by `--help`.
+struct CommandInfo {
+  std::string name;        ///< the subcommand word, e.g. "info"
+  std::string synopsis;    ///< one line
+  std::string description; ///< paragraphs for --help
+  std::vector<std::string> examples;   ///< full command lines
+  std::vector<std::string> references; ///< papers / standards the command implements
+  std::function<std::unique_ptr<Command>()> make;
+};
+
+/// All registered commands, sorted by name.
+std::vector<const CommandInfo*> registered_commands();
+
+/// Registers a command at static-initialisation time: `const Registrar reg{{...}};`.
+struct Registrar {
+  explicit Registrar(CommandInfo info);
+};
+
+/// Parses "a,b,c" into exactly `n` finite numbers; throws ParameterError naming `what`.
+std::vector<double> parse_numbers(const std::string& text, std::size_t n, const std::string& what);
+
+/// Runs the CLI (what main does): returns the process exit code.
+int run_main(int argc, char** argv);
+
+} // namespace anatomesh::cli
