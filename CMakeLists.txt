@@ -16,7 +16,6 @@ option(ANATOMESH_BUILD_BENCH "Build the benchmarks" ON)
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(AnatomeshWarnings)
 
-find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(TBB REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
@@ -28,6 +27,15 @@ find_package(ITK 5 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIONIFTI ITKIO
              ITKIOPNG ITKIOTIFF ITKIOGDCM ITKImageIntensity)
 find_package(VTK 9 REQUIRED COMPONENTS CommonCore CommonDataModel IOLegacy IOXML IOGeometry IOPLY
              IOImage FiltersCore)
+# One Eigen for the whole project: ITK 5.2 (Debian) bundles Eigen 3.3.9 unmangled in namespace
+# Eigen, and its headers (itkImageIOBase.h → itkSymmetricEigenAnalysis.h) pull it in. A translation
+# unit that includes both ITK and the system's Eigen 3.4 (every file of src/io and many tests) does
+# not compile, and mixing versions across files would break the one-definition rule. So every
+# target uses ITK's copy through `anatomesh_eigen`; the system's /usr/include/eigen3 is not used.
+find_path(ANATOMESH_EIGEN_INCLUDE_DIR Eigen/Core PATHS ${ITK_INCLUDE_DIRS}
+          PATH_SUFFIXES itkeigen NO_DEFAULT_PATH REQUIRED)
+add_library(anatomesh_eigen INTERFACE)
+target_include_directories(anatomesh_eigen SYSTEM INTERFACE ${ANATOMESH_EIGEN_INCLUDE_DIR})
 set(ANATOMESH_ITK_LIBRARIES ${ITK_LIBRARIES})
 set(ANATOMESH_ITK_INCLUDE_DIRS ${ITK_INCLUDE_DIRS})
 set(ANATOMESH_VTK_LIBRARIES ${VTK_LIBRARIES})

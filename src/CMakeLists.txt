@@ -1,5 +1,5 @@
 # One static library per module. Public headers never include ITK or VTK.
-anatomesh_module(core DEPS Eigen3::Eigen PRIVATE_DEPS TBB::tbb OpenSSL::Crypto)
+anatomesh_module(core DEPS anatomesh_eigen PRIVATE_DEPS TBB::tbb OpenSSL::Crypto)
 target_compile_definitions(anatomesh_core PRIVATE ANATOMESH_VERSION="${PROJECT_VERSION}")
 anatomesh_module(image DEPS anatomesh_core)
 anatomesh_module(mesh DEPS anatomesh_core)
