@@ -6,6 +6,29 @@
 /// kept since the map is a rotation). The coordinate system is written into the file where the
 /// format has room (VTK legacy header, .vtp field data, .obj/.off/.ply comment, STL header) and read
 /// back from there (a file that says RAS is converted to LPS on reading).
+///
+/// The tag is 3D Slicer's: "SPACE=LPS" / "SPACE=RAS" in the legacy VTK header line, the STL
+/// 80-byte header (binary) or `solid` line (ASCII), a PLY `comment`, an OBJ/OFF `#` comment, and
+/// a field-data string array named "SPACE" holding "LPS" or "RAS" in .vtp — so Slicer reads our
+/// files in the right system and we read Slicer's.
+///
+/// What each format carries:
+/// | format | points            | vertex attributes              | face attributes | via |
+/// |--------|-------------------|--------------------------------|-----------------|-----|
+/// | .vtp   | float64           | all (f32, f64, i32; any comps) | all             | vtkXMLPolyDataReader/Writer |
+/// | .vtk   | float64           | all                            | all             | vtkPolyDataReader/Writer (file version 4.2) |
+/// | .stl   | float32, merged   | none                           | none            | vtkSTLReader/Writer |
+/// | .ply   | float64 written, float32 read | "normals"          | none            | our writer, vtkPLYReader |
+/// | .obj   | float64 written, float32 read | "normals" (vn)     | none            | our writer, vtkOBJReader |
+/// | .off   | float64           | none                           | none            | ours |
+/// A 3 × f32 attribute named "normals" is written as the VTK normals of the data set; on reading,
+/// the data set's normals (whatever their name) become "normals". Integer arrays become i32.
+///
+/// Bad input never reaches VTK unchecked (its readers accept truncated files and the legacy
+/// reader crashes on them): binary STL sizes, PLY headers and body sizes, the structure of legacy
+/// VTK files, and OBJ statements and indices are verified first; VTK errors become FormatError;
+/// VTK's messages are never printed (a silent vtkOutputWindow is installed, vtkLogger's stderr
+/// output is switched off).
 
 #include "anatomesh/mesh/trimesh.hpp"
 
@@ -40,7 +63,10 @@ struct MeshWriteOptions {
   bool binary = true; ///< STL/PLY/VTK: binary (default) or ASCII
 };
 
-/// Writes atomically. Throws TopologyError for invalid meshes, IoError on failure/existing output.
+/// Writes atomically (temporary file beside `path`, then rename: a failure leaves nothing).
+/// Throws FormatError (unknown extension), TopologyError / InputError for invalid meshes (bad
+/// indices, non-finite points, no triangles, coordinates beyond float32 for STL), IoError on
+/// failure or an existing output without `force`.
 void write_mesh(const TriMesh& mesh, const std::filesystem::path& path,
                 const MeshWriteOptions& = {});
 

@@ -1,0 +1,649 @@
+// Mesh I/O: dispatch by extension, the VTK-backed formats (.vtp, .vtk, .stl, .ply, .obj reading),
+// VTK error capture, TriMesh ↔ vtkPolyData, coordinate-system tags (3D Slicer's "SPACE=...").
+#include "anatomesh/io/mesh_io.hpp"
+
+#include "anatomesh/core/error.hpp"
+#include "anatomesh/core/fs.hpp"
+#include "detail/mesh_io_detail.hpp"
+
+#include <vtkCallbackCommand.h>
+#include <vtkCellArray.h>
+#include <vtkCellData.h>
+#include <vtkCommand.h>
+#include <vtkDataArray.h>
+#include <vtkDoubleArray.h>
+#include <vtkFieldData.h>
+#include <vtkFloatArray.h>
+#include <vtkIdTypeArray.h>
+#include <vtkIntArray.h>
+#include <vtkLogger.h>
+#include <vtkNew.h>
+#include <vtkOBJReader.h>
+#include <vtkObjectFactory.h>
+#include <vtkOutputWindow.h>
+#include <vtkPLYReader.h>
+#include <vtkPointData.h>
+#include <vtkPoints.h>
+#include <vtkPolyData.h>
+#include <vtkPolyDataReader.h>
+#include <vtkPolyDataWriter.h>
+#include <vtkSTLReader.h>
+#include <vtkSTLWriter.h>
+#include <vtkSmartPointer.h>
+#include <vtkStringArray.h>
+#include <vtkXMLPolyDataReader.h>
+#include <vtkXMLPolyDataWriter.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cstring>
+#include <fstream>
+#include <limits>
+#include <mutex>
+#include <sstream>
+#include <vector>
+
+namespace anatomesh {
+namespace fs = std::filesystem;
+
+std::string_view coordinate_system_name(CoordinateSystem c) {
+  return c == CoordinateSystem::RAS ? "RAS" : "LPS";
+}
+
+namespace detail {
+
+std::string space_tag(CoordinateSystem c) {
+  return "SPACE=" + std::string(coordinate_system_name(c));
+}
+
+std::optional<CoordinateSystem> find_space_tag(std::string_view text) {
+  std::string s(text);
+  std::transform(s.begin(), s.end(), s.begin(),
+                 [](unsigned char ch) { return static_cast<char>(std::toupper(ch)); });
+  for (std::size_t pos = s.find("SPACE"); pos != std::string::npos; pos = s.find("SPACE", pos + 1)) {
+    std::size_t i = pos + 5;
+    while (i < s.size() && s[i] == ' ') ++i;
+    if (i >= s.size() || (s[i] != '=' && s[i] != ':')) continue;
+    ++i;
+    while (i < s.size() && s[i] == ' ') ++i;
+    if (s.compare(i, 3, "RAS") == 0) return CoordinateSystem::RAS;
+    if (s.compare(i, 3, "LPS") == 0) return CoordinateSystem::LPS;
+  }
+  return std::nullopt;
+}
+
+void flip_lps_ras(TriMesh& mesh) {
+  for (auto& p : mesh.points) {
+    p.x() = -p.x();
+    p.y() = -p.y();
+  }
+  for (auto* set : {&mesh.vertex_attributes, &mesh.face_attributes})
+    if (auto* a = set->find("normals"); a && a->components == 3)
+      std::visit(
+          [](auto& v) {
+            for (std::size_t i = 0; i + 2 < v.size(); i += 3) {
+              v[i] = -v[i];
+              v[i + 1] = -v[i + 1];
+            }
+          },
+          a->values);
+}
+
+std::string quoted(const fs::path& p) { return "'" + p.string() + "'"; }
+
+} // namespace detail
+
+namespace {
+
+using detail::quoted;
+
+// ---- VTK messages: never printed, turned into exceptions ------------------------------------
+
+/// Output window that swallows VTK's messages (the library never prints) and remembers the last
+/// error of this thread, for errors raised by VTK objects we do not observe (XML parsers).
+class SilentOutputWindow : public vtkOutputWindow {
+public:
+  static SilentOutputWindow* New();
+  vtkTypeMacro(SilentOutputWindow, vtkOutputWindow)
+  void DisplayText(const char*) override {}
+  void DisplayErrorText(const char* text) override { last_error() = text ? text : "error"; }
+  void DisplayWarningText(const char*) override {}
+  void DisplayGenericWarningText(const char*) override {}
+  void DisplayDebugText(const char*) override {}
+  static std::string& last_error() {
+    thread_local std::string e;
+    return e;
+  }
+};
+vtkStandardNewMacro(SilentOutputWindow);
+
+void install_silent_output() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    vtkNew<SilentOutputWindow> w;
+    vtkOutputWindow::SetInstance(w);
+    vtkLogger::SetStderrVerbosity(vtkLogger::VERBOSITY_OFF);
+  });
+}
+
+/// Collects ErrorEvents of one VTK algorithm (and any error shown while it runs).
+class VtkErrors {
+public:
+  explicit VtkErrors(vtkObject* obj) {
+    install_silent_output();
+    SilentOutputWindow::last_error().clear();
+    cb_->SetClientData(this);
+    cb_->SetCallback([](vtkObject*, unsigned long, void* self, void* call) {
+      auto* me = static_cast<VtkErrors*>(self);
+      if (me->first_.empty()) me->first_ = call ? static_cast<const char*>(call) : "error";
+    });
+    obj->AddObserver(vtkCommand::ErrorEvent, cb_);
+  }
+  bool failed() const { return !first_.empty() || !SilentOutputWindow::last_error().empty(); }
+  /// The first error, reduced to one line without VTK's "ERROR: In file, line ..." prefix.
+  std::string message() const {
+    std::string m = first_.empty() ? SilentOutputWindow::last_error() : first_;
+    if (const auto p = m.rfind("): "); p != std::string::npos) m = m.substr(p + 3);
+    std::replace(m.begin(), m.end(), '\n', ' ');
+    while (!m.empty() && m.back() == ' ') m.pop_back();
+    return m.substr(0, 300);
+  }
+
+private:
+  vtkNew<vtkCallbackCommand> cb_;
+  std::string first_;
+};
+
+// ---- TriMesh ↔ vtkPolyData ------------------------------------------------------------------
+
+template <class T> vtkSmartPointer<vtkDataArray> make_array(const std::vector<T>& v, int comps) {
+  vtkSmartPointer<vtkDataArray> a;
+  if constexpr (std::is_same_v<T, float>) a = vtkSmartPointer<vtkFloatArray>::New();
+  else if constexpr (std::is_same_v<T, double>) a = vtkSmartPointer<vtkDoubleArray>::New();
+  else a = vtkSmartPointer<vtkIntArray>::New();
+  a->SetNumberOfComponents(comps);
+  a->SetNumberOfTuples(static_cast<vtkIdType>(v.size() / static_cast<std::size_t>(comps)));
+  std::copy(v.begin(), v.end(), static_cast<T*>(a->GetVoidPointer(0)));
+  return a;
+}
+
+void add_arrays(const AttributeSet& set, vtkDataSetAttributes* out) {
+  for (const auto& [name, attr] : set.items()) {
+    auto a = std::visit([&](const auto& v) { return make_array(v, attr.components); }, attr.values);
+    a->SetName(name.c_str());
+    if (name == "normals" && attr.components == 3) out->SetNormals(a);
+    else out->AddArray(a);
+  }
+}
+
+vtkSmartPointer<vtkPolyData> to_vtk(const TriMesh& mesh) {
+  auto pd = vtkSmartPointer<vtkPolyData>::New();
+  vtkNew<vtkPoints> pts;
+  pts->SetDataTypeToDouble();
+  pts->SetNumberOfPoints(static_cast<vtkIdType>(mesh.points.size()));
+  for (std::size_t i = 0; i < mesh.points.size(); ++i)
+    pts->SetPoint(static_cast<vtkIdType>(i), mesh.points[i].data());
+  pd->SetPoints(pts);
+  vtkNew<vtkIdTypeArray> offsets, conn;
+  offsets->SetNumberOfValues(static_cast<vtkIdType>(mesh.triangles.size() + 1));
+  conn->SetNumberOfValues(static_cast<vtkIdType>(3 * mesh.triangles.size()));
+  for (std::size_t t = 0; t <= mesh.triangles.size(); ++t)
+    offsets->SetValue(static_cast<vtkIdType>(t), static_cast<vtkIdType>(3 * t));
+  for (std::size_t t = 0; t < mesh.triangles.size(); ++t)
+    for (int k = 0; k < 3; ++k)
+      conn->SetValue(static_cast<vtkIdType>(3 * t + static_cast<std::size_t>(k)),
+                     mesh.triangles[t][static_cast<std::size_t>(k)]);
+  vtkNew<vtkCellArray> polys;
+  polys->SetData(offsets, conn);
+  pd->SetPolys(polys);
+  add_arrays(mesh.vertex_attributes, pd->GetPointData());
+  add_arrays(mesh.face_attributes, pd->GetCellData());
+  return pd;
+}
+
+bool is_integer_type(int t) {
+  return t == VTK_CHAR || t == VTK_SIGNED_CHAR || t == VTK_UNSIGNED_CHAR || t == VTK_SHORT ||
+         t == VTK_UNSIGNED_SHORT || t == VTK_INT || t == VTK_UNSIGNED_INT || t == VTK_LONG ||
+         t == VTK_UNSIGNED_LONG || t == VTK_LONG_LONG || t == VTK_UNSIGNED_LONG_LONG ||
+         t == VTK_ID_TYPE;
+}
+
+/// Copies array `a` into `set` as `name`, taking tuples `rows` (all tuples when empty).
+void import_array(vtkDataArray* a, const std::string& name, const std::vector<vtkIdType>& rows,
+                  AttributeSet& set) {
+  const int comps = a->GetNumberOfComponents();
+  if (comps < 1) return;
+  const std::size_t n = rows.empty() ? static_cast<std::size_t>(a->GetNumberOfTuples()) : rows.size();
+  auto fill = [&](auto& out) {
+    for (std::size_t i = 0; i < n; ++i) {
+      const vtkIdType r = rows.empty() ? static_cast<vtkIdType>(i) : rows[i];
+      for (int c = 0; c < comps; ++c)
+        out[i * static_cast<std::size_t>(comps) + static_cast<std::size_t>(c)] =
+            static_cast<std::decay_t<decltype(out[0])>>(a->GetComponent(r, c));
+    }
+  };
+  const int t = a->GetDataType();
+  if (t == VTK_FLOAT) {
+    fill(set.add<float>(name, comps, n));
+  } else if (t == VTK_DOUBLE) {
+    fill(set.add<double>(name, comps, n));
+  } else if (is_integer_type(t)) {
+    double lo[2];
+    bool fits = true;
+    for (int c = 0; c < comps && fits; ++c) {
+      a->GetRange(lo, c);
+      fits = lo[0] >= std::numeric_limits<std::int32_t>::min() &&
+             lo[1] <= std::numeric_limits<std::int32_t>::max();
+    }
+    if (fits) fill(set.add<std::int32_t>(name, comps, n));
+    else fill(set.add<double>(name, comps, n));
+  }
+}
+
+void import_attributes(vtkDataSetAttributes* in, const std::vector<vtkIdType>& rows,
+                       vtkIdType expected, AttributeSet& set) {
+  if (!in) return;
+  vtkDataArray* normals = in->GetNormals();
+  for (int i = 0; i < in->GetNumberOfArrays(); ++i) {
+    vtkDataArray* a = in->GetArray(i);
+    if (!a || a->GetNumberOfTuples() != expected) continue;
+    std::string name = a->GetName() ? a->GetName() : "";
+    if (a == normals || ((name == "Normals" || name == "normals") && a->GetNumberOfComponents() == 3))
+      name = "normals";
+    if (name.empty()) name = a == in->GetScalars() ? "scalars" : "array" + std::to_string(i);
+    if (set.has(name)) continue;
+    import_array(a, name, rows, set);
+  }
+}
+
+TriMesh from_vtk(vtkPolyData* pd, const fs::path& path) {
+  TriMesh m;
+  const vtkIdType np = pd->GetNumberOfPoints();
+  if (np > std::numeric_limits<std::int32_t>::max())
+    throw FormatError(quoted(path) + ": " + std::to_string(np) + " points, more than 2^31 − 1");
+  m.points.resize(static_cast<std::size_t>(np));
+  for (vtkIdType i = 0; i < np; ++i) pd->GetPoint(i, m.points[static_cast<std::size_t>(i)].data());
+
+  std::vector<vtkIdType> face_rows; // cell id of the source cell of each triangle
+  auto add = [&](vtkIdType a, vtkIdType b, vtkIdType c, vtkIdType cell) {
+    for (const vtkIdType v : {a, b, c})
+      if (v < 0 || v >= np)
+        throw TopologyError(quoted(path) + ": cell " + std::to_string(cell) + " has point index " +
+                            std::to_string(v) + " outside [0, " + std::to_string(np - 1) + "]");
+    if (a == b || b == c || a == c) return; // degenerate after triangulation: dropped
+    m.triangles.push_back({static_cast<std::int32_t>(a), static_cast<std::int32_t>(b),
+                           static_cast<std::int32_t>(c)});
+    face_rows.push_back(cell);
+  };
+  const vtkIdType polys_first = pd->GetNumberOfVerts() + pd->GetNumberOfLines();
+  vtkIdType n = 0;
+  const vtkIdType* ids = nullptr;
+  if (vtkCellArray* polys = pd->GetPolys()) {
+    vtkIdType k = 0;
+    for (polys->InitTraversal(); polys->GetNextCell(n, ids); ++k)
+      for (vtkIdType j = 2; j < n; ++j) add(ids[0], ids[j - 1], ids[j], polys_first + k);
+  }
+  if (vtkCellArray* strips = pd->GetStrips()) {
+    vtkIdType k = 0;
+    const vtkIdType first = polys_first + pd->GetNumberOfPolys();
+    for (strips->InitTraversal(); strips->GetNextCell(n, ids); ++k)
+      for (vtkIdType j = 2; j < n; ++j) {
+        if (j % 2 == 0) add(ids[j - 2], ids[j - 1], ids[j], first + k);
+        else add(ids[j - 1], ids[j - 2], ids[j], first + k);
+      }
+  }
+  import_attributes(pd->GetPointData(), {}, np, m.vertex_attributes);
+  if (!face_rows.empty())
+    import_attributes(pd->GetCellData(), face_rows, pd->GetNumberOfCells(), m.face_attributes);
+  return m;
+}
+
+// ---- helpers ----------------------------------------------------------------------------------
+
+std::string lower_extension(const fs::path& p) {
+  std::string e = p.extension().string();
+  std::transform(e.begin(), e.end(), e.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return e;
+}
+
+constexpr const char* kKnown = ".vtp .vtk .stl .ply .obj .off";
+
+std::string read_prefix(const fs::path& path, std::size_t n) {
+  std::ifstream in(path, std::ios::binary);
+  std::string s(n, '\0');
+  in.read(s.data(), static_cast<std::streamsize>(n));
+  s.resize(static_cast<std::size_t>(in.gcount()));
+  return s;
+}
+
+std::string read_suffix(const fs::path& path, std::size_t n, std::uintmax_t size) {
+  std::ifstream in(path, std::ios::binary);
+  const auto start = size > n ? size - n : 0;
+  in.seekg(static_cast<std::streamoff>(start));
+  std::string s(static_cast<std::size_t>(size - start), '\0');
+  in.read(s.data(), static_cast<std::streamsize>(s.size()));
+  s.resize(static_cast<std::size_t>(in.gcount()));
+  return s;
+}
+
+template <class Reader> void run_reader(Reader* r, const fs::path& path, const char* what) {
+  VtkErrors errors(r);
+  r->Update();
+  if (errors.failed())
+    throw FormatError(quoted(path) + ": corrupt or truncated " + what + " file (" +
+                      errors.message() + ")");
+}
+
+// ---- readers ----------------------------------------------------------------------------------
+
+detail::RawMesh read_vtp(const fs::path& path) {
+  vtkNew<vtkXMLPolyDataReader> r;
+  {
+    VtkErrors quiet(r);
+    if (!r->CanReadFile(path.c_str()))
+      throw FormatError(quoted(path) + ": not a VTK XML PolyData (.vtp) file");
+  }
+  r->SetFileName(path.c_str());
+  run_reader(r.Get(), path, "VTK XML PolyData");
+  vtkPolyData* pd = r->GetOutput();
+  detail::RawMesh raw{from_vtk(pd, path), std::nullopt};
+  if (vtkFieldData* fd = pd->GetFieldData())
+    if (auto* s = vtkStringArray::SafeDownCast(fd->GetAbstractArray("SPACE"));
+        s && s->GetNumberOfValues() > 0)
+      raw.declared = detail::find_space_tag("SPACE=" + s->GetValue(0));
+  return raw;
+}
+
+detail::RawMesh read_vtk_legacy(const fs::path& path) {
+  vtkNew<vtkPolyDataReader> r;
+  r->SetFileName(path.c_str());
+  const std::string title = detail::check_vtk_legacy(path);
+  r->ReadAllScalarsOn();
+  r->ReadAllVectorsOn();
+  r->ReadAllNormalsOn();
+  r->ReadAllFieldsOn();
+  run_reader(r.Get(), path, "legacy VTK");
+  detail::RawMesh raw{from_vtk(r->GetOutput(), path), std::nullopt};
+  raw.declared = detail::find_space_tag(title);
+  return raw;
+}
+
+detail::RawMesh read_stl(const fs::path& path, std::uintmax_t size) {
+  // Binary STL: 80-byte header, uint32 count, 50 bytes a triangle. Checked here because
+  // vtkSTLReader accepts truncated files.
+  const std::string head = read_prefix(path, 84);
+  std::uint32_t count = 0;
+  if (head.size() == 84) std::memcpy(&count, head.data() + 80, 4);
+  const bool binary = head.size() == 84 && size == 84 + 50 * static_cast<std::uintmax_t>(count);
+  std::optional<CoordinateSystem> declared;
+  if (binary) {
+    declared = detail::find_space_tag(std::string_view(head.data(), 80));
+  } else {
+    const auto first = head.find_first_not_of(" \t\r\n");
+    if (first == std::string::npos || head.compare(first, 5, "solid") != 0)
+      throw FormatError(quoted(path) + ": not a valid STL file (truncated or corrupt: a binary STL "
+                        "of " + std::to_string(count) + " triangles has 84 + 50 × " +
+                        std::to_string(count) + " bytes, this one " + std::to_string(size) +
+                        ", and it does not start with ASCII 'solid')");
+    const std::string tail = read_suffix(path, 512, size);
+    if (tail.find("endsolid") == std::string::npos)
+      throw FormatError(quoted(path) + ": truncated ASCII STL file (no 'endsolid' at the end)");
+    const std::string line = read_prefix(path, 256);
+    declared = detail::find_space_tag(line.substr(0, line.find('\n')));
+  }
+  vtkNew<vtkSTLReader> r;
+  r->SetFileName(path.c_str());
+  r->MergingOn();
+  r->ScalarTagsOff();
+  run_reader(r.Get(), path, "STL");
+  detail::RawMesh raw{from_vtk(r->GetOutput(), path), declared};
+  if (binary && raw.mesh.triangles.size() > count)
+    throw FormatError(quoted(path) + ": STL reader returned more triangles than the header");
+  return raw;
+}
+
+/// PLY header as far as we need it to check the body's size before vtkPLYReader (which does
+/// not notice truncation) reads it.
+struct PlyHeader {
+  std::string format;
+  std::size_t header_bytes = 0;
+  std::int64_t vertices = 0, faces = 0, other_elements = 0;
+  std::int64_t vertex_bytes = 0; ///< size of one vertex (binary), −1 when it has a list
+  std::int64_t min_face_bytes = 0;
+  std::optional<CoordinateSystem> declared;
+};
+
+std::int64_t ply_type_size(const std::string& t) {
+  if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
+  if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
+  if (t == "int" || t == "uint" || t == "float" || t == "int32" || t == "uint32" ||
+      t == "float32")
+    return 4;
+  if (t == "double" || t == "float64") return 8;
+  return -1;
+}
+
+PlyHeader parse_ply_header(const fs::path& path) {
+  const std::string head = read_prefix(path, 1 << 16);
+  if (head.rfind("ply", 0) != 0 || head.size() < 4 || (head[3] != '\n' && head[3] != '\r'))
+    throw FormatError(quoted(path) + ": not a PLY file (wrong magic, expected 'ply')");
+  const auto end = head.find("end_header");
+  if (end == std::string::npos)
+    throw FormatError(quoted(path) + ": PLY header has no 'end_header'");
+  PlyHeader h;
+  h.header_bytes = head.find('\n', end);
+  h.header_bytes = h.header_bytes == std::string::npos ? head.size() : h.header_bytes + 1;
+  std::istringstream in(head.substr(0, end));
+  std::string line, current;
+  while (std::getline(in, line)) {
+    std::istringstream ls(line);
+    std::string key;
+    ls >> key;
+    if (key == "format") {
+      ls >> h.format;
+    } else if (key == "comment" || key == "obj_info") {
+      if (!h.declared) h.declared = detail::find_space_tag(line);
+    } else if (key == "element") {
+      std::int64_t n = -1;
+      ls >> current >> n;
+      if (n < 0) throw FormatError(quoted(path) + ": bad PLY element line '" + line + "'");
+      if (current == "vertex") h.vertices = n;
+      else if (current == "face") h.faces = n;
+      else h.other_elements += n;
+    } else if (key == "property") {
+      std::string type;
+      ls >> type;
+      if (type == "list") {
+        std::string count_type, item_type;
+        ls >> count_type >> item_type;
+        if (current == "vertex") h.vertex_bytes = -1;
+        if (current == "face")
+          h.min_face_bytes += ply_type_size(count_type) + 3 * ply_type_size(item_type);
+      } else {
+        const auto s = ply_type_size(type);
+        if (s < 0) throw FormatError(quoted(path) + ": unknown PLY property type '" + type + "'");
+        if (current == "vertex" && h.vertex_bytes >= 0) h.vertex_bytes += s;
+        if (current == "face") h.min_face_bytes += s;
+      }
+    }
+  }
+  if (h.format != "ascii" && h.format != "binary_little_endian" && h.format != "binary_big_endian")
+    throw FormatError(quoted(path) + ": unknown PLY format '" + h.format + "'");
+  return h;
+}
+
+detail::RawMesh read_ply(const fs::path& path, std::uintmax_t size) {
+  const PlyHeader h = parse_ply_header(path);
+  const auto body = static_cast<std::int64_t>(size) - static_cast<std::int64_t>(h.header_bytes);
+  if (h.format == "ascii") {
+    // At least one non-blank line per element.
+    std::ifstream in(path, std::ios::binary);
+    in.seekg(static_cast<std::streamoff>(h.header_bytes));
+    std::string line;
+    std::int64_t lines = 0;
+    while (std::getline(in, line))
+      if (line.find_first_not_of(" \t\r") != std::string::npos) ++lines;
+    if (lines < h.vertices + h.faces + h.other_elements)
+      throw FormatError(quoted(path) + ": truncated ASCII PLY file (" + std::to_string(lines) +
+                        " element lines for " +
+                        std::to_string(h.vertices + h.faces + h.other_elements) + " elements)");
+  } else if (h.vertex_bytes >= 0) {
+    const std::int64_t need = h.vertices * h.vertex_bytes + h.faces * h.min_face_bytes;
+    if (body < need)
+      throw FormatError(quoted(path) + ": truncated binary PLY file (" + std::to_string(body) +
+                        " bytes of data, at least " + std::to_string(need) + " needed)");
+  }
+  vtkNew<vtkPLYReader> r;
+  r->SetFileName(path.c_str());
+  run_reader(r.Get(), path, "PLY");
+  vtkPolyData* pd = r->GetOutput();
+  if (pd->GetNumberOfPoints() != h.vertices)
+    throw FormatError(quoted(path) + ": corrupt PLY file (" +
+                      std::to_string(pd->GetNumberOfPoints()) + " vertices read, header says " +
+                      std::to_string(h.vertices) + ")");
+  return {from_vtk(pd, path), h.declared};
+}
+
+detail::RawMesh read_obj(const fs::path& path) {
+  const detail::ObjScan scan = detail::scan_obj(path);
+  vtkNew<vtkOBJReader> r;
+  r->SetFileName(path.c_str());
+  run_reader(r.Get(), path, "OBJ");
+  vtkPolyData* pd = r->GetOutput();
+  if (pd->GetNumberOfPoints() < scan.vertices && scan.faces > 0)
+    throw FormatError(quoted(path) + ": corrupt OBJ file (" +
+                      std::to_string(pd->GetNumberOfPoints()) + " vertices read of " +
+                      std::to_string(scan.vertices) + ")");
+  return {from_vtk(pd, path), scan.declared};
+}
+
+// ---- writers ----------------------------------------------------------------------------------
+
+std::string header_text(CoordinateSystem c) {
+  return "anatomesh " + std::string(version()) + " " + detail::space_tag(c);
+}
+
+template <class Writer> void run_writer(Writer* w, const fs::path& final_path) {
+  VtkErrors errors(w);
+  const int ok = w->Write();
+  if (!ok || errors.failed())
+    throw IoError("cannot write " + quoted(final_path) +
+                  (errors.failed() ? " (" + errors.message() + ")" : ""));
+}
+
+} // namespace
+
+bool is_mesh_path(const fs::path& path) {
+  const std::string e = lower_extension(path);
+  return e == ".vtp" || e == ".vtk" || e == ".stl" || e == ".ply" || e == ".obj" || e == ".off";
+}
+
+MeshReadResult read_mesh_ex(const fs::path& path, const MeshReadOptions& options) {
+  const std::string ext = lower_extension(path);
+  if (!is_mesh_path(path))
+    throw FormatError(quoted(path) + ": unknown mesh extension '" + ext + "' (known: " + kKnown +
+                      ")");
+  std::error_code ec;
+  const auto status = fs::status(path, ec);
+  if (!fs::exists(status)) throw IoError(quoted(path) + " does not exist");
+  if (!fs::is_regular_file(status)) throw IoError(quoted(path) + " is not a regular file");
+  const auto size = fs::file_size(path, ec);
+  if (ec) throw IoError("cannot read " + quoted(path) + ": " + ec.message());
+  if (size == 0) throw FormatError(quoted(path) + " is empty (0 bytes)");
+  {
+    std::ifstream probe(path, std::ios::binary);
+    if (!probe) throw IoError("cannot open " + quoted(path) + " (permission?)");
+  }
+  install_silent_output();
+
+  detail::RawMesh raw;
+  if (ext == ".vtp") raw = read_vtp(path);
+  else if (ext == ".vtk") raw = read_vtk_legacy(path);
+  else if (ext == ".stl") raw = read_stl(path, size);
+  else if (ext == ".ply") raw = read_ply(path, size);
+  else if (ext == ".obj") raw = read_obj(path);
+  else raw = detail::read_off(path);
+
+  MeshReadResult result;
+  result.coordinates_declared = raw.declared.has_value();
+  result.file_coordinates = raw.declared.value_or(options.assume);
+  result.mesh = std::move(raw.mesh);
+  result.mesh.validate(quoted(path));
+  if (result.file_coordinates == CoordinateSystem::RAS) detail::flip_lps_ras(result.mesh);
+  return result;
+}
+
+TriMesh read_mesh(const fs::path& path, const MeshReadOptions& options) {
+  return read_mesh_ex(path, options).mesh;
+}
+
+void write_mesh(const TriMesh& mesh, const fs::path& path, const MeshWriteOptions& options) {
+  const std::string ext = lower_extension(path);
+  if (!is_mesh_path(path))
+    throw FormatError(quoted(path) + ": unknown mesh extension '" + ext + "' (known: " + kKnown +
+                      ")");
+  mesh.validate("mesh to write to " + quoted(path));
+  if (mesh.empty())
+    throw InputError("mesh to write to " + quoted(path) + " has no triangles");
+  if (ext == ".stl" && mesh.points.size() > 0) {
+    // STL stores float32: refuse coordinates that would become infinite.
+    for (const auto& p : mesh.points)
+      if ((p.array().abs() > static_cast<double>(std::numeric_limits<float>::max())).any())
+        throw InputError("mesh to write to " + quoted(path) +
+                         " has coordinates beyond float32 range (STL stores float32)");
+  }
+  install_silent_output();
+  AtomicOutput out(path, options.force);
+  const fs::path& tmp = out.temp_path();
+
+  const TriMesh* src = &mesh;
+  TriMesh flipped;
+  if (options.coordinates == CoordinateSystem::RAS) {
+    flipped = mesh;
+    detail::flip_lps_ras(flipped);
+    src = &flipped;
+  }
+  const CoordinateSystem cs = options.coordinates;
+  if (ext == ".obj") {
+    detail::write_obj(*src, tmp, cs);
+  } else if (ext == ".off") {
+    detail::write_off(*src, tmp, cs);
+  } else if (ext == ".ply") {
+    detail::write_ply(*src, tmp, cs, options.binary);
+  } else {
+    vtkSmartPointer<vtkPolyData> pd = to_vtk(*src);
+    if (ext == ".vtp") {
+      vtkNew<vtkStringArray> space;
+      space->SetName("SPACE");
+      space->InsertNextValue(std::string(coordinate_system_name(cs)));
+      pd->GetFieldData()->AddArray(space);
+      vtkNew<vtkXMLPolyDataWriter> w;
+      w->SetInputData(pd);
+      w->SetFileName(tmp.c_str());
+      if (options.binary) w->SetDataModeToAppended();
+      else w->SetDataModeToAscii();
+      run_writer(w.Get(), path);
+    } else if (ext == ".vtk") {
+      vtkNew<vtkPolyDataWriter> w;
+      w->SetInputData(pd);
+      w->SetFileName(tmp.c_str());
+      w->SetFileVersion(vtkPolyDataWriter::VTK_LEGACY_READER_VERSION_4_2);
+      w->SetHeader(header_text(cs).c_str());
+      if (options.binary) w->SetFileTypeToBinary();
+      else w->SetFileTypeToASCII();
+      run_writer(w.Get(), path);
+    } else if (ext == ".stl") {
+      vtkNew<vtkSTLWriter> w;
+      w->SetInputData(pd);
+      w->SetFileName(tmp.c_str());
+      w->SetHeader(header_text(cs).c_str());
+      if (options.binary) w->SetFileTypeToBinary();
+      else w->SetFileTypeToASCII();
+      run_writer(w.Get(), path);
+    }
+  }
+  out.commit();
+}
+
+} // namespace anatomesh
