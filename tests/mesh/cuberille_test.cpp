@@ -1,6 +1,7 @@
 #include "anatomesh/mesh/cuberille.hpp"
 
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/mesh/intersect.hpp"
 #include "e2_mesh_check.hpp"
 
 #include <gtest/gtest.h>
@@ -139,6 +140,9 @@ TEST(Cuberille, RandomFieldsAreClosedOrientedManifolds) {
                               << t.bad_edges << " bad edges, " << t.misoriented
                               << " misoriented, " << t.bad_vertices << " bad vertices";
     ASSERT_NEAR(test::signed_volume(m), double(voxels), 1e-6) << "seed " << seed;
+    // The exact pair test is the expensive part: every 10th field (100 fields) gets it.
+    if (seed % 10 == 0)
+      ASSERT_EQ(self_intersections(m, {.ignore_touching = true}).count, 0) << "seed " << seed;
   }
 }
 

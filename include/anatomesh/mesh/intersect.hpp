@@ -1,0 +1,56 @@
+#pragma once
+/// \file
+/// Self-intersecting triangle pairs of a mesh.
+///
+/// **Method.** Candidate pairs come from the AABB tree of distance.hpp (pairs whose bounding
+/// boxes overlap); each candidate gets an exact-predicate triangle–triangle test: two triangles
+/// meet iff an edge of one meets the other (segment–triangle test from the signs of orientation
+/// determinants; coplanar pairs are resolved in the plane). No tolerance is used: for lattice
+/// geometry (cuberille, dual) the determinants are exact.
+///
+/// **Neighbours.** Pairs that share vertices (by index) are judged only on what goes beyond the
+/// shared part: sharing an edge, they intersect only when they are coplanar and fold onto each
+/// other; sharing one vertex, only when the rest of one meets the other (an opposite edge
+/// pierces the other triangle, or an edge from the shared vertex runs into it).
+///
+/// **Touching.** By default every contact counts (two sheets that touch along a coincident edge
+/// or at a coincident vertex with different indices intersect). With `ignore_touching` only
+/// proper intersections count: an edge of one triangle strictly crosses the interior of the other,
+/// or coplanar triangles overlap in area. Block surfaces from `cuberille` with split vertices
+/// touch but never properly intersect.
+///
+/// **Complexity.** O(n log n + k) for n triangles and k candidate pairs; parallel over triangles
+/// with results merged in triangle order (deterministic).
+
+#include "anatomesh/mesh/trimesh.hpp"
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+namespace anatomesh {
+
+/// Exact test: do closed triangles (a0, a1, a2) and (b0, b1, b2) share a point?
+/// With `strict`, only a proper crossing or coplanar overlap in area counts.
+bool triangles_intersect(const Vec3d& a0, const Vec3d& a1, const Vec3d& a2, const Vec3d& b0,
+                         const Vec3d& b1, const Vec3d& b2, bool strict = false);
+
+struct IntersectOptions {
+  /// Count only proper intersections (see the file comment). Default false.
+  bool ignore_touching = false;
+  /// Keep at most this many pairs in `SelfIntersections::pairs` (the count is always complete).
+  /// Range ≥ 0, default 1000.
+  std::int64_t max_listed = 1000;
+};
+
+struct SelfIntersections {
+  std::int64_t count = 0;                          ///< number of intersecting pairs
+  std::vector<std::array<std::int32_t, 2>> pairs;  ///< first `max_listed` pairs (i < j), sorted
+};
+
+/// All intersecting triangle pairs of `mesh`.
+/// \throw InputError for an invalid mesh (index out of range, non-finite point).
+/// \throw ParameterError max_listed < 0.
+SelfIntersections self_intersections(const TriMesh& mesh, const IntersectOptions& options = {});
+
+} // namespace anatomesh

@@ -1,0 +1,239 @@
+#include "anatomesh/mesh/intersect.hpp"
+
+#include "anatomesh/core/error.hpp"
+#include "anatomesh/core/parallel.hpp"
+#include "anatomesh/mesh/distance.hpp"
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <string>
+
+namespace anatomesh {
+namespace {
+
+int sgn(double x) { return (x > 0) - (x < 0); }
+
+int orient3(const Vec3d& a, const Vec3d& b, const Vec3d& c, const Vec3d& d) {
+  return sgn((b - a).cross(c - a).dot(d - a));
+}
+
+/// Projection to 2D dropping the dominant axis of `n`.
+struct Plane2 {
+  int u = 0, v = 1;
+  explicit Plane2(const Vec3d& n) {
+    const Vec3d a = n.cwiseAbs();
+    int drop = 0;
+    if (a[1] > a[drop]) drop = 1;
+    if (a[2] > a[drop]) drop = 2;
+    u = (drop + 1) % 3;
+    v = (drop + 2) % 3;
+  }
+  Vec2d operator()(const Vec3d& p) const { return {p[u], p[v]}; }
+};
+
+double cross2(const Vec2d& a, const Vec2d& b) { return a.x() * b.y() - a.y() * b.x(); }
+int orient2(const Vec2d& a, const Vec2d& b, const Vec2d& c) { return sgn(cross2(b - a, c - a)); }
+
+bool on_segment2(const Vec2d& p, const Vec2d& a, const Vec2d& b) {
+  return std::min(a.x(), b.x()) <= p.x() && p.x() <= std::max(a.x(), b.x()) &&
+         std::min(a.y(), b.y()) <= p.y() && p.y() <= std::max(a.y(), b.y());
+}
+
+bool segments2_intersect(const Vec2d& p, const Vec2d& q, const Vec2d& a, const Vec2d& b,
+                         bool strict) {
+  const int o1 = orient2(p, q, a), o2 = orient2(p, q, b), o3 = orient2(a, b, p),
+            o4 = orient2(a, b, q);
+  if (strict) return o1 * o2 < 0 && o3 * o4 < 0;
+  if (o1 * o2 < 0 && o3 * o4 < 0) return true;
+  return (o1 == 0 && on_segment2(a, p, q)) || (o2 == 0 && on_segment2(b, p, q)) ||
+         (o3 == 0 && on_segment2(p, a, b)) || (o4 == 0 && on_segment2(q, a, b));
+}
+
+/// Point in closed (strict: open) 2D triangle.
+bool in_triangle2(const Vec2d& p, const Vec2d& a, const Vec2d& b, const Vec2d& c, bool strict) {
+  const int s = orient2(a, b, c);
+  if (s == 0) return false;
+  const int o1 = orient2(a, b, p) * s, o2 = orient2(b, c, p) * s, o3 = orient2(c, a, p) * s;
+  return strict ? (o1 > 0 && o2 > 0 && o3 > 0) : (o1 >= 0 && o2 >= 0 && o3 >= 0);
+}
+
+/// Closed segment pq against closed triangle abc (not coplanar, or coplanar handled in 2D).
+bool segment_triangle(const Vec3d& p, const Vec3d& q, const Vec3d& a, const Vec3d& b,
+                      const Vec3d& c, bool strict) {
+  const int o1 = orient3(a, b, c, p), o2 = orient3(a, b, c, q);
+  if (strict) {
+    if (o1 * o2 >= 0) return false;
+    const int s1 = orient3(p, q, a, b), s2 = orient3(p, q, b, c), s3 = orient3(p, q, c, a);
+    return (s1 > 0 && s2 > 0 && s3 > 0) || (s1 < 0 && s2 < 0 && s3 < 0);
+  }
+  if (o1 == o2 && o1 != 0) return false;
+  if (o1 == 0 && o2 == 0) {
+    const Vec3d n = (b - a).cross(c - a);
+    if (n.squaredNorm() == 0) return false;
+    const Plane2 pr(n);
+    const Vec2d P = pr(p), Q = pr(q), A = pr(a), B = pr(b), C = pr(c);
+    return in_triangle2(P, A, B, C, false) || in_triangle2(Q, A, B, C, false) ||
+           segments2_intersect(P, Q, A, B, false) || segments2_intersect(P, Q, B, C, false) ||
+           segments2_intersect(P, Q, C, A, false);
+  }
+  const int s1 = orient3(p, q, a, b), s2 = orient3(p, q, b, c), s3 = orient3(p, q, c, a);
+  const bool has_pos = s1 > 0 || s2 > 0 || s3 > 0, has_neg = s1 < 0 || s2 < 0 || s3 < 0;
+  if (s1 == 0 && s2 == 0 && s3 == 0) return false; // degenerate triangle
+  return !(has_pos && has_neg);
+}
+
+bool coplanar(const Vec3d* A, const Vec3d* B) {
+  return orient3(A[0], A[1], A[2], B[0]) == 0 && orient3(A[0], A[1], A[2], B[1]) == 0 &&
+         orient3(A[0], A[1], A[2], B[2]) == 0;
+}
+
+/// Coplanar triangles overlapping in area (strict) — vertices strictly inside, edges properly
+/// crossing, or the same triangle.
+bool coplanar_overlap_strict(const Vec3d* A, const Vec3d* B) {
+  const Vec3d n = (A[1] - A[0]).cross(A[2] - A[0]);
+  if (n.squaredNorm() == 0) return false;
+  const Plane2 pr(n);
+  Vec2d a[3], b[3];
+  for (int i = 0; i < 3; ++i) {
+    a[i] = pr(A[i]);
+    b[i] = pr(B[i]);
+  }
+  for (int i = 0; i < 3; ++i)
+    if (in_triangle2(a[i], b[0], b[1], b[2], true) || in_triangle2(b[i], a[0], a[1], a[2], true))
+      return true;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      if (segments2_intersect(a[i], a[(i + 1) % 3], b[j], b[(j + 1) % 3], true)) return true;
+  // Same triangle (all vertices coincide).
+  int same = 0;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) same += a[i] == b[j];
+  return same >= 3;
+}
+
+bool tri_tri(const Vec3d* A, const Vec3d* B, bool strict) {
+  if (strict && coplanar(A, B)) return coplanar_overlap_strict(A, B);
+  for (int i = 0; i < 3; ++i) {
+    if (segment_triangle(A[i], A[(i + 1) % 3], B[0], B[1], B[2], strict)) return true;
+    if (segment_triangle(B[i], B[(i + 1) % 3], A[0], A[1], A[2], strict)) return true;
+  }
+  return false;
+}
+
+/// Does the edge from shared vertex v to a run into triangle (v, c, d) beyond v? (non-strict)
+bool edge_into_wedge(const Vec3d& v, const Vec3d& a, const Vec3d& c, const Vec3d& d,
+                     bool strict) {
+  if (orient3(v, c, d, a) != 0) return false;
+  const Vec3d n = (c - v).cross(d - v);
+  if (n.squaredNorm() == 0) return false;
+  const Plane2 pr(n);
+  const Vec2d V = pr(v), A = pr(a) - V, C = pr(c) - V, D = pr(d) - V;
+  const int s = sgn(cross2(C, D));
+  const int o1 = s * sgn(cross2(C, A)), o2 = s * sgn(cross2(A, D));
+  return strict ? (o1 > 0 && o2 > 0) : (o1 >= 0 && o2 >= 0);
+}
+
+/// Pair test given shared vertex indices.
+bool pair_intersects(const TriMesh& m, const Tri& t1, const Tri& t2, bool strict) {
+  int shared = 0, i1[3] = {-1, -1, -1};
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      if (t1[static_cast<std::size_t>(i)] == t2[static_cast<std::size_t>(j)]) {
+        i1[i] = j;
+        ++shared;
+      }
+  auto P = [&](std::int32_t v) -> const Vec3d& { return m.points[static_cast<std::size_t>(v)]; };
+  const Vec3d A[3] = {P(t1[0]), P(t1[1]), P(t1[2])};
+  const Vec3d B[3] = {P(t2[0]), P(t2[1]), P(t2[2])};
+  if (shared == 0) return tri_tri(A, B, strict);
+  if (shared == 3) return true;
+  if (shared == 2) {
+    int c = 0;
+    while (i1[c] >= 0) ++c; // T1's vertex not shared
+    int d = 0;
+    while (d < 3 && (t2[static_cast<std::size_t>(d)] == t1[0] || t2[static_cast<std::size_t>(d)] == t1[1] ||
+                     t2[static_cast<std::size_t>(d)] == t1[2]))
+      ++d;
+    const Vec3d& u = A[(c + 1) % 3];
+    const Vec3d& w = A[(c + 2) % 3];
+    if (orient3(u, w, A[c], B[d]) != 0) return false;
+    const Vec3d n = (w - u).cross(A[c] - u);
+    if (n.squaredNorm() == 0) return false;
+    const Plane2 pr(n);
+    return orient2(pr(u), pr(w), pr(A[c])) * orient2(pr(u), pr(w), pr(B[d])) > 0;
+  }
+  // One shared vertex: T1 = (v, a, b), T2 = (v, c, d).
+  int s1 = 0;
+  while (i1[s1] < 0) ++s1;
+  const int s2 = i1[s1];
+  const Vec3d& v = A[s1];
+  const Vec3d& a = A[(s1 + 1) % 3];
+  const Vec3d& b = A[(s1 + 2) % 3];
+  const Vec3d& c = B[(s2 + 1) % 3];
+  const Vec3d& d = B[(s2 + 2) % 3];
+  if (segment_triangle(a, b, v, c, d, strict) || segment_triangle(c, d, v, a, b, strict))
+    return true;
+  if (strict) {
+    const bool cop = orient3(v, c, d, a) == 0 && orient3(v, c, d, b) == 0;
+    if (!cop) return false;
+    if (edge_into_wedge(v, a, c, d, true) || edge_into_wedge(v, b, c, d, true) ||
+        edge_into_wedge(v, c, a, b, true) || edge_into_wedge(v, d, a, b, true))
+      return true;
+    // Identical wedges.
+    const Vec3d n = (c - v).cross(d - v);
+    if (n.squaredNorm() == 0) return false;
+    const Plane2 pr(n);
+    auto par = [&](const Vec3d& x, const Vec3d& y) {
+      const Vec2d X = pr(x) - pr(v), Y = pr(y) - pr(v);
+      return cross2(X, Y) == 0 && X.dot(Y) > 0;
+    };
+    return (par(a, c) && par(b, d)) || (par(a, d) && par(b, c));
+  }
+  return edge_into_wedge(v, a, c, d, false) || edge_into_wedge(v, b, c, d, false) ||
+         edge_into_wedge(v, c, a, b, false) || edge_into_wedge(v, d, a, b, false);
+}
+
+} // namespace
+
+bool triangles_intersect(const Vec3d& a0, const Vec3d& a1, const Vec3d& a2, const Vec3d& b0,
+                         const Vec3d& b1, const Vec3d& b2, bool strict) {
+  const Vec3d A[3] = {a0, a1, a2}, B[3] = {b0, b1, b2};
+  return tri_tri(A, B, strict);
+}
+
+SelfIntersections self_intersections(const TriMesh& mesh, const IntersectOptions& options) {
+  if (options.max_listed < 0)
+    throw ParameterError("max_listed " + std::to_string(options.max_listed) + " is below 0");
+  SelfIntersections out;
+  if (mesh.triangles.empty()) return out;
+  const TriangleTree tree(mesh); // validates indices and finiteness
+  const auto n = static_cast<std::int64_t>(mesh.triangles.size());
+  using Pairs = std::vector<std::array<std::int32_t, 2>>;
+  auto parts = parallel_map_chunks<Pairs>(0, n, 256, [&](std::int64_t b, std::int64_t e) {
+    Pairs found;
+    for (std::int64_t i = b; i < e; ++i) {
+      const Tri& t = mesh.triangles[static_cast<std::size_t>(i)];
+      Box3 box{mesh.points[static_cast<std::size_t>(t[0])], mesh.points[static_cast<std::size_t>(t[0])]};
+      for (auto v : t) {
+        box.min = box.min.cwiseMin(mesh.points[static_cast<std::size_t>(v)]);
+        box.max = box.max.cwiseMax(mesh.points[static_cast<std::size_t>(v)]);
+      }
+      for (std::int32_t j : tree.overlapping(box)) {
+        if (j <= i) continue;
+        if (pair_intersects(mesh, t, mesh.triangles[static_cast<std::size_t>(j)],
+                            options.ignore_touching))
+          found.push_back({static_cast<std::int32_t>(i), j});
+      }
+    }
+    return found;
+  });
+  for (auto& p : parts) {
+    out.count += static_cast<std::int64_t>(p.size());
+    for (auto& q : p)
+      if (static_cast<std::int64_t>(out.pairs.size()) < options.max_listed) out.pairs.push_back(q);
+  }
+  return out;
+}
+
+} // namespace anatomesh
