@@ -259,6 +259,33 @@ TEST(Measures, NonManifoldVertexTwoTetsOnATip) {
   EXPECT_TRUE(t.closed);
 }
 
+TEST(Measures, MoebiusStripIsNotOrientable) {
+  // 2n vertices on a twisted band: χ = 0, one boundary loop, so 2 − b − χ is odd: genus −1.
+  const int n = 12;
+  TriMesh m;
+  for (int i = 0; i < n; ++i)
+    for (int s = 0; s < 2; ++s) {
+      const double u = 2 * pi * i / n, w = s - 0.5, c = std::cos(u / 2), d = std::sin(u / 2);
+      m.points.emplace_back((5 + w * c) * std::cos(u), (5 + w * c) * std::sin(u), w * d);
+    }
+  auto id = [](int i, int s) { return static_cast<std::int32_t>(2 * i + s); };
+  for (int i = 0; i < n; ++i) {
+    const bool last = i == n - 1;
+    const int j = last ? 0 : i + 1;
+    const std::int32_t a = id(i, 0), b = id(i, 1);
+    const std::int32_t c = last ? id(j, 1) : id(j, 0), d = last ? id(j, 0) : id(j, 1);
+    m.triangles.push_back({a, c, d});
+    m.triangles.push_back({a, d, b});
+  }
+  const auto t = mesh_topology(m);
+  EXPECT_EQ(t.euler, 0);
+  EXPECT_EQ(t.boundary_loops, 1);
+  EXPECT_EQ(t.boundary_edges, 2 * n);
+  EXPECT_EQ(t.nonmanifold_vertices, 0);
+  EXPECT_FALSE(t.oriented);
+  EXPECT_EQ(t.genus, -1);
+}
+
 TEST(Measures, FlippedTriangleIsNotOriented) {
   TriMesh m = make_icosphere(Vec3d::Zero(), 1, 1);
   std::swap(m.triangles[7][0], m.triangles[7][1]);

@@ -51,7 +51,9 @@ struct MeshReadResult {
   bool coordinates_declared = false; ///< the file said which system it uses
 };
 
-/// Reads a mesh; polygons with more than 3 vertices are triangulated, lines and vertices dropped.
+/// Reads a mesh; polygons with more than 3 vertices are fan-triangulated, triangle strips
+/// unrolled, lines and vertices dropped, and triangles that repeat a vertex dropped (STL files
+/// hold such slivers once their points are merged).
 /// Throws IoError (missing), FormatError (unknown extension, corrupt, truncated), TopologyError
 /// (indices out of range). An empty mesh is returned as such (callers decide).
 MeshReadResult read_mesh_ex(const std::filesystem::path& path, const MeshReadOptions& = {});

@@ -24,6 +24,7 @@
 ///   non-manifold edge or vertex, or when a component is non-orientable (2 − b_c − χ_c odd);
 /// - `oriented` is true when the mesh has triangles, no non-manifold edge, and every interior
 ///   edge is used once in each direction (a single flipped triangle makes it false);
+/// - `unreferenced_vertices` are points no triangle uses (they do not make a vertex non-manifold);
 /// - duplicate triangles (same three vertices) make their edges non-manifold or disoriented.
 ///
 /// Triangle indices out of range throw TopologyError; degenerate (zero-area) triangles are
