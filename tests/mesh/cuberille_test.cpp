@@ -141,8 +141,9 @@ TEST(Cuberille, RandomFieldsAreClosedOrientedManifolds) {
                               << " misoriented, " << t.bad_vertices << " bad vertices";
     ASSERT_NEAR(test::signed_volume(m), double(voxels), 1e-6) << "seed " << seed;
     // The exact pair test is the expensive part: every 10th field (100 fields) gets it.
-    if (seed % 10 == 0)
+    if (seed % 10 == 0) {
       ASSERT_EQ(self_intersections(m, {.ignore_touching = true}).count, 0) << "seed " << seed;
+    }
   }
 }
 

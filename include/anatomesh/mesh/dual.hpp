@@ -1,0 +1,53 @@
+#pragma once
+/// \file
+/// Block → beveled ("dual", surface-nets) surface of a binary or label mask (Gibson 1998,
+/// constrained elastic surface nets; the block/beveled duality of Kalvin's survey).
+///
+/// **Method.** The dual lattice has a grid point at every voxel centre; a *boundary cell* is a
+/// cube of 2×2×2 voxel centres whose voxels are not all inside or all outside. Each cuberille
+/// face (between an inside and an outside voxel) is dual to one lattice edge of that grid, and the
+/// four cells around the edge give one quad. Each cell is one vertex (per surface sheet through
+/// the cell): we build exactly the connectivity of `cuberille` with the same `connectivity`
+/// rule, so the dual mesh inherits its guarantees (closed, oriented 2-manifold; vertices split
+/// where objects touch, see cuberille.hpp), then
+/// 1. place every vertex at its cell centre (a voxel corner of the block form),
+/// 2. relax: `iterations` Jacobi steps p ← p + λ (mean of the edge neighbours − p), computed in
+///    index space and each time clamped to the vertex's cell (±0.5 voxel on every axis around its
+///    start). A vertex therefore never leaves its cell, and never lies more than
+///    ½·|spacing| (half the voxel diagonal) from the block surface;
+/// 3. split each quad into two triangles along its shorter diagonal (measured in world mm).
+/// Quads that `cuberille` fanned around a centre (18/26 joined edges) keep their fans.
+///
+/// **Output.** World mm (origin, spacing, direction; winding reversed when det < 0 so normals
+/// point out), face attribute "quad" (1 × i32) as in cuberille.
+///
+/// **Complexity.** cuberille's O(N + F log F) plus O(iterations · V).
+///
+/// **Advice.** 10–20 iterations with λ = 0.5 give a smooth surface; 0 iterations returns the
+/// block form itself (vertices at the voxel corners). Thin one-voxel structures shrink towards
+/// their skeleton but stay within their cells.
+
+#include "anatomesh/image/image.hpp"
+#include "anatomesh/mesh/trimesh.hpp"
+
+#include <cstdint>
+
+namespace anatomesh {
+
+struct DualOptions {
+  /// Foreground connectivity 6, 18 or 26 (as CuberilleOptions). Default 6.
+  int connectivity = 6;
+  /// Foreground label (0 = every nonzero voxel). Range [0, 255].
+  int label = 0;
+  /// Relaxation steps, range [0, 1000], default 10.
+  int iterations = 10;
+  /// Step λ of each relaxation, range (0, 1], default 0.5.
+  double relaxation = 0.5;
+};
+
+/// Surface-nets surface of the foreground of `mask`: closed oriented 2-manifold.
+/// \throw ParameterError an option outside its range.
+/// \throw InputError empty mask, 4D mask or no foreground voxel.
+TriMesh dual_surface(ImageView<const std::uint8_t> mask, const DualOptions& options = {});
+
+} // namespace anatomesh
