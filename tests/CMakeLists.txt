@@ -13,7 +13,6 @@ target_link_libraries(anatomesh_test_support PUBLIC ${all_libs} GTest::gtest
 target_compile_definitions(anatomesh_test_support PUBLIC
   ANATOMESH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   ANATOMESH_CLI="$<TARGET_FILE:anatomesh>")
-add_dependencies(anatomesh_test_support anatomesh)
 vtk_module_autoinit(TARGETS anatomesh_test_support MODULES ${ANATOMESH_VTK_LIBRARIES})
 
 # One test executable per folder tests/<module>/ holding *_test.cpp files.
@@ -30,6 +29,9 @@ foreach(dir ${test_dirs})
   add_executable(anatomesh_tests_${name} ${tsrcs})
   target_link_libraries(anatomesh_tests_${name} PRIVATE anatomesh_test_support GTest::gtest_main)
   anatomesh_warnings(anatomesh_tests_${name})
+  if(name STREQUAL "cli")
+    add_dependencies(anatomesh_tests_cli anatomesh) # the CLI tests run the built executable
+  endif()
   gtest_discover_tests(anatomesh_tests_${name} DISCOVERY_TIMEOUT 120
                        PROPERTIES LABELS ${name} TIMEOUT 600)
 endforeach()
