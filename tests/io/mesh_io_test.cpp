@@ -13,7 +13,16 @@
 #include <vtkOBJReader.h>
 #include <vtkPLYReader.h>
 #include <vtkPolyData.h>
+#include <vtkCellData.h>
+#include <vtkFloatArray.h>
+#include <vtkIntArray.h>
+#include <vtkPLYWriter.h>
+#include <vtkPointData.h>
+#include <vtkPoints.h>
 #include <vtkPolyDataReader.h>
+#include <vtkPolyDataWriter.h>
+#include <vtkSTLWriter.h>
+#include <vtkXMLPolyDataWriter.h>
 #include <vtkSTLReader.h>
 #include <vtkStringArray.h>
 #include <vtkXMLPolyDataReader.h>
@@ -186,6 +195,82 @@ TEST(MeshIo, OurFilesReadByVtkReaders) {
   orr->SetFileName((dir / "a.obj").c_str());
   orr->Update();
   check(orr->GetOutput(), "obj", 1e-3); // vtkOBJReader parses float32
+}
+
+TEST(MeshIo, ReadsFilesWrittenByVtkWriters) {
+  // Files as other VTK-based tools write them: legacy 5.1 and 4.2, binary and ASCII, with
+  // normals, a scalar and a cell label; XML; STL; PLY (float32).
+  const auto dir = test::scratch_dir("mesh_vtk_written");
+  const TriMesh m = test_mesh();
+  vtkNew<vtkPolyData> pd;
+  vtkNew<vtkPoints> pts;
+  pts->SetDataTypeToDouble();
+  for (const auto& p : m.points) pts->InsertNextPoint(p.data());
+  vtkNew<vtkCellArray> cells;
+  for (const auto& f : m.triangles) {
+    const vtkIdType ids[3] = {f[0], f[1], f[2]};
+    cells->InsertNextCell(3, ids);
+  }
+  pd->SetPoints(pts);
+  pd->SetPolys(cells);
+  vtkNew<vtkFloatArray> normals;
+  normals->SetName("Normals");
+  normals->SetNumberOfComponents(3);
+  for (const float v : m.vertex_attributes.get<float>("normals")) normals->InsertNextValue(v);
+  pd->GetPointData()->SetNormals(normals);
+  vtkNew<vtkIntArray> labels;
+  labels->SetName("labels");
+  for (const auto v : m.face_attributes.get<std::int32_t>("labels")) labels->InsertNextValue(v);
+  pd->GetCellData()->AddArray(labels);
+
+  for (const int version : {42, 51})
+    for (const bool binary : {true, false}) {
+      const auto path = dir / ("v" + std::to_string(version) + (binary ? "b" : "a") + ".vtk");
+      vtkNew<vtkPolyDataWriter> w;
+      w->SetInputData(pd);
+      w->SetFileName(path.c_str());
+      w->SetFileVersion(version);
+      w->SetHeader("3D Slicer output. SPACE=RAS");
+      if (binary) w->SetFileTypeToBinary();
+      else w->SetFileTypeToASCII();
+      ASSERT_EQ(w->Write(), 1);
+      const auto r = read_mesh_ex(path);
+      const std::string what = path.filename().string();
+      EXPECT_EQ(r.file_coordinates, CoordinateSystem::RAS) << what;
+      EXPECT_EQ(r.mesh.triangles, m.triangles) << what;
+      ASSERT_EQ(r.mesh.vertex_count(), m.vertex_count());
+      // Declared RAS: x and y come back negated.
+      EXPECT_NEAR(r.mesh.points[3].x(), -m.points[3].x(), 1e-6 * std::abs(m.points[3].x())) << what;
+      EXPECT_NEAR(r.mesh.points[3].z(), m.points[3].z(), 1e-6 * std::abs(m.points[3].z())) << what;
+      expect_attribute<std::int32_t>(r.mesh.face_attributes, m.face_attributes, "labels", 0, what);
+      ASSERT_TRUE(r.mesh.vertex_attributes.has("normals")) << what;
+      EXPECT_NEAR(r.mesh.vertex_attributes.get<float>("normals")[0],
+                  -m.vertex_attributes.get<float>("normals")[0], 1e-6) << what;
+    }
+  {
+    vtkNew<vtkXMLPolyDataWriter> w;
+    w->SetInputData(pd);
+    w->SetFileName((dir / "vtk.vtp").c_str());
+    ASSERT_EQ(w->Write(), 1);
+    const auto r = read_mesh_ex(dir / "vtk.vtp");
+    EXPECT_FALSE(r.coordinates_declared);
+    expect_same_geometry(m, r.mesh, 1e-12, "vtk.vtp");
+    expect_attribute<float>(r.mesh.vertex_attributes, m.vertex_attributes, "normals", 0, "vtk.vtp");
+  }
+  {
+    vtkNew<vtkSTLWriter> w;
+    w->SetInputData(pd);
+    w->SetFileName((dir / "vtk.stl").c_str());
+    ASSERT_EQ(w->Write(), 1);
+    expect_same_geometry(m, read_mesh(dir / "vtk.stl"), 1e-6, "vtk.stl");
+  }
+  {
+    vtkNew<vtkPLYWriter> w;
+    w->SetInputData(pd);
+    w->SetFileName((dir / "vtk.ply").c_str());
+    ASSERT_EQ(w->Write(), 1);
+    expect_same_geometry(m, read_mesh(dir / "vtk.ply"), 1e-6, "vtk.ply");
+  }
 }
 
 TEST(MeshIo, RasWrittenDeclaredAndConvertedBack) {
