@@ -1,0 +1,266 @@
+#include "anatomesh/deform/simplex_mesh.hpp"
+
+#include "anatomesh/core/error.hpp"
+#include "anatomesh/core/parallel.hpp"
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+namespace anatomesh {
+namespace {
+
+std::uint64_t edge_key(std::int32_t u, std::int32_t v) {
+  return (static_cast<std::uint64_t>(static_cast<std::uint32_t>(u)) << 32) |
+         static_cast<std::uint32_t>(v);
+}
+
+} // namespace
+
+SimplexMesh SimplexMesh::dual_of(const TriMesh& tri) {
+  if (tri.triangles.empty()) throw TopologyError("simplex mesh: the triangle mesh is empty");
+  tri.validate("simplex mesh input");
+  const auto nt = static_cast<std::int32_t>(tri.triangles.size());
+  const auto nv = static_cast<std::int32_t>(tri.points.size());
+
+  // Directed edge → owning triangle, by sorting (u, v) keys.
+  std::vector<std::pair<std::uint64_t, std::int32_t>> dir;
+  dir.reserve(static_cast<std::size_t>(nt) * 3);
+  for (std::int32_t t = 0; t < nt; ++t) {
+    const auto& f = tri.triangles[static_cast<std::size_t>(t)];
+    for (int k = 0; k < 3; ++k) dir.emplace_back(edge_key(f[k], f[(k + 1) % 3]), t);
+  }
+  std::sort(dir.begin(), dir.end());
+  for (std::size_t i = 1; i < dir.size(); ++i)
+    if (dir[i].first == dir[i - 1].first)
+      throw TopologyError("simplex mesh: the triangle mesh is non-manifold or inconsistently "
+                          "oriented (a directed edge is used twice)");
+  auto owner = [&](std::int32_t u, std::int32_t v) -> std::int32_t {
+    auto it = std::lower_bound(dir.begin(), dir.end(), std::make_pair(edge_key(u, v), INT32_MIN));
+    if (it == dir.end() || it->first != edge_key(u, v))
+      throw TopologyError("simplex mesh: the triangle mesh is not closed (edge " +
+                          std::to_string(u) + "-" + std::to_string(v) + " has one triangle)");
+    return it->second;
+  };
+
+  SimplexMesh s;
+  s.points.resize(static_cast<std::size_t>(nt));
+  s.neighbors.resize(static_cast<std::size_t>(nt));
+  s.face_of.resize(static_cast<std::size_t>(nt));
+  for (std::int32_t t = 0; t < nt; ++t) {
+    const auto& f = tri.triangles[static_cast<std::size_t>(t)];
+    s.points[static_cast<std::size_t>(t)] =
+        (tri.points[static_cast<std::size_t>(f[0])] + tri.points[static_cast<std::size_t>(f[1])] +
+         tri.points[static_cast<std::size_t>(f[2])]) /
+        3.0;
+    // Neighbour across edge (a, b) owns the directed edge (b, a).
+    s.neighbors[static_cast<std::size_t>(t)] = {owner(f[1], f[0]), owner(f[2], f[1]),
+                                                owner(f[0], f[2])};
+  }
+
+  // Faces: one per referenced triangle vertex, the CCW ring of triangles around it.
+  std::vector<std::int32_t> incidence(static_cast<std::size_t>(nv), 0);
+  std::vector<std::int32_t> some_triangle(static_cast<std::size_t>(nv), -1);
+  for (std::int32_t t = 0; t < nt; ++t)
+    for (auto v : tri.triangles[static_cast<std::size_t>(t)]) {
+      ++incidence[static_cast<std::size_t>(v)];
+      some_triangle[static_cast<std::size_t>(v)] = t;
+    }
+  std::vector<std::int32_t> face_id(static_cast<std::size_t>(nv), -1);
+  s.face_offsets.push_back(0);
+  auto corner_of = [&](std::int32_t t, std::int32_t v) {
+    const auto& f = tri.triangles[static_cast<std::size_t>(t)];
+    return f[0] == v ? 0 : (f[1] == v ? 1 : 2);
+  };
+  for (std::int32_t v = 0; v < nv; ++v) {
+    const std::int32_t start = some_triangle[static_cast<std::size_t>(v)];
+    if (start < 0) continue; // unreferenced vertex
+    face_id[static_cast<std::size_t>(v)] = static_cast<std::int32_t>(s.face_offsets.size() - 1);
+    std::int32_t t = start;
+    std::int32_t count = 0;
+    do {
+      s.face_vertices.push_back(t);
+      ++count;
+      if (count > incidence[static_cast<std::size_t>(v)]) break;
+      const auto& f = tri.triangles[static_cast<std::size_t>(t)];
+      const int j = corner_of(t, v);
+      t = owner(v, f[static_cast<std::size_t>((j + 2) % 3)]);
+    } while (t != start);
+    if (count != incidence[static_cast<std::size_t>(v)])
+      throw TopologyError("simplex mesh: triangle vertex " + std::to_string(v) +
+                          " is non-manifold (its triangles form more than one fan)");
+    if (count < 3)
+      throw TopologyError("simplex mesh: triangle vertex " + std::to_string(v) +
+                          " has fewer than 3 triangles");
+    s.face_offsets.push_back(static_cast<std::int32_t>(s.face_vertices.size()));
+  }
+  for (std::int32_t t = 0; t < nt; ++t) {
+    const auto& f = tri.triangles[static_cast<std::size_t>(t)];
+    s.face_of[static_cast<std::size_t>(t)] = {face_id[static_cast<std::size_t>(f[1])],
+                                              face_id[static_cast<std::size_t>(f[2])],
+                                              face_id[static_cast<std::size_t>(f[0])]};
+  }
+  return s;
+}
+
+void SimplexMesh::validate() const {
+  const auto n = static_cast<std::int32_t>(points.size());
+  if (neighbors.size() != points.size() || face_of.size() != points.size())
+    throw TopologyError("simplex mesh: array sizes differ");
+  if (face_offsets.empty() || face_offsets.front() != 0 ||
+      face_offsets.back() != static_cast<std::int32_t>(face_vertices.size()))
+    throw TopologyError("simplex mesh: face offsets are inconsistent");
+  for (std::int32_t i = 0; i < n; ++i) {
+    const auto& nb = neighbors[static_cast<std::size_t>(i)];
+    for (int k = 0; k < 3; ++k) {
+      const auto j = nb[static_cast<std::size_t>(k)];
+      if (j < 0 || j >= n || j == i)
+        throw TopologyError("simplex mesh: vertex " + std::to_string(i) + " has a bad neighbour");
+      const auto& nbj = neighbors[static_cast<std::size_t>(j)];
+      if (std::count(nbj.begin(), nbj.end(), i) != 1)
+        throw TopologyError("simplex mesh: neighbour relation of vertex " + std::to_string(i) +
+                            " is not symmetric");
+    }
+    if (nb[0] == nb[1] || nb[1] == nb[2] || nb[0] == nb[2])
+      throw TopologyError("simplex mesh: vertex " + std::to_string(i) + " repeats a neighbour");
+    for (int k = 0; k < 3; ++k) {
+      const auto fidx = face_of[static_cast<std::size_t>(i)][static_cast<std::size_t>(k)];
+      if (fidx < 0 || static_cast<std::size_t>(fidx) >= face_count())
+        throw TopologyError("simplex mesh: vertex " + std::to_string(i) + " has a bad face");
+      auto cyc = face(static_cast<std::size_t>(fidx));
+      auto it = std::find(cyc.begin(), cyc.end(), i);
+      if (it == cyc.end())
+        throw TopologyError("simplex mesh: face " + std::to_string(fidx) + " misses vertex " +
+                            std::to_string(i));
+      const std::size_t p = static_cast<std::size_t>(it - cyc.begin());
+      const auto succ = cyc[(p + 1) % cyc.size()];
+      const auto pred = cyc[(p + cyc.size() - 1) % cyc.size()];
+      if (succ != nb[static_cast<std::size_t>(k)] || pred != nb[static_cast<std::size_t>((k + 1) % 3)])
+        throw TopologyError("simplex mesh: face " + std::to_string(fidx) +
+                            " is not consistent with the neighbour order of vertex " +
+                            std::to_string(i));
+    }
+  }
+  if (2 * edge_count() != 3 * vertex_count())
+    throw TopologyError("simplex mesh: 2E != 3V");
+}
+
+TriMesh SimplexMesh::to_triangles() const {
+  TriMesh out;
+  out.points = points;
+  out.points.reserve(points.size() + face_count());
+  for (std::size_t f = 0; f < face_count(); ++f) {
+    auto cyc = face(f);
+    Vec3d c = Vec3d::Zero();
+    for (auto v : cyc) c += points[static_cast<std::size_t>(v)];
+    c /= static_cast<double>(cyc.size());
+    const auto ci = static_cast<std::int32_t>(out.points.size());
+    out.points.push_back(c);
+    for (std::size_t k = 0; k < cyc.size(); ++k)
+      out.triangles.push_back({ci, cyc[k], cyc[(k + 1) % cyc.size()]});
+  }
+  return out;
+}
+
+TriMesh SimplexMesh::dual_triangles() const {
+  TriMesh out;
+  out.points.resize(face_count());
+  for (std::size_t f = 0; f < face_count(); ++f) {
+    auto cyc = face(f);
+    Vec3d c = Vec3d::Zero();
+    for (auto v : cyc) c += points[static_cast<std::size_t>(v)];
+    out.points[f] = c / static_cast<double>(cyc.size());
+  }
+  out.triangles.reserve(points.size());
+  for (const auto& fo : face_of) out.triangles.push_back({fo[2], fo[0], fo[1]});
+  return out;
+}
+
+void SimplexGeometry::resize(std::size_t n) {
+  normal.resize(n);
+  eps.resize(n);
+  center.resize(n);
+  foot.resize(n);
+  r.resize(n);
+  h.resize(n);
+  d.resize(n);
+  phi.resize(n);
+  H.resize(n);
+}
+
+void compute_geometry(const SimplexMesh& m, SimplexGeometry& g) {
+  const auto n = static_cast<std::int64_t>(m.vertex_count());
+  g.resize(static_cast<std::size_t>(n));
+  parallel_for(0, n, 4096, [&](std::int64_t b, std::int64_t e) {
+    for (std::int64_t ii = b; ii < e; ++ii) {
+      const auto i = static_cast<std::size_t>(ii);
+      const auto& nb = m.neighbors[i];
+      const Vec3d& P = m.points[i];
+      const Vec3d& a = m.points[static_cast<std::size_t>(nb[0])];
+      const Vec3d& bb = m.points[static_cast<std::size_t>(nb[1])];
+      const Vec3d& c = m.points[static_cast<std::size_t>(nb[2])];
+      const Vec3d u = bb - a, v = c - a, w = u.cross(v);
+      const double w2 = w.squaredNorm();
+      const double scale2 = std::max(u.squaredNorm(), v.squaredNorm());
+      if (!(w2 > 1e-24 * scale2 * scale2)) { // collinear neighbours
+        g.normal[i] = Vec3d::Zero();
+        g.eps[i] = Vec3d::Constant(1.0 / 3.0);
+        g.center[i] = (a + bb + c) / 3.0;
+        g.foot[i] = g.center[i];
+        g.r[i] = g.h[i] = g.d[i] = g.phi[i] = g.H[i] = 0.0;
+        continue;
+      }
+      const double wn = std::sqrt(w2);
+      const Vec3d nrm = w / wn;
+      const Vec3d C = a + (u.squaredNorm() * v.cross(w) + v.squaredNorm() * w.cross(u)) / (2.0 * w2);
+      const double r = (C - a).norm();
+      const double h = (P - a).dot(nrm);
+      const Vec3d F = P - h * nrm;
+      const double d = (F - C).norm();
+      const double e1 = nrm.dot((c - bb).cross(F - bb)) / wn;
+      const double e2 = nrm.dot((a - c).cross(F - c)) / wn;
+      const double e3 = 1.0 - e1 - e2;
+      const double phi = std::atan2(2.0 * r * h, r * r - d * d - h * h);
+      g.normal[i] = nrm;
+      g.center[i] = C;
+      g.foot[i] = F;
+      g.eps[i] = Vec3d(e1, e2, e3);
+      g.r[i] = r;
+      g.h[i] = h;
+      g.d[i] = d;
+      g.phi[i] = phi;
+      g.H[i] = std::sin(phi) / r;
+    }
+  });
+}
+
+SimplexGeometry compute_geometry(const SimplexMesh& mesh) {
+  SimplexGeometry g;
+  compute_geometry(mesh, g);
+  return g;
+}
+
+double simplex_height(double r, double d, double phi) {
+  d = std::min(d, 0.999 * r);
+  const double s = std::sin(phi), c = std::cos(phi);
+  const double k = r * r - d * d;
+  const double den = std::sqrt(r * r * c * c + k * s * s) + r * c;
+  if (!(std::abs(den) > 1e-300)) return 0.0;
+  return k * s / den;
+}
+
+Vec3d simplex_reconstruct(const Vec3d& a, const Vec3d& b, const Vec3d& c, const Vec3d& eps,
+                          double phi) {
+  const Vec3d u = b - a, v = c - a, w = u.cross(v);
+  const double w2 = w.squaredNorm();
+  const Vec3d nrm = w / std::sqrt(w2);
+  const Vec3d C = a + (u.squaredNorm() * v.cross(w) + v.squaredNorm() * w.cross(u)) / (2.0 * w2);
+  const double r = (C - a).norm();
+  const Vec3d F = eps[0] * a + eps[1] * b + eps[2] * c;
+  const double d = (F - C).norm();
+  return F + simplex_height(r, d, phi) * nrm;
+}
+
+} // namespace anatomesh

@@ -1,0 +1,136 @@
+#include "anatomesh/core/error.hpp"
+#include "anatomesh/deform/simplex_mesh.hpp"
+#include "anatomesh/mesh/measures.hpp"
+#include "anatomesh/mesh/shapes.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+
+#include <cmath>
+#include <random>
+
+using namespace anatomesh;
+
+TEST(SimplexMesh, DualOfIcosahedron) {
+  const SimplexMesh s = SimplexMesh::dual_of(make_icosahedron());
+  EXPECT_EQ(s.vertex_count(), 20u);
+  EXPECT_EQ(s.edge_count(), 30u);
+  ASSERT_EQ(s.face_count(), 12u);
+  for (std::size_t f = 0; f < s.face_count(); ++f) EXPECT_EQ(s.face(f).size(), 5u);
+  EXPECT_EQ(s.euler(), 2);
+  EXPECT_EQ(s.genus(), 0);
+  EXPECT_NO_THROW(s.validate());
+}
+
+TEST(SimplexMesh, TwoEEqualsThreeVAtEveryLevelAndTorusGenus) {
+  for (int level = 0; level <= 4; ++level) {
+    const SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, level));
+    EXPECT_NO_THROW(s.validate());
+    EXPECT_EQ(2 * s.edge_count(), 3 * s.vertex_count());
+    EXPECT_EQ(s.euler(), 2);
+  }
+  const SimplexMesh t = SimplexMesh::dual_of(make_torus(3.0, 1.0, 24, 12));
+  EXPECT_NO_THROW(t.validate());
+  EXPECT_EQ(t.euler(), 0);
+  EXPECT_EQ(t.genus(), 1);
+}
+
+TEST(SimplexMesh, BackToTrianglesIsClosedAndOriented) {
+  const SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d(1, 2, 3), 5.0, 2));
+  const TriMesh fan = s.to_triangles();
+  const auto topo = mesh_topology(fan);
+  EXPECT_TRUE(topo.closed);
+  EXPECT_TRUE(topo.oriented);
+  EXPECT_EQ(topo.euler, 2);
+  EXPECT_GT(mesh_volume(fan), 0.0); // outward
+  const TriMesh dual = s.dual_triangles();
+  const auto dtopo = mesh_topology(dual);
+  EXPECT_TRUE(dtopo.closed && dtopo.oriented);
+  EXPECT_EQ(dual.triangle_count(), s.vertex_count());
+  EXPECT_GT(mesh_volume(dual), 0.0);
+}
+
+TEST(SimplexMesh, RejectsOpenAndNonManifold) {
+  EXPECT_THROW(SimplexMesh::dual_of(make_cylinder(1.0, 2.0, 12, 3, false)), TopologyError);
+  EXPECT_THROW(SimplexMesh::dual_of(TriMesh{}), TopologyError);
+  TriMesh bad = make_icosahedron();
+  std::swap(bad.triangles[0][0], bad.triangles[0][1]); // flip one triangle
+  EXPECT_THROW(SimplexMesh::dual_of(bad), TopologyError);
+}
+
+namespace {
+// Dual of an icosphere with every vertex moved to a random place on the sphere of radius R.
+SimplexMesh jittered_sphere(double R, const Vec3d& c, std::uint32_t seed) {
+  SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 3));
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n(0.0, 0.02);
+  for (auto& p : s.points) {
+    Vec3d q = p.normalized() + Vec3d(n(rng), n(rng), n(rng));
+    p = c + R * q.normalized();
+  }
+  return s;
+}
+} // namespace
+
+TEST(SimplexGeometry, MeanCurvatureExactOnSphere) {
+  const double R = 7.5;
+  const SimplexMesh s = jittered_sphere(R, Vec3d(10, -4, 2), 11);
+  const auto g = compute_geometry(s);
+  for (std::size_t i = 0; i < s.vertex_count(); ++i) {
+    // The circumsphere of a vertex and its neighbours is the sphere itself: |H| = 1/R exactly.
+    ASSERT_NEAR(std::abs(g.H[i]), 1.0 / R, 1e-10) << "vertex " << i;
+    EXPECT_NEAR(g.eps[i].sum(), 1.0, 1e-12);
+    // Positive (convex, outward normal) unless the jitter pushed the vertex outside its
+    // neighbours' circle, onto the far side of their plane (H = sgn(h)/R).
+    if (g.d[i] < g.r[i]) {
+      EXPECT_GT(g.h[i], 0.0);
+      EXPECT_NEAR(g.H[i], 1.0 / R, 1e-10);
+    }
+  }
+}
+
+TEST(SimplexGeometry, PlanarVertexHasZeroAngle) {
+  SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 3.0, 2));
+  auto g = compute_geometry(s);
+  s.points[0] = g.foot[0]; // into its neighbours' plane
+  g = compute_geometry(s);
+  EXPECT_NEAR(g.phi[0], 0.0, 1e-12);
+  EXPECT_NEAR(g.H[0], 0.0, 1e-12);
+  EXPECT_NEAR(simplex_height(2.0, 0.5, 0.0), 0.0, 0.0);
+  EXPECT_NEAR(simplex_height(2.0, 0.0, M_PI / 2), 2.0, 1e-14);
+  EXPECT_NEAR(simplex_height(2.0, 0.0, M_PI / 4), 2.0 * (std::sqrt(2.0) - 1.0), 1e-14);
+}
+
+TEST(SimplexGeometry, FundamentalRelationRebuildsEveryVertex) {
+  SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 3));
+  std::mt19937 rng(5);
+  std::normal_distribution<double> n(0.0, 0.01);
+  for (auto& p : s.points) p = Vec3d(3 * p.x(), 2 * p.y(), p.z()) + Vec3d(n(rng), n(rng), n(rng));
+  const auto g = compute_geometry(s);
+  int checked = 0;
+  for (std::size_t i = 0; i < s.vertex_count(); ++i) {
+    if (g.d[i] >= 0.999 * g.r[i]) continue; // foot outside the circumcircle: L clamps d
+    const auto& nb = s.neighbors[i];
+    const Vec3d p = simplex_reconstruct(s.points[static_cast<std::size_t>(nb[0])],
+                                        s.points[static_cast<std::size_t>(nb[1])],
+                                        s.points[static_cast<std::size_t>(nb[2])], g.eps[i], g.phi[i]);
+    ASSERT_LT((p - s.points[i]).norm(), 1e-10 * g.r[i]) << "vertex " << i;
+    ++checked;
+  }
+  EXPECT_GT(checked, static_cast<int>(s.vertex_count() * 9 / 10));
+}
+
+TEST(SimplexGeometry, InvariantUnderSimilarities) {
+  SimplexMesh s = SimplexMesh::dual_of(make_torus(3.0, 1.2, 30, 14));
+  const auto g0 = compute_geometry(s);
+  const double scale = 2.5;
+  const Mat3d R = Eigen::AngleAxisd(0.7, Vec3d(1, 2, -1).normalized()).toRotationMatrix();
+  for (auto& p : s.points) p = scale * (R * p) + Vec3d(4, -1, 9);
+  const auto g1 = compute_geometry(s);
+  for (std::size_t i = 0; i < s.vertex_count(); ++i) {
+    EXPECT_LT((g0.eps[i] - g1.eps[i]).norm(), 1e-9);
+    EXPECT_NEAR(g0.phi[i], g1.phi[i], 1e-9);
+    EXPECT_NEAR(g0.H[i] / scale, g1.H[i], 1e-9);
+  }
+}
