@@ -407,8 +407,8 @@ Phantom make_phantom(PhantomKind kind, const PhantomOptions& o) {
     break;
   }
   case PhantomKind::brain3: {
-    const std::array<double, 3> scale{0.36 * L, 0.26 * L, 0.17 * L}; // CSF, grey, white
-    const std::array<double, 4> level{0.0, 40.0, 80.0, 120.0};
+    const std::array<double, 3> scale{0.36 * L, 0.31 * L, 0.24 * L}; // CSF, grey, white
+    const std::array<double, 4> level{0.0, 30.0, 70.0, 100.0};
     ph.bias_field = Image<float>(g, 1.0f);
     std::array<AreaVolume, 3> av;
     for (std::size_t s = 0; s < 3; ++s)
@@ -428,7 +428,7 @@ Phantom make_phantom(PhantomKind kind, const PhantomOptions& o) {
           int label = 0;
           for (int s = 0; s < 3; ++s)
             if (d < scale[static_cast<std::size_t>(s)] * rr) label = s + 1;
-          const double gain = 1.0 + o.bias * gain_shape(q / L * 2.0);
+          const double gain = 1.0 + o.bias * gain_shape(q / scale[0]);
           const std::int64_t off = gg.offset(i, j, k);
           ph.labels[off] = static_cast<std::uint8_t>(label);
           ph.bias_field[off] = static_cast<float>(gain);

@@ -310,7 +310,7 @@ TEST(Phantom, Brain3ClassesBiasAndNoise) {
     EXPECT_NEAR(v, obj.volume_mm3, volume_bound(areas, o.spacing, 0.1 * L)) << obj.name;
   }
   // Residual = image − level·bias is the noise: mean ≈ 0, std ≈ σ.
-  const double level[4] = {0, 40, 80, 120};
+  const double level[4] = {0, 30, 70, 100};
   double s1 = 0, s2 = 0;
   for (std::int64_t i = 0; i < ph.image.count(); ++i) {
     const double r = ph.image[i] - level[ph.labels[i]] * ph.bias_field[i];
@@ -333,12 +333,13 @@ TEST(Phantom, SameSeedSameImageDifferentSeedDifferentNoise) {
   const Phantom c = make_phantom(PhantomKind::brain3, o);
   EXPECT_EQ(a.labels.buffer(), c.labels.buffer());
   EXPECT_EQ(a.bias_field.buffer(), c.bias_field.buffer());
+  const double level[4] = {0, 30, 70, 100};
   std::int64_t differ = 0;
   double corr = 0, na = 0, nc = 0;
   for (std::int64_t i = 0; i < a.image.count(); ++i) {
     differ += a.image[i] != c.image[i];
-    const double xa = a.image[i] - a.bias_field[i] * (a.labels[i] ? 40.0 * a.labels[i] : 0.0);
-    const double xc = c.image[i] - c.bias_field[i] * (c.labels[i] ? 40.0 * c.labels[i] : 0.0);
+    const double xa = a.image[i] - a.bias_field[i] * level[a.labels[i]];
+    const double xc = c.image[i] - c.bias_field[i] * level[c.labels[i]];
     corr += xa * xc;
     na += xa * xa;
     nc += xc * xc;

@@ -22,7 +22,8 @@
 ///    Schabel's phantom3d), unit cube scaled by 0.45 L; label = the last ellipsoid of the table
 ///    that contains the voxel; intensity = 100 × the sum of the contrasts of all containing ones.
 ///  - brain3 [1 CSF, 2 grey, 3 white]: three nested smooth star-shaped blobs (the same
-///    low-order harmonic shape at scales 0.36, 0.26, 0.17 L); intensities 40 / 80 / 120, times a
+///    low-order harmonic shape at scales 0.36, 0.26, 0.17 L); intensities 30 / 70 / 100 (a T1-like
+///    grey/white contrast of 1.43, so that a ±25 % bias makes the classes overlap), times a
 ///    smooth gain 1 + F·g(x), |g| ≤ 1, plus Gaussian noise. Volumes are those of the shells.
 ///  - beating [1]: 4D; frame f of `frames` is an ellipsoid with semi-axes
 ///    (0.36, 0.30, 0.40) L · (s(f), s(f), 1/√s(f)), s(f) = 1 − 0.15 (1 − cos(2π f / frames)), over

@@ -1,0 +1,332 @@
+#include "anatomesh/segment/em.hpp"
+
+#include "anatomesh/core/error.hpp"
+#include "anatomesh/core/parallel.hpp"
+#include "anatomesh/segment/threshold.hpp"
+#include "segment/detail/smooth.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <numeric>
+#include <string>
+
+namespace anatomesh {
+
+namespace {
+
+constexpr std::int64_t grain = 1 << 15;
+
+struct ClassSums {
+  std::vector<double> w, wy, wyy;
+};
+
+} // namespace
+
+EmSegmenter::EmSegmenter(const Image<float>& image, const Image<std::uint8_t>* mask,
+                         const EmOptions& o)
+    : geometry_(image.geometry()), options_(o), image_(&image) {
+  const int K = o.classes;
+  if (K < 2 || K > 16)
+    throw ParameterError("--classes: " + std::to_string(K) + " is out of range (allowed 2..16)");
+  if (o.max_iterations < 1 || o.max_iterations > 1000)
+    throw ParameterError("--iterations: " + std::to_string(o.max_iterations) +
+                         " is out of range (allowed 1..1000)");
+  if (!(o.tolerance > 0) || !std::isfinite(o.tolerance))
+    throw ParameterError("--tolerance: must be > 0");
+  if (!(o.bias_smoothness_mm > 0) || !(o.bias_smoothness_mm <= 1e4))
+    throw ParameterError("--bias-smoothness: " + std::to_string(o.bias_smoothness_mm) +
+                         " mm is out of range (allowed 0 < sigma <= 10000)");
+  if (image.empty()) throw InputError("EM: the image is empty");
+  if (geometry_.size[3] != 1) throw InputError("EM: 4D images are not supported (one frame at a time)");
+  if (mask && mask->count() != image.count())
+    throw InputError("--mask: size " + std::to_string(mask->count()) +
+                     " voxels differs from the image (" + std::to_string(image.count()) + ")");
+  for (std::int64_t i = 0; i < image.count(); ++i) {
+    const float v = image[i];
+    if (mask) {
+      if (!(*mask)[i]) continue;
+      if (!std::isfinite(v))
+        throw InputError("EM: the image has a non-finite value inside the mask at voxel " +
+                         std::to_string(i));
+    } else if (!(std::isfinite(v) && v > 0)) {
+      continue;
+    }
+    index_.push_back(i);
+  }
+  if (index_.empty())
+    throw InputError(mask ? "--mask: the mask is empty" : "EM: the image has no positive voxels");
+  // Log intensities, with non-positive values clamped to 1e-3 × the median.
+  std::vector<float> vals(index_.size());
+  for (std::size_t n = 0; n < index_.size(); ++n) vals[n] = image[index_[n]];
+  std::vector<float> sorted = vals;
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2),
+                   sorted.end());
+  const double median = sorted[sorted.size() / 2];
+  const double floor_v = median > 0 ? 1e-3 * median : 1e-6;
+  y_.resize(index_.size());
+  for (std::size_t n = 0; n < index_.size(); ++n)
+    y_[n] = std::log(std::max<double>(vals[n], floor_v));
+  // Distinct values (up to K).
+  std::vector<double> distinct;
+  for (double v : y_) {
+    if (std::find(distinct.begin(), distinct.end(), v) == distinct.end()) distinct.push_back(v);
+    if (static_cast<int>(distinct.size()) >= K) break;
+  }
+  if (distinct.size() == 1)
+    throw InputError("EM: the image is constant inside the mask (" + std::to_string(vals[0]) +
+                     "): nothing to classify");
+  if (static_cast<int>(distinct.size()) < K)
+    throw ParameterError("--classes: " + std::to_string(K) + " classes but the image has only " +
+                         std::to_string(distinct.size()) + " distinct values inside the mask");
+
+  const auto [ymin_it, ymax_it] = std::minmax_element(y_.begin(), y_.end());
+  const double yrange = *ymax_it - *ymin_it;
+  // Initial hard assignment.
+  std::vector<int> cls(y_.size(), 0);
+  if (o.init == EmInit::otsu) {
+    Image<std::uint8_t> m(geometry_, 0);
+    for (auto i : index_) m[i] = 1;
+    const auto t = multi_otsu_thresholds(image.cview(), K, {.bins = 256, .mask = &m});
+    for (std::size_t n = 0; n < y_.size(); ++n)
+      cls[n] = static_cast<int>(std::lower_bound(t.begin(), t.end(), double(vals[n])) - t.begin());
+  } else {
+    std::vector<double> ys = y_;
+    std::sort(ys.begin(), ys.end());
+    std::vector<double> c(static_cast<std::size_t>(K));
+    // Centres evenly spaced over the 0.5–99.5 % range (quantile centres would split a large
+    // class, e.g. CSF, in two).
+    const double q0 = ys[static_cast<std::size_t>(0.005 * static_cast<double>(ys.size() - 1))];
+    const double q1 = ys[static_cast<std::size_t>(0.995 * static_cast<double>(ys.size() - 1))];
+    for (int j = 0; j < K; ++j) c[static_cast<std::size_t>(j)] = q0 + (j + 0.5) / K * (q1 - q0);
+    // Lloyd iterations on the sorted 1D samples (prefix sums make each O(K log N)).
+    std::vector<double> pre(ys.size() + 1, 0.0);
+    for (std::size_t n = 0; n < ys.size(); ++n) pre[n + 1] = pre[n] + ys[n];
+    for (int it = 0; it < 100; ++it) {
+      std::vector<double> nc = c;
+      std::size_t a = 0;
+      for (int j = 0; j < K; ++j) {
+        const std::size_t b =
+            j + 1 < K ? static_cast<std::size_t>(
+                            std::upper_bound(ys.begin(), ys.end(),
+                                             0.5 * (c[static_cast<std::size_t>(j)] +
+                                                    c[static_cast<std::size_t>(j + 1)])) -
+                            ys.begin())
+                      : ys.size();
+        if (b > a) nc[static_cast<std::size_t>(j)] = (pre[b] - pre[a]) / double(b - a);
+        a = std::max(a, b);
+      }
+      std::sort(nc.begin(), nc.end());
+      if (nc == c) break;
+      c = nc;
+    }
+    for (std::size_t n = 0; n < y_.size(); ++n) {
+      int best = 0;
+      for (int j = 1; j < K; ++j)
+        if (std::abs(y_[n] - c[static_cast<std::size_t>(j)]) <
+            std::abs(y_[n] - c[static_cast<std::size_t>(best)]))
+          best = j;
+      cls[n] = best;
+    }
+  }
+  classes_.assign(static_cast<std::size_t>(K), {});
+  std::vector<double> sw(static_cast<std::size_t>(K), 0), sy(sw), syy(sw);
+  for (std::size_t n = 0; n < y_.size(); ++n) {
+    const auto j = static_cast<std::size_t>(cls[n]);
+    sw[j] += 1;
+    sy[j] += y_[n];
+    syy[j] += y_[n] * y_[n];
+  }
+  const double sigma_floor = std::max(1e-3 * yrange, 1e-6);
+  for (std::size_t j = 0; j < classes_.size(); ++j) {
+    auto& c = classes_[j];
+    const double w = std::max(sw[j], 1.0);
+    c.mean_log = sw[j] > 0 ? sy[j] / w : *ymin_it + (double(j) + 0.5) / K * yrange;
+    c.sigma_log = std::max(std::sqrt(std::max(syy[j] / w - c.mean_log * c.mean_log, 0.0)),
+                           std::max(sigma_floor, 0.05 * yrange / K));
+    c.prior = std::max(sw[j] / double(y_.size()), 1e-6);
+    c.mean = std::exp(c.mean_log);
+  }
+  beta_.assign(y_.size(), 0.0);
+  beta_full_.assign(static_cast<std::size_t>(image.count()), 0.0f);
+  w_.assign(y_.size() * static_cast<std::size_t>(K), 0.0f);
+}
+
+void EmSegmenter::e_step() {
+  const auto K = static_cast<std::size_t>(options_.classes);
+  std::vector<double> lp(K), inv(K), ls(K);
+  for (std::size_t j = 0; j < K; ++j) {
+    inv[j] = 1.0 / classes_[j].sigma_log;
+    ls[j] = std::log(classes_[j].prior) - std::log(classes_[j].sigma_log);
+  }
+  parallel_for(0, static_cast<std::int64_t>(y_.size()), grain,
+               [&](std::int64_t a, std::int64_t b) {
+                 std::vector<double> l(K);
+                 for (std::int64_t n = a; n < b; ++n) {
+                   const double r = y_[static_cast<std::size_t>(n)] - beta_[static_cast<std::size_t>(n)];
+                   double mx = -1e300;
+                   for (std::size_t j = 0; j < K; ++j) {
+                     const double z = (r - classes_[j].mean_log) * inv[j];
+                     l[j] = ls[j] - 0.5 * z * z;
+                     mx = std::max(mx, l[j]);
+                   }
+                   double s = 0;
+                   for (std::size_t j = 0; j < K; ++j) s += (l[j] = std::exp(l[j] - mx));
+                   float* w = &w_[static_cast<std::size_t>(n) * K];
+                   for (std::size_t j = 0; j < K; ++j) w[j] = static_cast<float>(l[j] / s);
+                 }
+               });
+}
+
+void EmSegmenter::update_classes() {
+  const auto K = static_cast<std::size_t>(options_.classes);
+  const ClassSums zero{std::vector<double>(K, 0), std::vector<double>(K, 0),
+                       std::vector<double>(K, 0)};
+  const ClassSums s = parallel_reduce(
+      0, static_cast<std::int64_t>(y_.size()), grain, zero,
+      [&](std::int64_t a, std::int64_t b) {
+        ClassSums c = zero;
+        for (std::int64_t n = a; n < b; ++n) {
+          const double r = y_[static_cast<std::size_t>(n)] - beta_[static_cast<std::size_t>(n)];
+          const float* w = &w_[static_cast<std::size_t>(n) * K];
+          for (std::size_t j = 0; j < K; ++j) {
+            c.w[j] += w[j];
+            c.wy[j] += w[j] * r;
+            c.wyy[j] += w[j] * r * r;
+          }
+        }
+        return c;
+      },
+      [&](ClassSums acc, const ClassSums& c) {
+        for (std::size_t j = 0; j < K; ++j) {
+          acc.w[j] += c.w[j];
+          acc.wy[j] += c.wy[j];
+          acc.wyy[j] += c.wyy[j];
+        }
+        return acc;
+      });
+  const auto [lo, hi] = std::minmax_element(y_.begin(), y_.end());
+  const double sigma_floor = std::max(1e-3 * (*hi - *lo), 1e-6);
+  for (std::size_t j = 0; j < K; ++j) {
+    auto& c = classes_[j];
+    if (s.w[j] < 1e-9) {
+      c.prior = 1e-6;
+      continue;
+    }
+    c.mean_log = s.wy[j] / s.w[j];
+    c.sigma_log = std::max(std::sqrt(std::max(s.wyy[j] / s.w[j] - c.mean_log * c.mean_log, 0.0)),
+                           sigma_floor);
+    c.prior = std::max(s.w[j] / double(y_.size()), 1e-6);
+    c.mean = std::exp(c.mean_log);
+  }
+}
+
+double EmSegmenter::update_bias() {
+  const auto K = static_cast<std::size_t>(options_.classes);
+  const std::size_t N = static_cast<std::size_t>(geometry_.frame_voxels());
+  std::vector<double> num(N, 0.0), den(N, 0.0);
+  std::vector<double> inv2(K);
+  for (std::size_t j = 0; j < K; ++j) inv2[j] = 1.0 / (classes_[j].sigma_log * classes_[j].sigma_log);
+  parallel_for(0, static_cast<std::int64_t>(y_.size()), grain, [&](std::int64_t a, std::int64_t b) {
+    for (std::int64_t n = a; n < b; ++n) {
+      const float* w = &w_[static_cast<std::size_t>(n) * K];
+      double r = 0, p = 0;
+      for (std::size_t j = 0; j < K; ++j) {
+        r += w[j] * (y_[static_cast<std::size_t>(n)] - classes_[j].mean_log) * inv2[j];
+        p += w[j] * inv2[j];
+      }
+      const auto o = static_cast<std::size_t>(index_[static_cast<std::size_t>(n)]);
+      num[o] = r;
+      den[o] = p;
+    }
+  });
+  std::vector<float> full = detail::normalized_lowpass(geometry_, num, den, options_.bias_smoothness_mm);
+  double mean = 0;
+  for (std::size_t n = 0; n < y_.size(); ++n) mean += full[static_cast<std::size_t>(index_[n])];
+  mean /= double(y_.size());
+  double change = 0;
+  for (std::size_t n = 0; n < y_.size(); ++n) {
+    const double b = full[static_cast<std::size_t>(index_[n])] - mean;
+    change = std::max(change, std::abs(b - beta_[n]));
+    beta_[n] = b;
+  }
+  for (auto& v : full) v = static_cast<float>(v - mean);
+  beta_full_ = std::move(full);
+  // Keep the class means consistent with the new gauge.
+  return change;
+}
+
+double EmSegmenter::step() {
+  e_step();
+  std::vector<double> old_means(classes_.size());
+  for (std::size_t j = 0; j < classes_.size(); ++j) old_means[j] = classes_[j].mean_log;
+  update_classes();
+  double change = 0;
+  if (options_.estimate_bias) {
+    change = update_bias();
+  }
+  for (std::size_t j = 0; j < classes_.size(); ++j)
+    change = std::max(change, std::abs(classes_[j].mean_log - old_means[j]));
+  ++iterations_;
+  last_change_ = change;
+  converged_ = iterations_ > 1 && change < options_.tolerance;
+  return change;
+}
+
+EmResult EmSegmenter::run(Progress& progress) {
+  while (iterations_ < options_.max_iterations) {
+    progress.report(double(iterations_) / options_.max_iterations, "EM");
+    step();
+    if (converged_) break;
+  }
+  e_step(); // posteriors consistent with the final parameters
+  progress.report(1.0, "EM");
+  return result();
+}
+
+EmResult EmSegmenter::result() const {
+  const auto K = static_cast<std::size_t>(options_.classes);
+  EmResult r;
+  // Class order by increasing mean.
+  std::vector<std::size_t> order(K);
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    return classes_[a].mean_log < classes_[b].mean_log;
+  });
+  std::vector<std::uint8_t> rank(K);
+  for (std::size_t k = 0; k < K; ++k) {
+    rank[order[k]] = static_cast<std::uint8_t>(k + 1);
+    r.classes.push_back(classes_[order[k]]);
+  }
+  r.labels = Image<std::uint8_t>(geometry_, 0);
+  if (options_.probabilities)
+    for (std::size_t k = 0; k < K; ++k) r.probabilities.emplace_back(geometry_, 0.0f);
+  for (std::size_t n = 0; n < y_.size(); ++n) {
+    const float* w = &w_[n * K];
+    std::size_t best = 0;
+    for (std::size_t j = 1; j < K; ++j)
+      if (w[j] > w[best]) best = j;
+    r.labels[index_[n]] = rank[best];
+    if (options_.probabilities)
+      for (std::size_t j = 0; j < K; ++j) r.probabilities[rank[j] - 1u][index_[n]] = w[j];
+  }
+  r.bias_field = Image<float>(geometry_, 1.0f);
+  r.corrected = Image<float>(geometry_, 0.0f);
+  for (std::int64_t i = 0; i < r.bias_field.count(); ++i) {
+    const float g = std::exp(beta_full_[static_cast<std::size_t>(i)]);
+    r.bias_field[i] = g;
+    r.corrected[i] = (*image_)[i] / g;
+  }
+  r.iterations = iterations_;
+  r.converged = converged_;
+  r.last_change = last_change_;
+  return r;
+}
+
+EmResult em_segment(const Image<float>& image, const Image<std::uint8_t>* mask,
+                    const EmOptions& options, Progress& progress) {
+  EmSegmenter s(image, mask, options);
+  return s.run(progress);
+}
+
+} // namespace anatomesh
