@@ -1,0 +1,217 @@
+// Gradient vector flow: against ITK's GradientVectorFlowImageFilter, on edge maps with known
+// answers (ring, U-shaped concavity), and the CG solver against the converged explicit one.
+#include "anatomesh/image/gvf.hpp"
+#include "image/filter_fixtures.hpp"
+#include "support/itk_bridge.hpp"
+
+#include <gtest/gtest.h>
+#include <itkGradientVectorFlowImageFilter.h>
+
+#include <cmath>
+#include <limits>
+
+using namespace anatomesh;
+using namespace anatomesh::test;
+
+namespace {
+
+// Edge map of a ring of radius R (mm) around the centre of a 2D grid, in index-axis mm coordinates.
+Image<float> ring_edge_map(const ImageGeometry& g, double R, Vec3d* centre) {
+  Image<float> f(g);
+  const Vec3d c(0.5 * (g.size[0] - 1) * g.spacing[0], 0.5 * (g.size[1] - 1) * g.spacing[1], 0);
+  *centre = c;
+  for (std::int64_t j = 0; j < g.size[1]; ++j)
+    for (std::int64_t i = 0; i < g.size[0]; ++i) {
+      const double r = (Vec3d(i * g.spacing[0], j * g.spacing[1], 0) - c).norm();
+      f(i, j) = static_cast<float>(std::exp(-(r - R) * (r - R) / 2.0));
+    }
+  return f;
+}
+
+} // namespace
+
+TEST(Gvf, ExplicitMatchesItkGradientVectorFlowImageFilter) {
+  // ITK's filter ignores the spacing (its internal component images carry unit spacing, and its
+  // step is 1/(2^d μ)), so the comparison runs on a unit grid (oblique, left-handed) with ITK's
+  // step; anisotropic grids are tested below against analytic answers.
+  const ImageGeometry g = make_geometry(26, 22, 18, Vec3d(1.0, 1.0, 1.0), true, true);
+  Image<float> f = make_test_image(g, 21, 0.5);
+  float mx = 0;
+  for (auto v : f.buffer()) mx = std::max(mx, std::abs(v));
+  for (auto& v : f.buffer()) v /= mx;
+  const VectorImage grad = gradient(f.cview(), {.frame = GradientFrame::axes});
+  const double mu = 0.2;
+  const int iters = 15;
+  using V = itk::CovariantVector<float, 3>;
+  using VI = itk::Image<V, 3>;
+  auto in = VI::New();
+  {
+    auto tmp = to_itk(f);
+    in->CopyInformation(tmp);
+    in->SetRegions(tmp->GetLargestPossibleRegion());
+    in->Allocate();
+    V* p = in->GetBufferPointer();
+    for (std::int64_t n = 0; n < f.count(); ++n)
+      for (int c = 0; c < 3; ++c) p[n][c] = grad.c[static_cast<std::size_t>(c)][n];
+  }
+  auto itk_gvf = itk::GradientVectorFlowImageFilter<VI, VI, float>::New();
+  itk_gvf->SetInput(in);
+  itk_gvf->SetNoiseLevel(mu);
+  itk_gvf->SetIterationNum(iters);
+  itk_gvf->Update();
+  const V* ref = itk_gvf->GetOutput()->GetBufferPointer();
+  const VectorImage ours = gradient_vector_flow_from_gradient(
+      grad, {.mu = mu, .iterations = iters, .time_step = 1.0 / (8 * mu)});
+  double worst = 0, vmax = 0, change = 0;
+  for (std::int64_t n = 0; n < f.count(); ++n)
+    for (int c = 0; c < 3; ++c) {
+      const double o = ours.c[static_cast<std::size_t>(c)][n];
+      worst = std::max(worst, std::abs(o - ref[n][c]));
+      vmax = std::max(vmax, std::abs(double(ref[n][c])));
+      change = std::max(change, std::abs(o - grad.c[static_cast<std::size_t>(c)][n]));
+    }
+  EXPECT_LT(worst, 1e-4 * vmax);
+  EXPECT_GT(change, 1e-2 * vmax); // the iteration did something
+}
+
+TEST(Gvf, RingFieldPointsToTheRingFromBothSides) {
+  for (auto solver : {GvfSolver::explicit_euler, GvfSolver::conjugate_gradient}) {
+    const ImageGeometry g = make_geometry(61, 45, 1, Vec3d(0.8, 1.1, 1.0), true, true);
+    Vec3d c;
+    const double R = 12.0;
+    const Image<float> f = ring_edge_map(g, R, &c);
+    const VectorImage v = gradient_vector_flow(
+        f.cview(), {.mu = 0.2, .iterations = solver == GvfSolver::explicit_euler ? 3000 : 2000,
+                    .solver = solver, .tolerance = 1e-7, .frame = GradientFrame::axes});
+    const VectorImage w = gradient_vector_flow(
+        f.cview(), {.mu = 0.2, .iterations = solver == GvfSolver::explicit_euler ? 3000 : 2000,
+                    .solver = solver, .tolerance = 1e-7});
+    int checked = 0;
+    for (std::int64_t j = 0; j < g.size[1]; ++j)
+      for (std::int64_t i = 0; i < g.size[0]; ++i) {
+        const Vec3d p(i * g.spacing[0], j * g.spacing[1], 0);
+        const Vec3d d = p - c;
+        const double r = d.norm();
+        const std::int64_t o = g.offset(i, j, 0);
+        const Vec3d vv(v.c[0][o], v.c[1][o], v.c[2][o]);
+        // world frame = direction · axes frame
+        const Vec3d ww(w.c[0][o], w.c[1][o], w.c[2][o]);
+        ASSERT_LT((g.direction * vv - ww).norm(), 1e-5 + 1e-4 * vv.norm());
+        if (r < 2.5 || std::abs(r - R) < 2.5 || r > R + 8) continue;
+        const double radial = vv.dot(d / r);
+        if (r < R) ASSERT_GT(radial, 0) << "inside at r=" << r;
+        else ASSERT_LT(radial, 0) << "outside at r=" << r;
+        // mostly radial
+        ASSERT_GT(std::abs(radial), 0.9 * vv.norm()) << r;
+        ++checked;
+      }
+    EXPECT_GT(checked, 300);
+    // zero at the centre (by symmetry; sampled within half a voxel of it)
+    const std::int64_t o = g.offset(30, 22, 0);
+    EXPECT_LT(std::hypot(v.c[0][o], v.c[1][o]), 0.05 * 0.5);
+  }
+}
+
+TEST(Gvf, ReachesIntoAUShapedConcavityWhereTheGradientIsZero) {
+  // A U: two arms x ∈ [8, 14] ∪ [34, 40] mm, y ∈ [10, 50], joined by a base y ∈ [44, 50] (index
+  // space, 1 × 1.25 mm). The edge map is a thin band around the U's outline; deep in the gap
+  // (x = 24, y = 22) ∇f = 0, but GVF points down to the base (+y) and is not small.
+  const ImageGeometry g = make_geometry(48, 48, 1, Vec3d(1.0, 1.25, 1.0));
+  Image<float> shape(g, 0.0f);
+  for (std::int64_t j = 0; j < 48; ++j)
+    for (std::int64_t i = 0; i < 48; ++i) {
+      const double x = i * 1.0, y = j * 1.25;
+      const bool arm = (x >= 8 && x <= 14) || (x >= 34 && x <= 40);
+      const bool in = (arm && y >= 10 && y <= 50) || (x >= 8 && x <= 40 && y >= 44 && y <= 50);
+      shape(i, j) = in ? 1.0f : 0.0f;
+    }
+  const Image<float> edge = gradient_magnitude(shape.cview(), {.sigma_mm = 1.0});
+  const VectorImage grad = gradient(edge.cview(), {.frame = GradientFrame::axes});
+  const VectorImage v = gradient_vector_flow(
+      edge.cview(), {.mu = 0.2, .iterations = 3000, .solver = GvfSolver::conjugate_gradient,
+                     .tolerance = 1e-8, .frame = GradientFrame::axes});
+  const std::int64_t o = g.offset(24, 17, 0); // x = 24, y = 21.25 mm
+  const double gmax = 1.0;                    // normalised edge map: |∇f| ≲ 1/mm
+  const double plain = std::hypot(grad.c[0][o], grad.c[1][o]);
+  EXPECT_LT(plain, 1e-4 * gmax);
+  EXPECT_GT(v.c[1][o], 1e-3);                    // points down into the U, toward the base
+  EXPECT_LT(std::abs(v.c[0][o]), 0.2 * v.c[1][o]); // and along the symmetry axis
+  EXPECT_GT(v.c[1][o], 50 * plain);
+}
+
+TEST(Gvf, ConjugateGradientMatchesTheConvergedExplicitScheme) {
+  const ImageGeometry g = make_geometry(40, 32, 1, Vec3d(1.0, 1.2, 1.0));
+  Vec3d c;
+  const Image<float> f = ring_edge_map(g, 9.0, &c);
+  const VectorImage a = gradient_vector_flow(
+      f.cview(), {.mu = 0.25, .iterations = 8000, .frame = GradientFrame::axes});
+  const VectorImage b = gradient_vector_flow(
+      f.cview(), {.mu = 0.25, .iterations = 5000, .solver = GvfSolver::conjugate_gradient,
+                  .tolerance = 1e-9, .frame = GradientFrame::axes});
+  double worst = 0, vmax = 0;
+  for (std::int64_t n = 0; n < f.count(); ++n)
+    for (int k = 0; k < 2; ++k) {
+      worst = std::max(worst, std::abs(double(a.c[static_cast<std::size_t>(k)][n]) -
+                                       b.c[static_cast<std::size_t>(k)][n]));
+      vmax = std::max(vmax, std::abs(double(b.c[static_cast<std::size_t>(k)][n])));
+    }
+  EXPECT_LT(worst, 2e-3 * vmax);
+}
+
+TEST(Gvf, ThreeDimensionalSphere) {
+  const ImageGeometry g = make_geometry(28, 24, 20, Vec3d(0.9, 1.0, 1.3));
+  Image<float> f(g);
+  const Vec3d c(13.5 * 0.9, 11.5 * 1.0, 9.5 * 1.3);
+  for (std::int64_t k = 0; k < 20; ++k)
+    for (std::int64_t j = 0; j < 24; ++j)
+      for (std::int64_t i = 0; i < 28; ++i) {
+        const double r = (Vec3d(i * 0.9, j * 1.0, k * 1.3) - c).norm();
+        f(i, j, k) = static_cast<float>(std::exp(-(r - 7) * (r - 7) / 2.0));
+      }
+  const VectorImage v = gradient_vector_flow(
+      f.cview(), {.mu = 0.2, .iterations = 1000, .solver = GvfSolver::conjugate_gradient,
+                  .tolerance = 1e-7, .frame = GradientFrame::axes});
+  int checked = 0;
+  for (std::int64_t k = 2; k < 18; ++k)
+    for (std::int64_t j = 2; j < 22; ++j)
+      for (std::int64_t i = 2; i < 26; ++i) {
+        const Vec3d d = Vec3d(i * 0.9, j * 1.0, k * 1.3) - c;
+        const double r = d.norm();
+        if (r < 2 || std::abs(r - 7) < 2.5 || r > 10) continue;
+        const std::int64_t o = g.offset(i, j, k);
+        const double radial = Vec3d(v.c[0][o], v.c[1][o], v.c[2][o]).dot(d / r);
+        if (r < 7) ASSERT_GT(radial, 0);
+        else ASSERT_LT(radial, 0);
+        ++checked;
+      }
+  EXPECT_GT(checked, 200);
+}
+
+TEST(Gvf, BadInput) {
+  const ImageGeometry g = make_geometry(10, 10, 10, Vec3d(1, 1, 1));
+  const Image<float> f(g, 0.5f);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(gradient_vector_flow(f.cview(), {.mu = 0}), ParameterError);
+  EXPECT_THROW(gradient_vector_flow(f.cview(), {.mu = nan}), ParameterError);
+  EXPECT_THROW(gradient_vector_flow(f.cview(), {.iterations = 0}), ParameterError);
+  EXPECT_THROW(gradient_vector_flow(f.cview(), {.iterations = 2000000000}), ParameterError);
+  EXPECT_THROW(gradient_vector_flow(f.cview(), {.mu = 0.2, .time_step = 10.0}), ParameterError);
+  EXPECT_THROW(gradient_vector_flow(f.cview(), {.time_step = nan}), ParameterError);
+  EXPECT_THROW(gradient_vector_flow(f.cview(), {.tolerance = 0}), ParameterError);
+  try {
+    gradient_vector_flow(f.cview(), {.mu = -1});
+  } catch (const ParameterError& e) {
+    EXPECT_NE(std::string(e.what()).find("mu"), std::string::npos) << e.what();
+  }
+  Image<float> fn(g, 0.5f);
+  fn[17] = static_cast<float>(nan);
+  EXPECT_THROW(gradient_vector_flow(fn.cview()), InputError);
+  ImageGeometry g4 = g;
+  g4.dimension = 4;
+  g4.size[3] = 2;
+  const Image<float> f4(g4, 0.0f);
+  EXPECT_THROW(gradient_vector_flow(f4.cview()), InputError);
+  EXPECT_NEAR(gvf_stable_time_step(g, 0.2), 1.0 / (6 * 0.2), 1e-12);
+  const ImageGeometry g2 = make_geometry(10, 10, 1, Vec3d(0.5, 0.5, 1));
+  EXPECT_NEAR(gvf_stable_time_step(g2, 0.2), 0.25 / (4 * 0.2), 1e-12);
+}
