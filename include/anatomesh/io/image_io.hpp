@@ -53,6 +53,10 @@ AnyImage read_image(const std::filesystem::path& path, const ImageReadOptions& =
 struct ImageWriteOptions {
   bool force = false;   ///< overwrite an existing output
   bool compress = true; ///< use compression where the format has it (.nii.gz always compresses)
+  /// PNG and TIFF hold neither origin nor direction (and spacing only approximately): by default a
+  /// write that would lose any of the image's geometry (beyond 1e-6 relative) is refused with a
+  /// ParameterError. Set to accept the loss (e.g. for pictures).
+  bool allow_geometry_loss = false;
 };
 
 /// Writes `image` atomically (temporary file in the same folder, then rename). Throws

@@ -1,0 +1,243 @@
+// The only translation unit of the image I/O that includes ITK (see itk_backend.hpp for why it
+// must not include anatomesh's Eigen-based headers).
+
+#include "itk_backend.hpp"
+
+#include "anatomesh/core/error.hpp"
+
+#include <itkGDCMImageIO.h>
+#include <itkGDCMImageIOFactory.h>
+#include <itkGDCMSeriesFileNames.h>
+#include <itkImage.h>
+#include <itkImageFileWriter.h>
+#include <itkImageIOFactory.h>
+#include <itkMetaDataObject.h>
+#include <itkMetaImageIOFactory.h>
+#include <itkNiftiImageIOFactory.h>
+#include <itkNrrdImageIOFactory.h>
+#include <itkPNGImageIOFactory.h>
+#include <itkTIFFImageIOFactory.h>
+#include <itk_zlib.h>
+
+#include <fstream>
+
+#include <mutex>
+#include <sstream>
+
+namespace anatomesh::detail {
+namespace {
+
+std::once_flag g_once;
+
+std::string first_line(const std::string& description) {
+  std::istringstream in(description);
+  std::string line;
+  while (std::getline(in, line)) {
+    line.erase(0, line.find_first_not_of(" \t\r"));
+    while (!line.empty() && (line.back() == '\r' || line.back() == ' ')) line.pop_back();
+    if (!line.empty()) return line;
+  }
+  return "ITK error";
+}
+
+RawComponent raw_component(itk::IOComponentEnum c, std::size_t size) {
+  using C = itk::IOComponentEnum;
+  switch (c) {
+  case C::UCHAR: return RawComponent::u8;
+  case C::CHAR: return RawComponent::i8;
+  case C::USHORT: return RawComponent::u16;
+  case C::SHORT: return RawComponent::i16;
+  case C::UINT: return RawComponent::u32;
+  case C::INT: return RawComponent::i32;
+  case C::ULONG:
+  case C::ULONGLONG: return size == 8 ? RawComponent::u64 : RawComponent::u32;
+  case C::LONG:
+  case C::LONGLONG: return size == 8 ? RawComponent::i64 : RawComponent::i32;
+  case C::FLOAT: return RawComponent::f32;
+  case C::DOUBLE: return RawComponent::f64;
+  case C::LDOUBLE: return RawComponent::f80;
+  default: return RawComponent::unknown;
+  }
+}
+
+template <class T, unsigned D>
+void write_typed(const std::string& file, const RawGeometry& g, const void* data, bool compress) {
+  using I = itk::Image<T, D>;
+  auto out = I::New();
+  typename I::RegionType region;
+  typename I::SpacingType sp;
+  typename I::PointType org;
+  typename I::DirectionType dir;
+  itk::SizeValueType n = 1;
+  for (unsigned a = 0; a < D; ++a) {
+    region.SetSize(a, static_cast<itk::SizeValueType>(g.size[a]));
+    n *= static_cast<itk::SizeValueType>(g.size[a]);
+    sp[a] = g.spacing[a];
+    org[a] = g.origin[a];
+    for (unsigned b = 0; b < D; ++b)
+      dir(a, b) = (a < 3 && b < 3) ? g.direction[a * 3 + b] : (a == b ? 1.0 : 0.0);
+  }
+  out->SetRegions(region);
+  out->SetSpacing(sp);
+  out->SetOrigin(org);
+  out->SetDirection(dir);
+  // Borrow the caller's buffer: the writer only reads it.
+  out->GetPixelContainer()->SetImportPointer(static_cast<T*>(const_cast<void*>(data)), n, false);
+  auto w = itk::ImageFileWriter<I>::New();
+  w->SetFileName(file);
+  w->SetInput(out);
+  w->SetUseCompression(compress);
+  w->Update();
+}
+
+template <class T>
+void write_dim(const std::string& file, const RawGeometry& g, const void* data, bool compress) {
+  switch (g.dimension) {
+  case 2: write_typed<T, 2>(file, g, data, compress); return;
+  case 3: write_typed<T, 3>(file, g, data, compress); return;
+  case 4: write_typed<T, 4>(file, g, data, compress); return;
+  default: throw ParameterError("dimension must be 2, 3 or 4");
+  }
+}
+
+const char* kDicomTags[] = {"0020|0032", "0020|0037", "0018|0050", "0018|0088", "0028|1052",
+                            "0028|1053", "0020|000e", "0002|0010", "0028|0030", "0020|0013",
+                            "0008|0060"};
+
+} // namespace
+
+void register_image_io_factories() {
+  std::call_once(g_once, [] {
+    itk::NiftiImageIOFactory::RegisterOneFactory();
+    itk::NrrdImageIOFactory::RegisterOneFactory();
+    itk::MetaImageIOFactory::RegisterOneFactory();
+    itk::PNGImageIOFactory::RegisterOneFactory();
+    itk::TIFFImageIOFactory::RegisterOneFactory();
+    itk::GDCMImageIOFactory::RegisterOneFactory();
+    itk::Object::GlobalWarningDisplayOff(); // the library never prints
+  });
+}
+
+void itk_read(const std::string& file, const std::function<void*(const RawHeader&)>& buffer_for) {
+  register_image_io_factories();
+  try {
+    auto io = itk::ImageIOFactory::CreateImageIO(file.c_str(), itk::IOFileModeEnum::ReadMode);
+    RawHeader h;
+    if (!io) {
+      buffer_for(h);
+      return;
+    }
+    h.io_class = io->GetNameOfClass();
+    io->SetFileName(file);
+    io->ReadImageInformation();
+    h.component = raw_component(io->GetComponentType(), io->GetComponentSize());
+    h.component_size = static_cast<int>(io->GetComponentSize());
+    h.components = static_cast<int>(io->GetNumberOfComponents());
+    const auto pt = io->GetPixelType();
+    h.kind = pt == itk::IOPixelEnum::SCALAR ? RawPixelKind::scalar
+             : pt == itk::IOPixelEnum::RGB  ? RawPixelKind::rgb
+             : pt == itk::IOPixelEnum::RGBA ? RawPixelKind::rgba
+                                            : RawPixelKind::other;
+    h.kind_name = itk::ImageIOBase::GetPixelTypeAsString(pt);
+    unsigned nd = io->GetNumberOfDimensions();
+    h.itk_dimensions = static_cast<int>(nd);
+    while (nd > 4 && io->GetDimensions(nd - 1) == 1) --nd;
+    h.geometry.dimension = static_cast<int>(nd);
+    for (unsigned a = 0; a < nd && a < 4; ++a) {
+      h.geometry.size[a] = static_cast<std::int64_t>(io->GetDimensions(a));
+      h.geometry.spacing[a] = io->GetSpacing(a);
+      h.geometry.origin[a] = io->GetOrigin(a);
+    }
+    const unsigned ns = nd < 3 ? nd : 3;
+    for (unsigned c = 0; c < ns; ++c) {
+      const std::vector<double> d = io->GetDirection(c);
+      for (unsigned r = 0; r < ns && r < d.size(); ++r) h.geometry.direction[r * 3 + c] = d[r];
+    }
+    if (h.io_class == "GDCMImageIO") {
+      const auto& dict = io->GetMetaDataDictionary();
+      for (const char* tag : kDicomTags) {
+        std::string v;
+        if (itk::ExposeMetaData<std::string>(dict, tag, v)) h.tags[tag] = v;
+      }
+    }
+    void* buffer = buffer_for(h);
+    if (!buffer) return;
+    itk::ImageIORegion region(io->GetNumberOfDimensions());
+    for (unsigned a = 0; a < io->GetNumberOfDimensions(); ++a) {
+      region.SetIndex(a, 0);
+      region.SetSize(a, io->GetDimensions(a));
+    }
+    io->SetIORegion(region);
+    io->Read(buffer);
+  } catch (const itk::ExceptionObject& e) {
+    throw FormatError("cannot read '" + file + "': " + first_line(e.GetDescription()));
+  }
+}
+
+void itk_write(const std::string& file, const std::string& shown_name, const RawGeometry& g,
+               RawComponent component, const void* data, bool compress) {
+  register_image_io_factories();
+  try {
+    switch (component) {
+    case RawComponent::u8: write_dim<std::uint8_t>(file, g, data, compress); return;
+    case RawComponent::i16: write_dim<std::int16_t>(file, g, data, compress); return;
+    case RawComponent::u16: write_dim<std::uint16_t>(file, g, data, compress); return;
+    case RawComponent::i32: write_dim<std::int32_t>(file, g, data, compress); return;
+    case RawComponent::f32: write_dim<float>(file, g, data, compress); return;
+    case RawComponent::f64: write_dim<double>(file, g, data, compress); return;
+    default: throw ParameterError("cannot write '" + shown_name + "': unsupported pixel type");
+    }
+  } catch (const itk::ExceptionObject& e) {
+    throw IoError("cannot write '" + shown_name + "': " + first_line(e.GetDescription()));
+  }
+}
+
+std::vector<std::pair<std::string, std::vector<std::string>>> itk_dicom_series(const std::string& dir) {
+  register_image_io_factories();
+  std::vector<std::pair<std::string, std::vector<std::string>>> out;
+  try {
+    auto names = itk::GDCMSeriesFileNames::New();
+    names->SetUseSeriesDetails(false);
+    names->SetDirectory(dir);
+    for (const auto& uid : names->GetSeriesUIDs()) out.emplace_back(uid, names->GetFileNames(uid));
+  } catch (const itk::ExceptionObject& e) {
+    throw FormatError("cannot read the DICOM folder '" + dir + "': " + first_line(e.GetDescription()));
+  }
+  return out;
+}
+
+std::string gz_prefix(const std::string& file, std::size_t n) {
+  gzFile f = gzopen(file.c_str(), "rb");
+  if (!f) return {};
+  std::string out(n, '\0');
+  const int got = gzread(f, out.data(), static_cast<unsigned>(n));
+  gzclose(f);
+  out.resize(got > 0 ? static_cast<std::size_t>(got) : 0);
+  return out;
+}
+
+bool gz_holds(const std::string& file, std::uint64_t need) {
+  {
+    std::ifstream in(file, std::ios::binary | std::ios::ate);
+    const auto size = static_cast<std::int64_t>(in.tellg());
+    if (size >= 18) {
+      in.seekg(size - 4);
+      unsigned char b[4] = {};
+      in.read(reinterpret_cast<char*>(b), 4);
+      const std::uint32_t isize = b[0] | (b[1] << 8) | (b[2] << 16) | (static_cast<std::uint32_t>(b[3]) << 24);
+      if (isize == static_cast<std::uint32_t>(need & 0xffffffffu)) return true;
+    }
+  }
+  gzFile f = gzopen(file.c_str(), "rb");
+  if (!f) return false;
+  std::vector<char> buf(1 << 20);
+  std::uint64_t total = 0;
+  int got = 0;
+  while ((got = gzread(f, buf.data(), static_cast<unsigned>(buf.size()))) > 0) total += static_cast<std::uint64_t>(got);
+  int err = Z_OK;
+  gzerror(f, &err);
+  gzclose(f);
+  return got == 0 && (err == Z_OK || err == Z_STREAM_END) && total >= need;
+}
+
+} // namespace anatomesh::detail
