@@ -211,6 +211,74 @@ void check_meta_size(const fs::path& file, std::uint64_t data_bytes) {
   }
 }
 
+
+/// niftilib (inside ITK) replaces NaN and ±Inf float samples by 0 on reading. When a float
+/// NIfTI image read through ITK holds zeros and the file is not rescaled, the raw samples are
+/// streamed again and the non-finite ones put back, so that NaN/Inf are reported, not hidden.
+template <class T> void restore_nifti_nonfinite(const fs::path& file, bool gz, Image<T>& im) {
+  if (std::find(im.buffer().begin(), im.buffer().end(), T(0)) == im.buffer().end()) return;
+  const std::string h = gz ? gz_prefix(file.string(), 540) : [&] {
+    std::ifstream in(file, std::ios::binary);
+    std::string s(540, '\0');
+    in.read(s.data(), 540);
+    s.resize(static_cast<std::size_t>(in.gcount()));
+    return s;
+  }();
+  if (h.size() < 348) return;
+  std::uint32_t hs;
+  std::memcpy(&hs, h.data(), 4);
+  const bool swap = hs != 348 && hs != 540;
+  if (swap) hs = __builtin_bswap32(hs);
+  if (hs != 348) return; // NIfTI-2: leave to ITK
+  auto rd_f32 = [&](std::size_t off) {
+    std::uint32_t u;
+    std::memcpy(&u, h.data() + off, 4);
+    if (swap) u = __builtin_bswap32(u);
+    float f;
+    std::memcpy(&f, &u, 4);
+    return f;
+  };
+  std::uint16_t dt;
+  std::memcpy(&dt, h.data() + 70, 2);
+  if (swap) dt = __builtin_bswap16(dt);
+  if (dt != (sizeof(T) == 4 ? 16 : 64)) return; // stored type is not T
+  const float slope = rd_f32(112), inter = rd_f32(116);
+  if (!(slope == 0 || slope == 1) || inter != 0) return;
+  const auto offset = static_cast<std::uint64_t>(rd_f32(108));
+  const std::uint64_t n = static_cast<std::uint64_t>(im.count()) * sizeof(T);
+  std::uint64_t done = 0; // bytes consumed
+  char partial[sizeof(T)];
+  std::size_t have = 0;
+  auto sink = [&](const char* p, std::size_t len) {
+    for (std::size_t i = 0; i < len; ++i) {
+      partial[have++] = p[i];
+      if (have == sizeof(T)) {
+        if (swap) std::reverse(partial, partial + sizeof(T));
+        T v;
+        std::memcpy(&v, partial, sizeof(T));
+        if (!std::isfinite(v)) im[static_cast<std::int64_t>(done / sizeof(T))] = v;
+        done += sizeof(T);
+        have = 0;
+      }
+    }
+  };
+  if (gz) {
+    gz_stream(file.string(), offset, n, sink);
+  } else {
+    std::ifstream in(file, std::ios::binary);
+    in.seekg(static_cast<std::streamoff>(offset));
+    std::vector<char> buf(1 << 20);
+    std::uint64_t left = n;
+    while (left > 0 && in) {
+      in.read(buf.data(), static_cast<std::streamsize>(std::min<std::uint64_t>(left, buf.size())));
+      const auto got = static_cast<std::size_t>(in.gcount());
+      if (got == 0) break;
+      sink(buf.data(), got);
+      left -= got;
+    }
+  }
+}
+
 // ---------------------------------------------------------------- pixel conversion
 
 template <class T> std::size_t bytes_of(const RawHeader& h, const ImageGeometry& g) {
@@ -533,6 +601,10 @@ ImageReadResult read_image_ex(const fs::path& path, const ImageReadOptions& opt)
   try {
     ImageReadResult r;
     r.image = detail::read_with_itk(path, opt, io_class_of(f));
+    if (f == Format::nifti || f == Format::nifti_gz) {
+      if (auto* fl = std::get_if<Image<float>>(&r.image)) restore_nifti_nonfinite(path, f == Format::nifti_gz, *fl);
+      if (auto* db = std::get_if<Image<double>>(&r.image)) restore_nifti_nonfinite(path, f == Format::nifti_gz, *db);
+    }
     return r;
   } catch (const std::bad_alloc&) {
     throw InputError("cannot read " + quoted(path) + ": out of memory");

@@ -19,6 +19,7 @@
 #include <itkTIFFImageIOFactory.h>
 #include <itk_zlib.h>
 
+#include <algorithm>
 #include <fstream>
 
 #include <mutex>
@@ -238,6 +239,25 @@ bool gz_holds(const std::string& file, std::uint64_t need) {
   gzerror(f, &err);
   gzclose(f);
   return got == 0 && (err == Z_OK || err == Z_STREAM_END) && total >= need;
+}
+
+bool gz_stream(const std::string& file, std::uint64_t offset, std::uint64_t n,
+               const std::function<void(const char*, std::size_t)>& sink) {
+  gzFile f = gzopen(file.c_str(), "rb");
+  if (!f) return false;
+  std::vector<char> buf(1 << 20);
+  std::uint64_t pos = 0;
+  const std::uint64_t end = offset + n;
+  while (pos < end) {
+    const int got = gzread(f, buf.data(), static_cast<unsigned>(buf.size()));
+    if (got <= 0) break;
+    const std::uint64_t b = pos, e = pos + static_cast<std::uint64_t>(got);
+    const std::uint64_t lo = std::max(b, offset), hi = std::min(e, end);
+    if (lo < hi) sink(buf.data() + (lo - b), static_cast<std::size_t>(hi - lo));
+    pos = e;
+  }
+  gzclose(f);
+  return pos >= end;
 }
 
 } // namespace anatomesh::detail

@@ -64,5 +64,9 @@ std::vector<std::pair<std::string, std::vector<std::string>>> itk_dicom_series(c
 /// latter trusts the gzip trailer (ISIZE) when it matches, and decompresses fully otherwise.
 std::string gz_prefix(const std::string& file, std::size_t n);
 bool gz_holds(const std::string& file, std::uint64_t need);
+/// Streams decompressed bytes [offset, offset + n) of a gzip file to `sink` in chunks; false
+/// when the file ends early.
+bool gz_stream(const std::string& file, std::uint64_t offset, std::uint64_t n,
+               const std::function<void(const char*, std::size_t)>& sink);
 
 } // namespace anatomesh::detail
