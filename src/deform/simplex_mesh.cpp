@@ -243,10 +243,15 @@ SimplexGeometry compute_geometry(const SimplexMesh& mesh) {
 }
 
 double simplex_height(double r, double d, double phi) {
-  d = std::min(d, 0.999 * r);
   const double s = std::sin(phi), c = std::cos(phi);
-  const double k = r * r - d * d;
-  const double den = std::sqrt(r * r * c * c + k * s * s) + r * c;
+  double k = r * r - d * d;
+  double arg = r * r * c * c + k * s * s;
+  if (arg < 0) { // only possible when d > r: clamp d to 0.999 r (ALGORITHMS §5 pitfall)
+    d = 0.999 * r;
+    k = r * r - d * d;
+    arg = r * r * c * c + k * s * s;
+  }
+  const double den = std::sqrt(arg) + r * c;
   if (!(std::abs(den) > 1e-300)) return 0.0;
   return k * s / den;
 }

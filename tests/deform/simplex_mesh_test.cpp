@@ -110,7 +110,6 @@ TEST(SimplexGeometry, FundamentalRelationRebuildsEveryVertex) {
   const auto g = compute_geometry(s);
   int checked = 0;
   for (std::size_t i = 0; i < s.vertex_count(); ++i) {
-    if (g.d[i] >= 0.999 * g.r[i]) continue; // foot outside the circumcircle: L clamps d
     const auto& nb = s.neighbors[i];
     const Vec3d p = simplex_reconstruct(s.points[static_cast<std::size_t>(nb[0])],
                                         s.points[static_cast<std::size_t>(nb[1])],
@@ -118,7 +117,7 @@ TEST(SimplexGeometry, FundamentalRelationRebuildsEveryVertex) {
     ASSERT_LT((p - s.points[i]).norm(), 1e-10 * g.r[i]) << "vertex " << i;
     ++checked;
   }
-  EXPECT_GT(checked, static_cast<int>(s.vertex_count() * 9 / 10));
+  EXPECT_EQ(checked, static_cast<int>(s.vertex_count()));
 }
 
 TEST(SimplexGeometry, InvariantUnderSimilarities) {

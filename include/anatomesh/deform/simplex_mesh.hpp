@@ -88,7 +88,9 @@ void compute_geometry(const SimplexMesh& mesh, SimplexGeometry& geometry);
 SimplexGeometry compute_geometry(const SimplexMesh& mesh);
 
 /// The signed height L(r, d, φ) of the fundamental relation, in its robust form
-/// (r² − d²) sin φ / (√(r² cos² φ + (r² − d²) sin² φ) + r cos φ); d is clamped to 0.999 r.
+/// (r² − d²) sin φ / (√(r² cos² φ + (r² − d²) sin² φ) + r cos φ). The foot may lie outside the
+/// circumcircle (d > r); d is clamped to 0.999 r only where the square root's argument would be
+/// negative.
 double simplex_height(double r, double d, double phi);
 
 /// Rebuilds a vertex from its neighbours, metric parameters and simplex angle

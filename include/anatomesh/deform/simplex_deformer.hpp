@@ -1,0 +1,101 @@
+#pragma once
+/// \file
+/// Newtonian evolution of a 2-simplex mesh under internal, external and global forces
+/// (Delingette 1999; Montagnat & Delingette 1997; ALGORITHMS.md §4, §7).
+///
+/// Schemes (one `damping` c ∈ [0, 1] for all, mapped as ALGORITHMS §4 explains):
+/// - explicit:          p⁺ = p + (1 − c)(p − p⁻) + α f_int + β f_ext        (stable for α < 2 − c)
+/// - implicit_damping:  p⁺ = ((3 − γ)p − p⁻ + α f_int + β f_ext)/(2 − γ), γ = 1 − c
+/// - semi_implicit:     [(1 + α)I − αW] p⁺ = p + (1 − c)(p − p⁻) + α L(r, d, φ*) n + β f_ext,
+///   W the ε̃-averaging matrix (uniform: symmetric, solved by conjugate gradients, warm start).
+/// Updates are synchronous (Jacobi): the result does not depend on the vertex order.
+/// Globally constrained deformation: each iteration fits T ∈ {rigid, similarity, affine} to the
+/// pairs (p_i, p_i + f_ext,i) of vertices that found a boundary and blends
+/// λ(α f_int + β f_ext) + (1 − λ)(T(p_i) − p_i). The default schedule runs
+/// rigid → similarity → affine → local (λ = 0, 0, 0, then 0.3, 0.6, 1), each stage until the
+/// fit residual changes by less than 0.1% or `stage_iterations` pass.
+/// The per-iteration displacement is clamped to `max_step_mm` (no proof of stability exists for
+/// the nonlinear normal terms). Stops when the largest displacement stays below `tolerance_mm` for
+/// 3 iterations in the final stage.
+
+#include "anatomesh/core/progress.hpp"
+#include "anatomesh/deform/simplex_forces.hpp"
+#include "anatomesh/register/transforms.hpp"
+
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace anatomesh {
+
+enum class Scheme { explicit_euler, implicit_damping, semi_implicit };
+Scheme parse_scheme(std::string_view name); ///< "explicit", "implicit-damping", "semi-implicit"
+
+/// One stage of the local-to-global schedule: transform class (none = purely local) and λ.
+struct DeformStage {
+  std::optional<TransformClass> transform;
+  double locality = 1.0; ///< λ ∈ [0, 1]
+};
+/// Parses "rigid,similarity,affine,local" (local expands to affine λ 0.3, affine λ 0.6, local λ 1).
+std::vector<DeformStage> parse_schedule(std::string_view text);
+
+struct SimplexDeformOptions {
+  Scheme scheme = Scheme::explicit_euler;
+  double alpha = 0.3;   ///< internal force weight, > 0 (explicit: < 2 − damping)
+  double beta = 0.5;    ///< external force weight, (0, 1]
+  double damping = 0.35; ///< c ∈ [0, 1]
+  InternalForceOptions internal{};
+  int rigidity = 1;     ///< neighbourhood size s ≥ 1 for C2/G2
+  int iterations = 300; ///< maximum iterations of the final (local) stage, ≥ 1
+  int stage_iterations = 20; ///< maximum iterations of each global stage
+  double tolerance_mm = 1e-3;
+  double max_step_mm = 1.0;
+  std::vector<DeformStage> schedule{{std::nullopt, 1.0}}; ///< default: local only
+};
+
+struct DeformIteration {
+  int iteration = 0, stage = 0;
+  double mean_displacement_mm = 0, max_displacement_mm = 0;
+  double external_energy = 0;   ///< mean |f_ext|² over vertices that found a boundary (mm²)
+  double found_fraction = 0;
+  Mat4d transform = Mat4d::Identity(); ///< the global fit of this iteration (identity if none)
+};
+
+class SimplexDeformer {
+public:
+  /// `search` may be null (internal forces only). Throws ParameterError for bad options.
+  SimplexDeformer(SimplexMesh mesh, const GradientSearch* search, SimplexDeformOptions opt);
+
+  /// Sets the reference shape for shape memory / the shape prior (default: the initial mesh).
+  void set_reference(const SimplexReference& ref) { reference_ = ref; }
+
+  /// One iteration of the current stage. Returns its trace record.
+  DeformIteration step();
+  /// Runs the whole schedule; returns true when the final stage converged.
+  bool run(Progress& progress = Progress::none());
+
+  const SimplexMesh& mesh() const { return mesh_; }
+  const std::vector<DeformIteration>& trace() const { return trace_; }
+  int iterations_done() const { return static_cast<int>(trace_.size()); }
+  bool converged() const { return converged_; }
+
+private:
+  void solve_semi_implicit(const std::vector<Vec3d>& rhs, double alpha_eff);
+
+  SimplexMesh mesh_;
+  const GradientSearch* search_;
+  SimplexDeformOptions opt_;
+  Neighborhoods nbh_;
+  SimplexReference reference_;
+  std::vector<Vec3d> prev_;
+  SimplexGeometry geom_;
+  std::vector<Vec3d> f_int_, f_ext_;
+  std::vector<std::uint8_t> found_;
+  std::vector<DeformIteration> trace_;
+  std::size_t stage_ = 0;
+  int stage_iter_ = 0, quiet_iters_ = 0;
+  double last_residual_ = -1;
+  bool converged_ = false;
+};
+
+} // namespace anatomesh

@@ -1,0 +1,88 @@
+#pragma once
+/// \file
+/// Internal and external forces on 2-simplex meshes (Delingette 1999; ALGORITHMS.md §5–§6).
+///
+/// Internal force f_int = f_tg + f_nr, decoupled:
+/// - tangential (metric control) f_tg = Σ_j (ε̃_j − ε_j) P_Nj: uniform spacing (ε̃ = 1/3) or shape
+///   memory (ε̃ = ε⁰ of a reference mesh);
+/// - normal (shape regularity) f_nr = (L(r, d, φ*) − h) n, where the target angle φ* sets the
+///   continuity: C0 (no normal force), C1 (φ* = 0, membrane), C2 (φ* = mean φ over the rigidity
+///   neighbourhood Q_s, thin plate), G2 (φ* = asin(r · mean H over Q_s), branch kept on the side of
+///   φ), shape prior (φ* = φ⁰, and the exact reference point F̃ + L(r, d̃, φ⁰) n so that the
+///   reference shape is reproduced up to a similarity).
+///   Q_s(i) = vertices at topological distance 1..s (rigidity s ≥ 1; larger = stiffer).
+/// External force along the normal: f_ext = ((Closest(p) − p)·n) n with Closest found by scanning
+/// the normal line nearest-first over ±range with the gradient criterion (magnitude threshold,
+/// polarity and direction consistency, non-maximum suppression, parabolic refinement), or a
+/// balloon force where nothing is found. All in world mm; images sampled trilinearly through the
+/// full index→world geometry.
+
+#include "anatomesh/deform/simplex_mesh.hpp"
+#include "anatomesh/image/image.hpp"
+
+#include <optional>
+#include <string_view>
+#include <vector>
+
+namespace anatomesh {
+
+enum class Regularity { c0, c1, c2, g2, shape };
+Regularity parse_regularity(std::string_view name); ///< "c0", "c1", "c2", "g2", "shape"
+
+/// The reference shape for shape memory / shape prior: per-vertex ε⁰ and φ⁰.
+struct SimplexReference {
+  std::vector<Vec3d> eps;
+  std::vector<double> phi;
+  static SimplexReference of(const SimplexGeometry& g) { return {g.eps, g.phi}; }
+};
+
+/// Vertices at topological distance 1..s of each vertex, in CSR form.
+struct Neighborhoods {
+  std::vector<std::int32_t> offsets, items;
+  int rigidity = 1;
+  static Neighborhoods build(const SimplexMesh& mesh, int rigidity);
+};
+
+struct InternalForceOptions {
+  Regularity regularity = Regularity::c2;
+  /// Use ε̃ = ε⁰ of the reference (shape memory) instead of 1/3. Implied by Regularity::shape.
+  bool shape_memory = false;
+};
+
+/// f_int for every vertex. `reference` is required for shape memory and the shape prior.
+void internal_forces(const SimplexMesh& mesh, const SimplexGeometry& g,
+                     const Neighborhoods& nbh, const InternalForceOptions& opt,
+                     const SimplexReference* reference, std::vector<Vec3d>& f_int);
+
+/// Samples an image trilinearly at a world point; false outside the image.
+bool sample_trilinear(ImageView<const float> img, const Vec3d& world, float& value);
+
+enum class Polarity { bright, dark }; ///< object brighter / darker than its surroundings
+
+/// Gradient line-scan search for the closest boundary point along each vertex normal.
+struct GradientSearchOptions {
+  double range_mm = 10.0;   ///< search ±range along the normal, > 0
+  double step_mm = 0.0;     ///< sample step; 0 = half the smallest spacing
+  double threshold = 0.0;   ///< minimum |∇I| (intensity units per mm); 0 = 10% of the maximum
+  double min_cos = 0.5;     ///< |g·n| / |g| must exceed this
+  Polarity polarity = Polarity::bright;
+  double balloon_mm = 0.0;  ///< displacement along n where nothing is found (+ inflates)
+};
+
+/// Precomputed gradient field of the (smoothed) image in world coordinates.
+class GradientSearch {
+public:
+  /// `gx, gy, gz`: world-frame gradient components on one grid (see image/filters.hpp gradient()).
+  GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz, GradientSearchOptions opt);
+  /// f_ext per vertex and whether a boundary point was found.
+  void compute(const SimplexMesh& mesh, const SimplexGeometry& g, std::vector<Vec3d>& f_ext,
+               std::vector<std::uint8_t>& found) const;
+  const GradientSearchOptions& options() const { return opt_; }
+
+private:
+  bool sample(const Vec3d& p, Vec3d& grad) const;
+  Image<float> gx_, gy_, gz_;
+  GradientSearchOptions opt_;
+};
+
+} // namespace anatomesh

@@ -1,0 +1,241 @@
+#include "anatomesh/deform/simplex_deformer.hpp"
+
+#include "anatomesh/core/error.hpp"
+#include "anatomesh/core/parallel.hpp"
+
+#include <Eigen/IterativeLinearSolvers>
+#include <Eigen/SparseCore>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+namespace anatomesh {
+
+Scheme parse_scheme(std::string_view n) {
+  if (n == "explicit") return Scheme::explicit_euler;
+  if (n == "implicit-damping") return Scheme::implicit_damping;
+  if (n == "semi-implicit") return Scheme::semi_implicit;
+  throw ParameterError("--scheme: unknown value '" + std::string(n) +
+                       "' (allowed: explicit, implicit-damping, semi-implicit)");
+}
+
+std::vector<DeformStage> parse_schedule(std::string_view text) {
+  std::vector<DeformStage> out;
+  std::size_t pos = 0;
+  while (pos <= text.size()) {
+    const auto comma = text.find(',', pos);
+    const auto item = text.substr(pos, comma == std::string_view::npos ? text.npos : comma - pos);
+    if (item == "local") {
+      if (!out.empty() && out.back().transform) {
+        const auto cls = *out.back().transform;
+        out.push_back({cls, 0.3});
+        out.push_back({cls, 0.6});
+      }
+      out.push_back({std::nullopt, 1.0});
+    } else {
+      out.push_back({parse_transform_class(item), 0.0});
+    }
+    if (comma == std::string_view::npos) break;
+    pos = comma + 1;
+  }
+  if (out.empty()) throw ParameterError("--schedule: empty");
+  return out;
+}
+
+SimplexDeformer::SimplexDeformer(SimplexMesh mesh, const GradientSearch* search,
+                                 SimplexDeformOptions opt)
+    : mesh_(std::move(mesh)), search_(search), opt_(std::move(opt)) {
+  if (mesh_.vertex_count() < 4) throw ParameterError("simplex mesh: fewer than 4 vertices");
+  if (!(opt_.alpha > 0) || !std::isfinite(opt_.alpha) || opt_.alpha > 1e3)
+    throw ParameterError("--alpha: must be in (0, 1000]");
+  if (opt_.scheme != Scheme::semi_implicit && opt_.alpha >= 2.0)
+    throw ParameterError("--alpha: must be below 2 for the explicit schemes (stability bound "
+                         "alpha < 2 - damping); use --scheme semi-implicit for stiffer models");
+  if (!(opt_.beta >= 0 && opt_.beta <= 1)) throw ParameterError("--beta: must be in [0, 1]");
+  if (!(opt_.damping >= 0 && opt_.damping <= 1))
+    throw ParameterError("--damping: must be in [0, 1]");
+  if (opt_.iterations < 1 || opt_.iterations > 1000000)
+    throw ParameterError("--iterations: must be in [1, 1000000]");
+  if (!(opt_.max_step_mm > 0)) throw ParameterError("max step must be positive (mm)");
+  if (opt_.schedule.empty()) throw ParameterError("--schedule: empty");
+  for (const auto& s : opt_.schedule)
+    if (!(s.locality >= 0 && s.locality <= 1)) throw ParameterError("--locality: must be in [0, 1]");
+  nbh_ = Neighborhoods::build(mesh_, opt_.rigidity);
+  prev_ = mesh_.points;
+  compute_geometry(mesh_, geom_);
+  reference_ = SimplexReference::of(geom_);
+}
+
+void SimplexDeformer::solve_semi_implicit(const std::vector<Vec3d>& rhs, double a) {
+  const auto n = static_cast<int>(mesh_.vertex_count());
+  const bool memory =
+      opt_.internal.regularity == Regularity::shape || opt_.internal.shape_memory;
+  std::vector<Eigen::Triplet<double>> trip;
+  trip.reserve(static_cast<std::size_t>(n) * 4);
+  for (int i = 0; i < n; ++i) {
+    trip.emplace_back(i, i, 1.0 + a);
+    const Vec3d w = memory ? reference_.eps[static_cast<std::size_t>(i)] : Vec3d::Constant(1.0 / 3.0);
+    for (int k = 0; k < 3; ++k)
+      trip.emplace_back(i, mesh_.neighbors[static_cast<std::size_t>(i)][static_cast<std::size_t>(k)],
+                        -a * w[k]);
+  }
+  Eigen::SparseMatrix<double> M(n, n);
+  M.setFromTriplets(trip.begin(), trip.end());
+  Eigen::VectorXd x(n), b(n);
+  auto solve = [&](auto& solver) {
+    solver.setTolerance(1e-10);
+    solver.setMaxIterations(200);
+    solver.compute(M);
+    for (int c = 0; c < 3; ++c) {
+      for (int i = 0; i < n; ++i) {
+        b[i] = rhs[static_cast<std::size_t>(i)][c];
+        x[i] = mesh_.points[static_cast<std::size_t>(i)][c];
+      }
+      x = solver.solveWithGuess(b, x);
+      for (int i = 0; i < n; ++i) mesh_.points[static_cast<std::size_t>(i)][c] = x[i];
+    }
+  };
+  if (memory) {
+    Eigen::BiCGSTAB<Eigen::SparseMatrix<double>> s;
+    solve(s);
+  } else {
+    Eigen::ConjugateGradient<Eigen::SparseMatrix<double>, Eigen::Lower | Eigen::Upper> s;
+    solve(s);
+  }
+}
+
+DeformIteration SimplexDeformer::step() {
+  const DeformStage& st = opt_.schedule[std::min(stage_, opt_.schedule.size() - 1)];
+  const auto n = mesh_.vertex_count();
+  compute_geometry(mesh_, geom_);
+  InternalForceOptions iopt = opt_.internal;
+  const bool semi = opt_.scheme == Scheme::semi_implicit;
+  if (semi && iopt.regularity == Regularity::shape) iopt.shape_memory = true;
+  internal_forces(mesh_, geom_, nbh_, iopt, &reference_, f_int_);
+  if (search_ != nullptr) {
+    search_->compute(mesh_, geom_, f_ext_, found_);
+  } else {
+    f_ext_.assign(n, Vec3d::Zero());
+    found_.assign(n, 0);
+  }
+
+  DeformIteration rec;
+  rec.iteration = static_cast<int>(trace_.size());
+  rec.stage = static_cast<int>(stage_);
+  std::size_t nfound = 0;
+  double energy = 0;
+  for (std::size_t i = 0; i < n; ++i)
+    if (found_[i]) {
+      ++nfound;
+      energy += f_ext_[i].squaredNorm();
+    }
+  rec.found_fraction = n ? static_cast<double>(nfound) / static_cast<double>(n) : 0.0;
+  rec.external_energy = nfound ? energy / static_cast<double>(nfound) : 0.0;
+
+  // Global fit on the vertices that found a boundary (targets c_i = p_i + f_ext,i).
+  std::vector<Vec3d> f_glob(n, Vec3d::Zero());
+  double residual = 0;
+  const double lambda = st.transform ? st.locality : 1.0;
+  if (st.transform && nfound >= 4) {
+    std::vector<Vec3d> from, to;
+    from.reserve(nfound);
+    to.reserve(nfound);
+    for (std::size_t i = 0; i < n; ++i)
+      if (found_[i]) {
+        from.push_back(mesh_.points[i]);
+        to.push_back(mesh_.points[i] + f_ext_[i]);
+      }
+    try {
+      rec.transform = fit_transform(*st.transform, from, to);
+    } catch (const InputError&) {
+      rec.transform = Mat4d::Identity();
+    }
+    for (std::size_t i = 0; i < n; ++i) f_glob[i] = apply_transform(rec.transform, mesh_.points[i]) - mesh_.points[i];
+    for (std::size_t k = 0; k < from.size(); ++k)
+      residual += (apply_transform(rec.transform, from[k]) - to[k]).squaredNorm();
+  }
+
+  const double c = opt_.damping;
+  std::vector<Vec3d> next(n);
+  if (semi) {
+    // f_int = (W − I)p + L* n: the linear part goes to the left-hand side.
+    std::vector<Vec3d> rhs(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto& nb = mesh_.neighbors[i];
+      const bool memory = iopt.shape_memory || iopt.regularity == Regularity::shape;
+      const Vec3d w = memory ? reference_.eps[i] : Vec3d::Constant(1.0 / 3.0);
+      const Vec3d Wp = w[0] * mesh_.points[static_cast<std::size_t>(nb[0])] +
+                       w[1] * mesh_.points[static_cast<std::size_t>(nb[1])] +
+                       w[2] * mesh_.points[static_cast<std::size_t>(nb[2])];
+      const Vec3d g_nl = f_int_[i] - (Wp - mesh_.points[i]);
+      rhs[i] = mesh_.points[i] + (1 - c) * (mesh_.points[i] - prev_[i]) +
+               lambda * (opt_.alpha * g_nl + opt_.beta * f_ext_[i]) + (1 - lambda) * f_glob[i];
+    }
+    const std::vector<Vec3d> before = mesh_.points;
+    solve_semi_implicit(rhs, lambda * opt_.alpha);
+    next.swap(mesh_.points);
+    mesh_.points = before;
+  } else {
+    for (std::size_t i = 0; i < n; ++i) {
+      const Vec3d force = lambda * (opt_.alpha * f_int_[i] + opt_.beta * f_ext_[i]) +
+                          (1 - lambda) * f_glob[i];
+      if (opt_.scheme == Scheme::explicit_euler) {
+        next[i] = mesh_.points[i] + (1 - c) * (mesh_.points[i] - prev_[i]) + force;
+      } else {
+        const double gamma = 1 - c;
+        next[i] = ((3 - gamma) * mesh_.points[i] - prev_[i] + force) / (2 - gamma);
+      }
+    }
+  }
+  // Clamp the displacement, then commit synchronously.
+  double sum = 0, mx = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    Vec3d dp = next[i] - mesh_.points[i];
+    const double len = dp.norm();
+    if (len > opt_.max_step_mm) dp *= opt_.max_step_mm / len;
+    prev_[i] = mesh_.points[i];
+    mesh_.points[i] += dp;
+    const double l = std::min(len, opt_.max_step_mm);
+    sum += l;
+    mx = std::max(mx, l);
+  }
+  rec.mean_displacement_mm = n ? sum / static_cast<double>(n) : 0.0;
+  rec.max_displacement_mm = mx;
+  trace_.push_back(rec);
+
+  // Stage control.
+  ++stage_iter_;
+  const bool final_stage = stage_ + 1 >= opt_.schedule.size();
+  if (!final_stage) {
+    const bool settled = last_residual_ >= 0 &&
+                         std::abs(residual - last_residual_) <= 1e-3 * std::max(last_residual_, 1e-12);
+    last_residual_ = residual;
+    if (settled || stage_iter_ >= opt_.stage_iterations) {
+      ++stage_;
+      stage_iter_ = 0;
+      last_residual_ = -1;
+    }
+  } else {
+    quiet_iters_ = mx < opt_.tolerance_mm ? quiet_iters_ + 1 : 0;
+    if (quiet_iters_ >= 3) converged_ = true;
+  }
+  return rec;
+}
+
+bool SimplexDeformer::run(Progress& progress) {
+  int global_budget = 0;
+  for (std::size_t s = 0; s + 1 < opt_.schedule.size(); ++s) global_budget += opt_.stage_iterations;
+  const int total = global_budget + opt_.iterations;
+  int final_iters = 0;
+  while (!converged_) {
+    const bool final_stage = stage_ + 1 >= opt_.schedule.size();
+    if (final_stage && final_iters >= opt_.iterations) break;
+    step();
+    if (final_stage) ++final_iters;
+    progress.report(static_cast<double>(trace_.size()) / total, "deform");
+  }
+  return converged_;
+}
+
+} // namespace anatomesh

@@ -1,0 +1,230 @@
+#include "anatomesh/core/error.hpp"
+#include "anatomesh/deform/simplex_deformer.hpp"
+#include "anatomesh/image/filters.hpp"
+#include "anatomesh/image/phantom.hpp"
+#include "anatomesh/mesh/measures.hpp"
+#include "anatomesh/mesh/shapes.hpp"
+#include "anatomesh/mesh/voxelize.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+
+#include <cmath>
+#include <random>
+
+using namespace anatomesh;
+
+namespace {
+
+SimplexMesh sphere_mesh(const Vec3d& c, double R, int level) {
+  SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, level));
+  for (auto& p : s.points) p = c + R * p.normalized();
+  return s;
+}
+
+double dice(const Image<std::uint8_t>& a, const Image<std::uint8_t>& b) {
+  std::int64_t na = 0, nb = 0, both = 0;
+  for (std::int64_t i = 0; i < a.count(); ++i) {
+    na += a[i] != 0;
+    nb += b[i] != 0;
+    both += a[i] != 0 && b[i] != 0;
+  }
+  return 2.0 * static_cast<double>(both) / static_cast<double>(na + nb);
+}
+
+Vec3d fov_centre(const ImageGeometry& g) {
+  return g.index_to_world(Vec3d((g.size[0] - 1) / 2.0, (g.size[1] - 1) / 2.0, (g.size[2] - 1) / 2.0));
+}
+
+} // namespace
+
+TEST(SimplexForces, ZeroForcesKeepTheMeshStill) {
+  // Shape prior at its own reference: f_int = 0 exactly; no external force, no initial velocity.
+  SimplexDeformOptions opt;
+  opt.internal.regularity = Regularity::shape;
+  opt.iterations = 20;
+  SimplexDeformer d(sphere_mesh(Vec3d(1, 2, 3), 10.0, 2), nullptr, opt);
+  const auto before = d.mesh().points;
+  d.run();
+  for (std::size_t i = 0; i < before.size(); ++i)
+    EXPECT_LT((d.mesh().points[i] - before[i]).norm(), 1e-9);
+}
+
+TEST(SimplexForces, G2IsZeroOnSphereAndC2OnRegularSphere) {
+  // Jittered vertices on a sphere: every H_j = 1/R, so G2's target angle is the current one.
+  SimplexMesh s = sphere_mesh(Vec3d::Zero(), 5.0, 3);
+  std::mt19937 rng(2);
+  std::normal_distribution<double> n(0.0, 0.005);
+  for (auto& p : s.points) p = 5.0 * (p / 5.0 + Vec3d(n(rng), n(rng), n(rng))).normalized();
+  auto g = compute_geometry(s);
+  const auto ref = SimplexReference::of(g); // ε̃ = ε: no tangential force
+  std::vector<Vec3d> f;
+  internal_forces(s, g, Neighborhoods::build(s, 1), {.regularity = Regularity::g2, .shape_memory = true},
+                  &ref, f);
+  for (std::size_t i = 0; i < f.size(); ++i)
+    if (g.d[i] < g.r[i]) {
+      EXPECT_LT(f[i].norm(), 1e-9) << i;
+    }
+  // Dodecahedron (dual of the icosahedron): all vertices alike, so C2's mean angle equals φ_i.
+  SimplexMesh dodeca = sphere_mesh(Vec3d::Zero(), 3.0, 0);
+  g = compute_geometry(dodeca);
+  const auto ref2 = SimplexReference::of(g);
+  internal_forces(dodeca, g, Neighborhoods::build(dodeca, 2), {.regularity = Regularity::c2, .shape_memory = true},
+                  &ref2, f);
+  for (const auto& v : f) EXPECT_LT(v.norm(), 1e-12);
+  // C1 flattens: the force on a convex vertex points inwards.
+  internal_forces(dodeca, g, Neighborhoods::build(dodeca, 1), {.regularity = Regularity::c1}, nullptr, f);
+  for (std::size_t i = 0; i < f.size(); ++i) EXPECT_LT(f[i].dot(g.normal[i]), 0.0);
+}
+
+TEST(SimplexForces, ShapePriorRestoresReferenceUpToSimilarity) {
+  SimplexMesh ref_mesh = SimplexMesh::dual_of(make_torus(6.0, 2.5, 30, 14));
+  const auto ref = SimplexReference::of(compute_geometry(ref_mesh));
+  SimplexMesh m = ref_mesh;
+  std::mt19937 rng(7);
+  std::normal_distribution<double> n(0.0, 0.15);
+  const Mat3d R = Eigen::AngleAxisd(0.4, Vec3d(0, 1, 1).normalized()).toRotationMatrix();
+  for (auto& p : m.points) p = 1.3 * (R * p) + Vec3d(5, 0, -2) + Vec3d(n(rng), n(rng), n(rng));
+  SimplexDeformOptions opt;
+  opt.internal.regularity = Regularity::shape;
+  opt.alpha = 0.5;
+  opt.iterations = 400;
+  opt.tolerance_mm = 1e-6;
+  SimplexDeformer d(m, nullptr, opt);
+  d.set_reference(ref);
+  // Procrustes residual (similarity) to the reference, before and after.
+  auto residual = [&](const std::vector<Vec3d>& pts) {
+    const Mat4d T = fit_transform(TransformClass::similarity, pts, ref_mesh.points);
+    double s = 0;
+    for (std::size_t i = 0; i < pts.size(); ++i)
+      s += (apply_transform(T, pts[i]) - ref_mesh.points[i]).squaredNorm();
+    return std::sqrt(s / static_cast<double>(pts.size()));
+  };
+  const double before = residual(m.points);
+  d.run();
+  const double after = residual(d.mesh().points);
+  EXPECT_GT(before, 0.1);
+  // Known limit (see the issue note): on this torus a slow mode grows again after ~1000
+  // iterations of the exact shape-prior force; within 400 iterations the residual falls by >20×.
+  EXPECT_LT(after, 0.05 * before);
+}
+
+TEST(SimplexForces, ExplicitStabilityBoundOnCheckerboard) {
+  // C1 internal force on a sphere with a high-frequency normal perturbation: it decays for small α
+  // and the explicit scheme refuses α ≥ 2 (the bound of ALGORITHMS §4 for damping 0 < c ≤ 1).
+  SimplexMesh base = sphere_mesh(Vec3d::Zero(), 10.0, 3);
+  SimplexMesh m = base;
+  // Two-colouring along the neighbour graph is impossible on a dual of an icosphere (pentagons);
+  // a random ±0.3 mm normal perturbation has most energy in the high-frequency modes.
+  std::mt19937 rng(1);
+  std::uniform_int_distribution<int> coin(0, 1);
+  for (auto& p : m.points) p += (coin(rng) ? 0.3 : -0.3) * p.normalized();
+  auto roughness = [&](const SimplexMesh& s) {
+    const auto g = compute_geometry(s);
+    double sum = 0;
+    for (double h : g.h) sum += h * h;
+    return std::sqrt(sum / static_cast<double>(g.h.size()));
+  };
+  const double r0 = roughness(m);
+  SimplexDeformOptions opt;
+  opt.internal.regularity = Regularity::c2;
+  opt.alpha = 0.4;
+  opt.iterations = 30;
+  opt.tolerance_mm = 0;
+  SimplexDeformer d(m, nullptr, opt);
+  d.run();
+  EXPECT_LT(roughness(d.mesh()), 0.7 * r0);
+  opt.alpha = 2.5;
+  EXPECT_THROW(SimplexDeformer(m, nullptr, opt), ParameterError);
+}
+
+namespace {
+struct PhantomCase {
+  ImageGeometry grid;
+  Phantom ph;
+};
+PhantomCase ellipsoid_phantom(bool oblique) {
+  PhantomOptions po;
+  po.size = 48;
+  po.spacing = oblique ? Vec3d(1.0, 1.25, 1.5) : Vec3d(1.0, 1.0, 1.0);
+  if (oblique)
+    po.direction = Eigen::AngleAxisd(0.5, Vec3d(1, 2, 3).normalized()).toRotationMatrix();
+  po.noise_sigma = 5.0;
+  po.seed = 3;
+  PhantomCase pc{{}, make_phantom(PhantomKind::ellipsoid, po)};
+  pc.grid = pc.ph.image.geometry();
+  return pc;
+}
+SimplexMesh segment(const PhantomCase& pc, const SimplexDeformOptions& opt, double r0,
+                    Vec3d offset = Vec3d::Zero(), int* iterations = nullptr) {
+  const VectorImage grad = gradient(pc.ph.image.cview(), {.sigma_mm = 1.5});
+  GradientSearch search(grad.c[0], grad.c[1], grad.c[2],
+                        {.range_mm = 6.0, .polarity = Polarity::bright, .balloon_mm = 0.0});
+  SimplexDeformer d(sphere_mesh(fov_centre(pc.grid) + offset, r0, 3), &search, opt);
+  d.run();
+  if (iterations) *iterations = d.iterations_done();
+  return d.mesh();
+}
+} // namespace
+
+TEST(SimplexDeformer, SphereToNoisyEllipsoidPhantom) {
+  for (bool oblique : {false, true}) {
+    const auto pc = ellipsoid_phantom(oblique);
+    const double L = 48.0 * (oblique ? 1.0 : 1.0);
+    SimplexDeformOptions opt;
+    opt.internal.regularity = Regularity::c2;
+    opt.schedule = parse_schedule("rigid,similarity,affine,local");
+    opt.iterations = 150;
+    int its = 0;
+    const SimplexMesh out = segment(pc, opt, 0.25 * L, Vec3d::Zero(), &its);
+    const auto labels = voxelize(out.to_triangles(), pc.grid);
+    const double dsc = dice(labels, pc.ph.labels);
+    EXPECT_GE(dsc, 0.97) << (oblique ? "oblique" : "axis-aligned") << " after " << its << " its";
+    EXPECT_TRUE(mesh_topology(out.to_triangles()).closed);
+  }
+}
+
+TEST(SimplexDeformer, OptionsAreValidated) {
+  SimplexMesh m = sphere_mesh(Vec3d::Zero(), 1.0, 1);
+  SimplexDeformOptions opt;
+  opt.beta = 1.5;
+  EXPECT_THROW(SimplexDeformer(m, nullptr, opt), ParameterError);
+  opt = {};
+  opt.damping = -0.1;
+  EXPECT_THROW(SimplexDeformer(m, nullptr, opt), ParameterError);
+  opt = {};
+  opt.rigidity = 0;
+  EXPECT_THROW(SimplexDeformer(m, nullptr, opt), ParameterError);
+  EXPECT_THROW(parse_schedule("rigid,bspline"), ParameterError);
+  EXPECT_THROW(parse_scheme("rk4"), ParameterError);
+  EXPECT_THROW(parse_regularity("c3"), ParameterError);
+}
+
+TEST(SimplexDeformer, SchemesShareFixedPoints) {
+  // Internal forces only, shape prior from a reference: every scheme converges to the reference.
+  SimplexMesh ref_mesh = sphere_mesh(Vec3d::Zero(), 8.0, 2);
+  for (auto& p : ref_mesh.points) p = Vec3d(1.5 * p.x(), p.y(), 0.8 * p.z());
+  const auto ref = SimplexReference::of(compute_geometry(ref_mesh));
+  SimplexMesh start = ref_mesh;
+  std::mt19937 rng(4);
+  std::normal_distribution<double> n(0.0, 0.2);
+  for (auto& p : start.points) p += Vec3d(n(rng), n(rng), n(rng));
+  for (auto scheme : {Scheme::explicit_euler, Scheme::implicit_damping, Scheme::semi_implicit}) {
+    SimplexDeformOptions opt;
+    opt.scheme = scheme;
+    opt.internal.regularity = Regularity::shape;
+    opt.alpha = scheme == Scheme::semi_implicit ? 5.0 : 0.5;
+    opt.iterations = 600;
+    opt.tolerance_mm = 1e-7;
+    SimplexDeformer d(start, nullptr, opt);
+    d.set_reference(ref);
+    d.run();
+    const Mat4d T = fit_transform(TransformClass::similarity, d.mesh().points, ref_mesh.points);
+    double s = 0;
+    for (std::size_t i = 0; i < ref_mesh.points.size(); ++i)
+      s += (apply_transform(T, d.mesh().points[i]) - ref_mesh.points[i]).squaredNorm();
+    EXPECT_LT(std::sqrt(s / static_cast<double>(ref_mesh.points.size())), 1e-3)
+        << static_cast<int>(scheme);
+  }
+}
