@@ -1,0 +1,243 @@
+// `anatomesh info PATH`: geometry and statistics of an image, or topology and measures of a mesh.
+#include "command.hpp"
+
+#include "anatomesh/core/error.hpp"
+#include "anatomesh/io/image_io.hpp"
+#include "anatomesh/io/mesh_io.hpp"
+#include "anatomesh/mesh/measures.hpp"
+
+#include <fmt/format.h>
+
+#include <filesystem>
+#include <iostream>
+
+namespace fs = std::filesystem;
+
+namespace anatomesh::cli {
+namespace {
+
+std::string human_bytes(double b) {
+  const char* units[] = {"B", "KiB", "MiB", "GiB", "TiB"};
+  int u = 0;
+  while (b >= 1024 && u < 4) {
+    b /= 1024;
+    ++u;
+  }
+  return fmt::format("{:.1f} {}", b, units[u]);
+}
+
+// `+ 0.0` turns −0 into +0 so that JSON shows 0, not -0.0.
+nlohmann::json vec_json(const Vec3d& v) { return {v[0] + 0.0, v[1] + 0.0, v[2] + 0.0}; }
+
+class Info final : public Command {
+public:
+  void add_options(CLI::App& app) override {
+    app.add_option("PATH", path_, "image file, DICOM folder, or mesh file")->required();
+  }
+
+  void run(Context& ctx) override {
+    std::error_code ec;
+    if (!fs::exists(path_, ec)) throw IoError("'" + path_ + "' does not exist");
+    if (is_mesh_path(path_) && !fs::is_directory(path_, ec))
+      run_mesh(ctx);
+    else if (is_image_path(path_))
+      run_image(ctx);
+    else
+      throw FormatError("'" + path_ + "': unknown file extension (images: .nii .nii.gz .nrrd .nhdr "
+                        ".mha .mhd .png .tif .dcm or a DICOM folder; meshes: .vtp .vtk .stl .ply "
+                        ".obj .off)");
+  }
+
+private:
+  void run_image(Context& ctx) {
+    ImageReadResult r;
+    {
+      auto t = ctx.time(Phase::read);
+      r = read_image_ex(path_);
+    }
+    ImageStats s;
+    {
+      auto t = ctx.time(Phase::compute);
+      s = image_stats(r.image);
+    }
+    const ImageGeometry& g = geometry(r.image);
+    const PixelType pt = pixel_type(r.image);
+    const double bytes = static_cast<double>(g.voxel_count()) * double(pixel_type_size(pt));
+
+    nlohmann::json j = ctx.summary();
+    j["kind"] = "image";
+    j["path"] = path_;
+    j["dimension"] = g.dimension;
+    auto size = nlohmann::json::array();
+    for (int a = 0; a < std::max(g.dimension, 2); ++a) size.push_back(g.size[std::size_t(a)]);
+    j["size"] = size;
+    j["spacing"] = vec_json(g.spacing);
+    j["origin"] = vec_json(g.origin);
+    auto dir = nlohmann::json::array();
+    for (int r0 = 0; r0 < 3; ++r0)
+      for (int c = 0; c < 3; ++c) dir.push_back(g.direction(r0, c) + 0.0);
+    j["direction"] = dir;
+    j["handedness"] = g.handedness() < 0 ? "left" : "right";
+    if (g.dimension == 4) {
+      j["time_step"] = g.time_step;
+      j["time_origin"] = g.time_origin;
+    }
+    j["coordinate_system"] = "LPS";
+    j["pixel_type"] = std::string(pixel_type_name(pt));
+    j["voxels"] = g.voxel_count();
+    j["voxel_volume_mm3"] = g.voxel_volume();
+    j["min"] = s.min;
+    j["max"] = s.max;
+    j["mean"] = s.mean;
+    j["stddev"] = s.stddev;
+    j["finite"] = s.finite;
+    j["nan"] = s.nan;
+    j["inf"] = s.inf;
+    j["memory_bytes"] = static_cast<std::int64_t>(bytes);
+    const bool is_dicom = !r.dicom.series_uid.empty() || r.dicom.slices > 0;
+    if (is_dicom) {
+      const auto& d = r.dicom;
+      j["dicom"] = {{"series_uid", d.series_uid},
+                    {"slices", d.slices},
+                    {"min_step_mm", d.min_step_mm},
+                    {"max_step_mm", d.max_step_mm},
+                    {"mean_step_mm", d.mean_step_mm},
+                    {"slice_thickness_mm", d.slice_thickness_mm},
+                    {"unequal_spacing", d.unequal_spacing},
+                    {"gaps", d.gaps},
+                    {"gantry_tilt", d.gantry_tilt},
+                    {"rescale_slope", d.rescale_slope},
+                    {"rescale_intercept", d.rescale_intercept},
+                    {"warnings", d.warnings}};
+    }
+    for (const auto& w : r.dicom.warnings) ctx.warn("'" + path_ + "': " + w);
+    if (s.nan > 0 || s.inf > 0)
+      ctx.warn(fmt::format("'{}' has {} NaN and {} infinite samples", path_, s.nan, s.inf));
+
+    if (!ctx.json()) {
+      std::string sz;
+      for (std::size_t a = 0; a < size.size(); ++a)
+        sz += (a ? " x " : "") + std::to_string(size[a].get<std::int64_t>());
+      std::cout << fmt::format("{}: image\n", path_);
+      std::cout << fmt::format("  size:        {}\n", sz);
+      std::cout << fmt::format("  spacing:     {} {} {} mm\n", g.spacing[0], g.spacing[1],
+                               g.spacing[2]);
+      std::cout << fmt::format("  origin:      {} {} {} mm (LPS)\n", g.origin[0], g.origin[1],
+                               g.origin[2]);
+      for (int r0 = 0; r0 < 3; ++r0)
+        std::cout << fmt::format("  {}  {: .6f} {: .6f} {: .6f}\n",
+                                 r0 == 0 ? "direction:" : "          ", g.direction(r0, 0),
+                                 g.direction(r0, 1), g.direction(r0, 2));
+      std::cout << fmt::format("  handedness:  {}\n", g.handedness() < 0 ? "left" : "right");
+      if (g.dimension == 4) std::cout << fmt::format("  time step:   {} s\n", g.time_step);
+      std::cout << fmt::format("  pixel type:  {}\n", pixel_type_name(pt));
+      std::cout << fmt::format("  min / max:   {} / {}\n", s.min, s.max);
+      std::cout << fmt::format("  mean (sd):   {} ({})\n", s.mean, s.stddev);
+      std::cout << fmt::format("  NaN / Inf:   {} / {}\n", s.nan, s.inf);
+      std::cout << fmt::format("  memory:      {}\n", human_bytes(bytes));
+      if (is_dicom) {
+        std::cout << fmt::format("  DICOM:       {} slices, step {:.4g}..{:.4g} mm, thickness {:.4g} mm\n",
+                                 r.dicom.slices, r.dicom.min_step_mm, r.dicom.max_step_mm,
+                                 r.dicom.slice_thickness_mm);
+        for (const auto& w : r.dicom.warnings) std::cout << "  warning:     " << w << "\n";
+      }
+    }
+    ctx.finish(j);
+  }
+
+  void run_mesh(Context& ctx) {
+    MeshReadResult r;
+    {
+      auto t = ctx.time(Phase::read);
+      r = read_mesh_ex(path_);
+    }
+    MeshTopology topo;
+    double area = 0, volume = 0;
+    Bounds b;
+    {
+      auto t = ctx.time(Phase::compute);
+      topo = mesh_topology(r.mesh);
+      area = mesh_area(r.mesh);
+      volume = mesh_volume(r.mesh);
+      b = mesh_bounds(r.mesh);
+    }
+    nlohmann::json j = ctx.summary();
+    j["kind"] = "mesh";
+    j["path"] = path_;
+    j["vertices"] = static_cast<std::int64_t>(r.mesh.vertex_count());
+    j["referenced_vertices"] = topo.vertices;
+    j["unreferenced_vertices"] = topo.unreferenced_vertices;
+    j["edges"] = topo.edges;
+    j["triangles"] = topo.triangles;
+    j["bounds"] = b.empty ? nlohmann::json(nullptr)
+                          : nlohmann::json{{"min", vec_json(b.min)}, {"max", vec_json(b.max)}};
+    j["area_mm2"] = area;
+    j["volume_mm3"] = volume;
+    j["components"] = topo.components;
+    j["boundary_edges"] = topo.boundary_edges;
+    j["boundary_loops"] = topo.boundary_loops;
+    j["nonmanifold_edges"] = topo.nonmanifold_edges;
+    j["nonmanifold_vertices"] = topo.nonmanifold_vertices;
+    j["euler"] = topo.euler;
+    j["genus"] = topo.genus;
+    j["closed"] = topo.closed;
+    j["oriented"] = topo.oriented;
+    j["coordinate_system"] = "LPS";
+    j["file_coordinate_system"] = std::string(coordinate_system_name(r.file_coordinates));
+    j["file_coordinates_declared"] = r.coordinates_declared;
+    nlohmann::json attrs = nlohmann::json::object();
+    for (const auto& [name, a] : r.mesh.vertex_attributes.items())
+      attrs["vertex:" + name] = a.components;
+    for (const auto& [name, a] : r.mesh.face_attributes.items())
+      attrs["face:" + name] = a.components;
+    j["attributes"] = attrs;
+    if (r.mesh.empty()) ctx.warn("'" + path_ + "' has no triangles");
+
+    if (!ctx.json()) {
+      std::cout << fmt::format("{}: mesh (file in {}{})\n", path_,
+                               coordinate_system_name(r.file_coordinates),
+                               r.coordinates_declared ? "" : ", assumed");
+      std::cout << fmt::format("  vertices:    {} ({} unreferenced)\n", r.mesh.vertex_count(),
+                               topo.unreferenced_vertices);
+      std::cout << fmt::format("  triangles:   {}\n", topo.triangles);
+      std::cout << fmt::format("  edges:       {}\n", topo.edges);
+      if (!b.empty)
+        std::cout << fmt::format("  bounds:      [{:.4g} {:.4g} {:.4g}] .. [{:.4g} {:.4g} {:.4g}] mm (LPS)\n",
+                                 b.min[0], b.min[1], b.min[2], b.max[0], b.max[1], b.max[2]);
+      std::cout << fmt::format("  area:        {:.6g} mm^2\n", area);
+      std::cout << fmt::format("  volume:      {:.6g} mm^3\n", volume);
+      std::cout << fmt::format("  components:  {}\n", topo.components);
+      std::cout << fmt::format("  boundary:    {} edges, {} loops\n", topo.boundary_edges,
+                               topo.boundary_loops);
+      std::cout << fmt::format("  non-manifold: {} edges, {} vertices\n", topo.nonmanifold_edges,
+                               topo.nonmanifold_vertices);
+      std::cout << fmt::format("  euler:       {}\n", topo.euler);
+      std::cout << fmt::format("  genus:       {}\n", topo.genus);
+      std::cout << fmt::format("  closed:      {}\n", topo.closed ? "yes" : "no");
+      std::cout << fmt::format("  oriented:    {}\n", topo.oriented ? "yes" : "no");
+    }
+    ctx.finish(j);
+  }
+
+  std::string path_;
+};
+
+const Registrar reg{{
+    .name = "info",
+    .synopsis = "geometry and statistics of an image, topology and measures of a mesh",
+    .description =
+        "Images: size, spacing (mm), origin (mm, LPS), direction cosines (row-major), pixel type, "
+        "min/max/mean over finite samples, counts of NaN and Inf, memory; DICOM series also show "
+        "their slice spacing and any irregularity (gaps, unequal spacing, gantry tilt).\n"
+        "Meshes: vertices, triangles, bounds, area, enclosed volume (divergence theorem), "
+        "connected components, boundary and non-manifold edges, Euler characteristic, genus, "
+        "closed, oriented.\n"
+        "--json prints one object with \"kind\" = \"image\" or \"mesh\" and the keys above.",
+    .examples = {"anatomesh info t1.nii.gz", "anatomesh info dicom_folder/ --json",
+                 "anatomesh info skin.vtp --json"},
+    .references = {},
+    .make = [] { return std::make_unique<Info>(); },
+}};
+
+} // namespace
+} // namespace anatomesh::cli

@@ -1,0 +1,486 @@
+// Golden CLI cases: `anatomesh info/convert/phantom/slices` end to end, compared with ITK's reader,
+// analytic meshes and ground-truth labels; exit codes and bad input at the command line.
+#include "anatomesh/io/image_io.hpp"
+#include "anatomesh/io/mesh_io.hpp"
+#include "anatomesh/mesh/shapes.hpp"
+#include "itk_geometry_ref.hpp"
+#include "support/paths.hpp"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <fstream>
+#include <iterator>
+#include <limits>
+#include <regex>
+#include <set>
+#include <sstream>
+
+namespace fs = std::filesystem;
+
+namespace anatomesh {
+namespace {
+
+using test::run_cli;
+
+std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
+
+fs::path real_t1() { return test::itk_examples_dir() / "KmeansTest_T1UCharRaw.nii.gz"; }
+fs::path real_mask() { return test::itk_examples_dir() / "KmeansTest_T1RawSkullStrip.nii.gz"; }
+
+nlohmann::json parse_json(const test::RunResult& r) {
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  return nlohmann::json::parse(r.out);
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(f), {}};
+}
+
+int count_lines(const std::string& s) {
+  int n = 0;
+  for (char c : s) n += c == '\n';
+  return n;
+}
+
+/// No temporary files left behind in `dir`.
+void expect_no_temp_files(const fs::path& dir) {
+  for (const auto& e : fs::directory_iterator(dir))
+    EXPECT_EQ(e.path().filename().string().find(".anatomesh-tmp"), std::string::npos)
+        << e.path();
+}
+
+void expect_timing_keys(const nlohmann::json& j) {
+  ASSERT_TRUE(j.contains("seconds"));
+  for (const char* k : {"read", "compute", "write"}) {
+    ASSERT_TRUE(j["seconds"].contains(k)) << k;
+    EXPECT_GE(j["seconds"][k].get<double>(), 0.0);
+  }
+  ASSERT_TRUE(j.contains("threads"));
+  EXPECT_GE(j["threads"].get<int>(), 1);
+}
+
+TEST(CliInfo, RealT1MatchesItkReader) {
+  if (!fs::exists(real_t1())) GTEST_SKIP() << "insighttoolkit5-examples not installed";
+  const auto j = parse_json(run_cli("info --json " + q(real_t1())));
+  EXPECT_EQ(j["kind"], "image");
+  EXPECT_EQ(j["size"], nlohmann::json({128, 128, 62}));
+  EXPECT_EQ(j["spacing"], nlohmann::json({2.0, 2.0, 3.0}));
+  const auto ref = test::itk_read_geometry(real_t1().string());
+  for (int a = 0; a < 3; ++a) {
+    EXPECT_EQ(j["size"][a].get<std::int64_t>(), ref.size[std::size_t(a)]);
+    EXPECT_NEAR(j["spacing"][a].get<double>(), ref.spacing[std::size_t(a)], 1e-6);
+    EXPECT_NEAR(j["origin"][a].get<double>(), ref.origin[std::size_t(a)], 1e-6);
+  }
+  ASSERT_EQ(j["direction"].size(), 9u);
+  for (std::size_t n = 0; n < 9; ++n)
+    EXPECT_NEAR(j["direction"][n].get<double>(), ref.direction[n], 1e-6) << n;
+  EXPECT_NEAR(j["min"].get<double>(), ref.min, 1e-9);
+  EXPECT_NEAR(j["max"].get<double>(), ref.max, 1e-9);
+  EXPECT_NEAR(j["mean"].get<double>(), ref.mean, 1e-9 * std::abs(ref.mean) + 1e-12);
+  EXPECT_TRUE(j.contains("pixel_type"));
+  EXPECT_EQ(j["nan"], 0);
+  EXPECT_EQ(j["inf"], 0);
+  expect_timing_keys(j);
+
+  // Human-readable form names the size and spacing.
+  const auto h = run_cli("info " + q(real_t1()));
+  EXPECT_EQ(h.exit_code, 0) << h.err;
+  EXPECT_NE(h.out.find("128 x 128 x 62"), std::string::npos) << h.out;
+}
+
+struct MeshCase {
+  const char* name;
+  TriMesh mesh;
+};
+
+TEST(CliInfo, AnalyticMeshes) {
+  const auto dir = test::scratch_dir("CliInfoMeshes");
+  const double r = 20;
+  // Icosphere (subdivision 4): area/volume of the inscribed polyhedron are within 0.5% of the
+  // sphere's; Euler 2, genus 0, closed, oriented.
+  {
+    const auto path = dir / "ico.vtp";
+    write_mesh(make_icosphere(Vec3d(3, -4, 5), r, 4), path);
+    const auto j = parse_json(run_cli("info --json " + q(path)));
+    EXPECT_EQ(j["kind"], "mesh");
+    EXPECT_EQ(j["triangles"], 20 * 256);
+    EXPECT_EQ(j["vertices"], 10 * 256 + 2);
+    EXPECT_NEAR(j["area_mm2"].get<double>(), 4 * M_PI * r * r, 0.005 * 4 * M_PI * r * r);
+    EXPECT_NEAR(j["volume_mm3"].get<double>(), 4.0 / 3 * M_PI * r * r * r,
+                0.008 * 4.0 / 3 * M_PI * r * r * r);
+    EXPECT_LT(j["area_mm2"].get<double>(), 4 * M_PI * r * r); // inscribed
+    EXPECT_EQ(j["euler"], 2);
+    EXPECT_EQ(j["genus"], 0);
+    EXPECT_EQ(j["components"], 1);
+    EXPECT_EQ(j["boundary_edges"], 0);
+    EXPECT_EQ(j["nonmanifold_edges"], 0);
+    EXPECT_EQ(j["closed"], true);
+    EXPECT_EQ(j["oriented"], true);
+    EXPECT_NEAR(j["bounds"]["min"][0].get<double>(), 3 - r, 1e-6);
+    EXPECT_NEAR(j["bounds"]["max"][2].get<double>(), 5 + r, 1e-6);
+    expect_timing_keys(j);
+  }
+  // Torus: genus 1, Euler 0.
+  {
+    const auto path = dir / "torus.stl";
+    write_mesh(make_torus(30, 10, 48, 24), path);
+    const auto j = parse_json(run_cli("info --json " + q(path)));
+    EXPECT_EQ(j["euler"], 0);
+    EXPECT_EQ(j["genus"], 1);
+    EXPECT_EQ(j["closed"], true);
+    // Polyhedral torus: area within 1% of 4π²Rr.
+    EXPECT_NEAR(j["area_mm2"].get<double>(), 4 * M_PI * M_PI * 300, 0.01 * 4 * M_PI * M_PI * 300);
+  }
+  // Open cylinder: 2 boundary loops, 2·n_around boundary edges, not closed, Euler 0.
+  {
+    const auto path = dir / "cyl.ply";
+    write_mesh(make_cylinder(10, 40, 32, 5), path);
+    const auto j = parse_json(run_cli("info --json " + q(path)));
+    EXPECT_EQ(j["boundary_loops"], 2);
+    EXPECT_EQ(j["boundary_edges"], 64);
+    EXPECT_EQ(j["closed"], false);
+    EXPECT_EQ(j["euler"], 0);
+  }
+}
+
+TEST(CliInfo, NanImageReportsNanCount) {
+  const auto dir = test::scratch_dir("CliInfoNan");
+  ImageGeometry g;
+  g.size = {6, 5, 4, 1};
+  g.spacing = {0.5, 1.5, 2.5};
+  Image<float> img(g, 7.0f);
+  img[3] = std::numeric_limits<float>::quiet_NaN();
+  img[10] = std::numeric_limits<float>::quiet_NaN();
+  img[11] = std::numeric_limits<float>::infinity();
+  img[12] = -2.0f;
+  const auto path = dir / "nan.nrrd";
+  write_image(AnyImage(img), path);
+  const auto r = run_cli("info --json " + q(path));
+  const auto j = parse_json(r);
+  EXPECT_EQ(j["nan"], 2);
+  EXPECT_EQ(j["inf"], 1);
+  EXPECT_EQ(j["min"], -2.0);
+  EXPECT_EQ(j["max"], 7.0);
+  EXPECT_NE(r.err.find("NaN"), std::string::npos) << "a warning on stderr: " << r.err;
+}
+
+TEST(CliConvert, ImageRoundTripWithPixelTypeKeepsObliqueGeometry) {
+  const auto dir = test::scratch_dir("CliConvertImage");
+  ImageGeometry g;
+  g.size = {9, 7, 5, 1};
+  g.spacing = {0.7, 1.3, 2.9};
+  g.origin = {-12.5, 30.25, 7.0};
+  const double c = std::cos(0.4), s = std::sin(0.4);
+  g.direction << c, -s, 0, s, c, 0, 0, 0, -1; // oblique and left-handed
+  Image<float> img(g);
+  for (std::int64_t n = 0; n < img.count(); ++n) img[n] = float(n % 97) - 20.25f;
+  const auto in = dir / "in.nii.gz";
+  write_image(AnyImage(img), in);
+  const auto out = dir / "out.nrrd";
+  const auto r = run_cli("convert --json --pixel-type i16 " + q(in) + " " + q(out));
+  const auto j = parse_json(r);
+  EXPECT_EQ(j["pixel_type"], "i16");
+  expect_timing_keys(j);
+  const AnyImage back = read_image(out);
+  ASSERT_EQ(pixel_type(back), PixelType::i16);
+  const auto& b = std::get<Image<std::int16_t>>(back);
+  EXPECT_TRUE(b.geometry().same_grid(g, 1e-5));
+  for (std::int64_t n = 0; n < img.count(); ++n)
+    ASSERT_EQ(b[n], std::int16_t(std::lround(img[n]))) << n;
+  // Sidecar with provenance.
+  const auto side = nlohmann::json::parse(slurp(fs::path(out.string() + ".json")));
+  EXPECT_EQ(side["coordinate_system"], "LPS");
+  ASSERT_EQ(side["inputs"].size(), 1u);
+  EXPECT_EQ(side["inputs"][0]["sha256"].get<std::string>().size(), 64u);
+  EXPECT_NE(side["command_line"].get<std::string>().find("convert"), std::string::npos);
+  // And info on the converted file agrees.
+  const auto ji = parse_json(run_cli("info --json " + q(out)));
+  EXPECT_EQ(ji["pixel_type"], "i16");
+  EXPECT_EQ(ji["size"], nlohmann::json({9, 7, 5}));
+}
+
+TEST(CliConvert, MeshToRasNegatesXandY) {
+  const auto dir = test::scratch_dir("CliConvertMesh");
+  const TriMesh m = make_icosphere(Vec3d(10, -20, 30), 5, 2);
+  const auto in = dir / "in.vtp";
+  write_mesh(m, in);
+  const auto out = dir / "out.vtk";
+  const auto j = parse_json(run_cli("convert --json --ras " + q(in) + " " + q(out)));
+  EXPECT_EQ(j["coordinate_system"], "RAS");
+  // Reading the RAS file (declared in its header) gives the LPS points back ...
+  const auto back = read_mesh_ex(out);
+  ASSERT_EQ(back.mesh.vertex_count(), m.vertex_count());
+  for (std::size_t i = 0; i < m.vertex_count(); ++i)
+    ASSERT_NEAR((back.mesh.points[i] - m.points[i]).norm(), 0, 1e-5);
+  // ... and says that the file is in RAS.
+  EXPECT_EQ(back.file_coordinates, CoordinateSystem::RAS);
+  const auto side = nlohmann::json::parse(slurp(fs::path(out.string() + ".json")));
+  EXPECT_EQ(side["coordinate_system"], "RAS");
+  // The file itself holds RAS: in an ASCII .obj, every "v x y z" line is (−x, −y, z) of LPS.
+  const auto obj = dir / "out.obj";
+  EXPECT_EQ(run_cli("convert --quiet --ras " + q(in) + " " + q(obj)).exit_code, 0);
+  std::istringstream text(slurp(obj));
+  std::string line;
+  std::size_t vi = 0;
+  while (std::getline(text, line)) {
+    if (line.rfind("v ", 0) != 0) continue;
+    std::istringstream ls(line.substr(2));
+    double x, y, z;
+    ls >> x >> y >> z;
+    ASSERT_LT(vi, m.vertex_count());
+    EXPECT_NEAR(x, -m.points[vi][0], 1e-4);
+    EXPECT_NEAR(y, -m.points[vi][1], 1e-4);
+    EXPECT_NEAR(z, m.points[vi][2], 1e-4);
+    ++vi;
+  }
+  EXPECT_EQ(vi, m.vertex_count());
+}
+
+TEST(CliConvert, RefusesImageToMeshAndMeshOptionsOnImages) {
+  const auto dir = test::scratch_dir("CliConvertRefuse");
+  ImageGeometry g;
+  g.size = {4, 4, 4, 1};
+  const auto in = dir / "in.nrrd";
+  write_image(AnyImage(Image<std::uint8_t>(g, 1)), in);
+  auto r = run_cli("convert " + q(in) + " " + q(dir / "out.vtp"));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.err.rfind("anatomesh: error: ", 0), 0u) << r.err;
+  EXPECT_NE(r.err.find("in.nrrd"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir / "out.vtp"));
+  r = run_cli("convert --ras " + q(in) + " " + q(dir / "out.nii"));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("--ras"), std::string::npos) << r.err;
+  r = run_cli("convert --pixel-type u7 " + q(in) + " " + q(dir / "out.nii"));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("--pixel-type"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir / "out.nii"));
+}
+
+TEST(CliPhantom, AnalyticVolumeMatchesLabelCount) {
+  const auto dir = test::scratch_dir("CliPhantom");
+  const auto img = dir / "p.nii.gz", lab = dir / "p_labels.nii.gz";
+  const auto r = run_cli("phantom sphere " + q(img) + " --size 40 --spacing 1,1.25,2 --labels " +
+                         q(lab) + " --json");
+  const auto j = parse_json(r);
+  expect_timing_keys(j);
+  ASSERT_EQ(j["objects"].size(), 1u);
+  const double v = j["objects"][0]["volume_mm3"].get<double>();
+  const double a = j["objects"][0]["area_mm2"].get<double>();
+  // Analytic sphere: radius from the volume; the area must agree with it.
+  const double rad = std::cbrt(v * 3 / (4 * M_PI));
+  EXPECT_NEAR(a, 4 * M_PI * rad * rad, 1e-6 * a);
+  const AnyImage labels = read_image(lab);
+  const auto& g = geometry(labels);
+  EXPECT_EQ(g.size[0], 40);
+  EXPECT_NEAR(g.spacing[2], 2.0, 1e-9);
+  const auto l8 = std::get<Image<std::uint8_t>>(cast_image(labels, PixelType::u8));
+  std::int64_t n = 0;
+  for (std::int64_t i = 0; i < l8.count(); ++i) n += l8[i] == 1;
+  const double h = 0.5 * g.spacing.norm(); // half the voxel diagonal
+  EXPECT_NEAR(double(n) * g.voxel_volume(), v, a * h);
+  EXPECT_NEAR(double(n) * g.voxel_volume(), v, 0.06 * v);
+  EXPECT_TRUE(fs::exists(fs::path(img.string() + ".json")));
+  EXPECT_TRUE(fs::exists(fs::path(lab.string() + ".json")));
+}
+
+TEST(CliPhantom, BadParametersNameTheParameter) {
+  const auto dir = test::scratch_dir("CliPhantomBad");
+  auto r = run_cli("phantom sphere " + q(dir / "a.nii") + " --spacing 1,0,1");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("--spacing"), std::string::npos) << r.err;
+  r = run_cli("phantom sphere " + q(dir / "a.nii") + " --spacing 1,2");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("--spacing"), std::string::npos) << r.err;
+  r = run_cli("phantom blob " + q(dir / "a.nii"));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("blob"), std::string::npos) << r.err;
+  r = run_cli("phantom sphere " + q(dir / "a.nii") + " --noise -3");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("--noise"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir / "a.nii"));
+}
+
+TEST(CliSlices, RealT1HasTrueAspectAndDeterministicPixels) {
+  if (!fs::exists(real_t1())) GTEST_SKIP() << "insighttoolkit5-examples not installed";
+  const auto dir = test::scratch_dir("CliSlices");
+  const auto a = dir / "a.png", b = dir / "b.png";
+  const auto j = parse_json(run_cli("slices --json --threads 0 " + q(real_t1()) + " " + q(a) +
+                                    " --labels " + q(real_mask())));
+  expect_timing_keys(j);
+  ASSERT_EQ(j["panels"].size(), 3u);
+  // The T1's grid: 128 × 2 mm along x, 62 × 3 mm along one world axis, 128 × 2 mm along another
+  // (its direction matrix permutes axes): each panel's extent in mm is its pair of world extents.
+  const auto ref = test::itk_read_geometry(real_t1().string());
+  std::array<double, 3> extent{0, 0, 0}; // world x, y, z extents (mm) of the voxel grid
+  for (int w = 0; w < 3; ++w)
+    for (int a2 = 0; a2 < 3; ++a2)
+      extent[std::size_t(w)] += std::abs(ref.direction[std::size_t(w * 3 + a2)]) *
+                                double(ref.size[std::size_t(a2)]) * ref.spacing[std::size_t(a2)];
+  const std::array<std::array<int, 2>, 3> axes{{{0, 1}, {0, 2}, {1, 2}}}; // axial, coronal, sagittal
+  const char* names[] = {"axial", "coronal", "sagittal"};
+  for (std::size_t n = 0; n < 3; ++n) {
+    const auto& p = j["panels"][n];
+    EXPECT_EQ(p["orientation"], names[n]);
+    const double px = p["pixel_mm"].get<double>();
+    EXPECT_NEAR(p["width"].get<double>() * px, extent[std::size_t(axes[n][0])], px + 1e-6) << n;
+    EXPECT_NEAR(p["height"].get<double>() * px, extent[std::size_t(axes[n][1])], px + 1e-6) << n;
+  }
+  // Same picture with another thread count.
+  const auto r2 = run_cli("slices --quiet --threads 2 " + q(real_t1()) + " " + q(b) + " --labels " +
+                          q(real_mask()));
+  EXPECT_EQ(r2.exit_code, 0) << r2.err;
+  EXPECT_EQ(r2.err, "");
+  EXPECT_EQ(slurp(a), slurp(b));
+  EXPECT_GT(fs::file_size(a), 1000u);
+  EXPECT_EQ(slurp(a).substr(1, 3), "PNG");
+  // Bad options.
+  auto r = run_cli("slices " + q(real_t1()) + " " + q(dir / "c.png") + " --window 5,1");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("--window"), std::string::npos) << r.err;
+  r = run_cli("slices " + q(real_t1()) + " " + q(dir / "c.png") + " --index 0,0,500");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("--index"), std::string::npos) << r.err;
+  r = run_cli("slices " + q(real_t1()) + " " + q(dir / "c.png") + " --index 1,1,1 --world 0,0,0");
+  EXPECT_EQ(r.exit_code, 2);
+  r = run_cli("slices " + q(real_t1()) + " " + q(dir / "c.jpg"));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_FALSE(fs::exists(dir / "c.png"));
+  EXPECT_FALSE(fs::exists(dir / "c.jpg"));
+}
+
+TEST(CliExitCodes, UsageErrorsExitTwo) {
+  for (const char* args : {"", "nosuchcommand", "info", "info --bogus x.nii", "info --threads -3 x.nii",
+                           "phantom sphere", "convert onlyone.nii"}) {
+    const auto r = run_cli(args);
+    EXPECT_EQ(r.exit_code, 2) << args << ": " << r.err;
+    EXPECT_FALSE(r.err.empty()) << args;
+    EXPECT_TRUE(r.out.empty()) << args;
+  }
+}
+
+TEST(CliExitCodes, MissingFileIsOneLineNamingIt) {
+  const auto dir = test::scratch_dir("CliMissing");
+  for (const char* cmd : {"info", "convert", "slices"}) {
+    std::string args = std::string(cmd) + " " + q(dir / "nothere.nii.gz");
+    if (std::string(cmd) == "convert") args += " " + q(dir / "o.nii.gz");
+    if (std::string(cmd) == "slices") args += " " + q(dir / "o.png");
+    const auto r = run_cli(args);
+    EXPECT_EQ(r.exit_code, 1) << cmd;
+    EXPECT_EQ(r.err.rfind("anatomesh: error: ", 0), 0u) << r.err;
+    EXPECT_EQ(count_lines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find("nothere.nii.gz"), std::string::npos) << r.err;
+  }
+}
+
+TEST(CliExitCodes, ExistingOutputWithoutForceIsUntouched) {
+  const auto dir = test::scratch_dir("CliForce");
+  const auto out = dir / "p.nii.gz";
+  {
+    std::ofstream f(out);
+    f << "keep me";
+  }
+  auto r = run_cli("phantom sphere " + q(out) + " --size 8");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("p.nii.gz"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("--force"), std::string::npos) << r.err;
+  EXPECT_EQ(slurp(out), "keep me");
+  expect_no_temp_files(dir);
+  r = run_cli("phantom sphere " + q(out) + " --size 8 --force --quiet");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(slurp(out), "keep me");
+  EXPECT_EQ(geometry(read_image(out)).size[0], 8);
+}
+
+TEST(CliExitCodes, TruncatedInputLeavesNoPartialOutput) {
+  const auto dir = test::scratch_dir("CliTruncated");
+  ImageGeometry g;
+  g.size = {32, 32, 16, 1};
+  Image<std::int16_t> img(g, 5);
+  const auto full = dir / "full.nrrd";
+  write_image(AnyImage(img), full, {.force = false, .compress = false});
+  const std::string bytes = slurp(full);
+  const auto cut = dir / "cut.nrrd";
+  {
+    std::ofstream f(cut, std::ios::binary);
+    f << bytes.substr(0, bytes.size() / 2);
+  }
+  for (const std::string out : {"o.nii.gz", "o.mha"}) {
+    const auto r = run_cli("convert " + q(cut) + " " + q(dir / out));
+    EXPECT_EQ(r.exit_code, 1) << r.err;
+    EXPECT_EQ(r.err.rfind("anatomesh: error: ", 0), 0u) << r.err;
+    EXPECT_EQ(count_lines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find("cut.nrrd"), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(dir / out));
+  }
+  const auto ri = run_cli("info " + q(cut));
+  EXPECT_EQ(ri.exit_code, 1);
+  expect_no_temp_files(dir);
+  // A truncated mesh too.
+  const auto mesh = dir / "m.stl";
+  write_mesh(make_icosphere(Vec3d::Zero(), 3, 2), mesh);
+  const std::string mb = slurp(mesh);
+  {
+    std::ofstream f(dir / "mcut.stl", std::ios::binary);
+    f << mb.substr(0, mb.size() - 100);
+  }
+  const auto rm = run_cli("convert " + q(dir / "mcut.stl") + " " + q(dir / "m2.vtp"));
+  EXPECT_EQ(rm.exit_code, 1) << rm.err;
+  EXPECT_FALSE(fs::exists(dir / "m2.vtp"));
+  expect_no_temp_files(dir);
+}
+
+TEST(CliExitCodes, UnknownExtensionIsRefused) {
+  const auto dir = test::scratch_dir("CliUnknownExt");
+  const auto in = dir / "data.xyz";
+  {
+    std::ofstream f(in);
+    f << "hello";
+  }
+  auto r = run_cli("info " + q(in));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.err.rfind("anatomesh: error: ", 0), 0u) << r.err;
+  EXPECT_NE(r.err.find("data.xyz"), std::string::npos) << r.err;
+  r = run_cli("phantom sphere " + q(dir / "out.xyz") + " --size 8");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("out.xyz"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir / "out.xyz"));
+}
+
+TEST(CliHelp, EveryCommandHasHelpAndVersion) {
+  const auto top = run_cli("--help");
+  ASSERT_EQ(top.exit_code, 0) << top.err;
+  // The subcommand list of the top-level help.
+  std::set<std::string> commands;
+  std::istringstream in(top.out);
+  std::string line;
+  bool in_list = false;
+  while (std::getline(in, line)) {
+    if (line.rfind("Subcommands:", 0) == 0) {
+      in_list = true;
+      continue;
+    }
+    std::smatch m;
+    if (in_list && std::regex_match(line, m, std::regex(R"(^  ([a-z][a-z0-9-]*)\s.*)")))
+      commands.insert(m[1]);
+  }
+  for (const char* c : {"info", "convert", "phantom", "slices"}) EXPECT_TRUE(commands.count(c)) << c;
+  const auto v = run_cli("--version");
+  EXPECT_EQ(v.exit_code, 0);
+  EXPECT_FALSE(v.out.empty());
+  for (const auto& c : commands) {
+    const auto h = run_cli(c + " --help");
+    EXPECT_EQ(h.exit_code, 0) << c << ": " << h.err;
+    EXPECT_NE(h.out.find("--force"), std::string::npos) << c;
+    EXPECT_NE(h.out.find("--threads"), std::string::npos) << c;
+    EXPECT_NE(h.out.find("--json"), std::string::npos) << c;
+    const auto hv = run_cli(c + " --version");
+    EXPECT_EQ(hv.exit_code, 0) << c << ": " << hv.err;
+    EXPECT_EQ(hv.out, v.out) << c;
+  }
+}
+
+} // namespace
+} // namespace anatomesh
