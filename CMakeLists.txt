@@ -25,7 +25,8 @@ find_package(Threads REQUIRED)
 # ITK and VTK are found here but linked only by src/io, src/report and the tests (DESIGN.md §2).
 find_package(ITK 5 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIONIFTI ITKIONRRD ITKIOMeta
              ITKIOPNG ITKIOTIFF ITKIOGDCM ITKImageIntensity
-             ITKSmoothing ITKMathematicalMorphology) # Smoothing, Morphology: filter tests (F)
+             ITKSmoothing ITKMathematicalMorphology # Smoothing, Morphology: filter tests (F)
+             ITKRegionGrowing) # RegionGrowing: ConnectedThreshold reference in segment tests (D)
 find_package(VTK 9 REQUIRED COMPONENTS CommonCore CommonDataModel IOLegacy IOXML IOGeometry IOPLY
              IOImage FiltersCore)
 # One Eigen for the whole project: ITK 5.2 (Debian) bundles Eigen 3.3.9 unmangled in namespace

@@ -22,9 +22,11 @@
 ///    Schabel's phantom3d), unit cube scaled by 0.45 L; label = the last ellipsoid of the table
 ///    that contains the voxel; intensity = 100 × the sum of the contrasts of all containing ones.
 ///  - brain3 [1 CSF, 2 grey, 3 white]: three nested smooth star-shaped blobs (the same
-///    low-order harmonic shape at scales 0.36, 0.26, 0.17 L); intensities 30 / 70 / 100 (a T1-like
+///    low-order harmonic shape at scales 0.36, 0.31, 0.24 L: about 36 / 34 / 30 % of the
+///    brain volume); intensities 30 / 70 / 100 (a T1-like
 ///    grey/white contrast of 1.43, so that a ±25 % bias makes the classes overlap), times a
-///    smooth gain 1 + F·g(x), |g| ≤ 1, plus Gaussian noise. Volumes are those of the shells.
+///    smooth gain 1 + F·g(x / R_csf), |g| ≤ 1 (it spans most of ±F inside the brain), plus Gaussian
+///    noise. Volumes are those of the shells.
 ///  - beating [1]: 4D; frame f of `frames` is an ellipsoid with semi-axes
 ///    (0.36, 0.30, 0.40) L · (s(f), s(f), 1/√s(f)), s(f) = 1 − 0.15 (1 − cos(2π f / frames)), over
 ///    one period; time_step = 0.8 s / frames. Per-frame analytic volumes in `frame_volumes_mm3`.
