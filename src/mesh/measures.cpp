@@ -88,23 +88,42 @@ MeshTopology mesh_topology(const TriMesh& mesh) {
   for (const auto r : referenced) topo.vertices += r;
   topo.unreferenced_vertices = static_cast<std::int64_t>(nv) - topo.vertices;
 
-  // Half-edges sorted by undirected key: equal keys are adjacent (O(n log n)).
+  // Half-edges grouped by undirected key (min << 32 | max) so that equal keys are adjacent:
+  // a counting sort by the smaller vertex (O(n)), then a stable insertion sort by the larger one
+  // inside each vertex's short bucket. Stable throughout, so ties keep triangle order.
+  std::vector<std::uint32_t> bucket(nv + 1, 0);
+  for (const auto& f : mesh.triangles)
+    for (int k = 0; k < 3; ++k)
+      ++bucket[std::min(static_cast<std::uint32_t>(f[static_cast<std::size_t>(k)]),
+                        static_cast<std::uint32_t>(f[static_cast<std::size_t>((k + 1) % 3)])) +
+               1];
+  for (std::size_t v = 0; v < nv; ++v) bucket[v + 1] += bucket[v];
   std::vector<HalfEdge> he(3 * nt);
-  parallel_for(0, static_cast<std::int64_t>(nt), kGrain, [&](std::int64_t b, std::int64_t e) {
-    for (std::int64_t t = b; t < e; ++t) {
-      const auto& f = mesh.triangles[static_cast<std::size_t>(t)];
+  {
+    std::vector<std::uint32_t> fill(bucket.begin(), bucket.end() - 1);
+    for (std::size_t t = 0; t < nt; ++t) {
+      const auto& f = mesh.triangles[t];
       for (int k = 0; k < 3; ++k) {
         const auto a = static_cast<std::uint32_t>(f[static_cast<std::size_t>(k)]);
         const auto c = static_cast<std::uint32_t>(f[static_cast<std::size_t>((k + 1) % 3)]);
         const std::uint64_t lo = std::min(a, c), hi = std::max(a, c);
-        he[static_cast<std::size_t>(3 * t + k)] = {(lo << 32) | hi, static_cast<std::int32_t>(t),
-                                                   static_cast<std::int8_t>(k), a < c};
+        he[fill[lo]++] = {(lo << 32) | hi, static_cast<std::int32_t>(t),
+                          static_cast<std::int8_t>(k), a < c};
       }
     }
-  });
-  std::sort(he.begin(), he.end(), [](const HalfEdge& x, const HalfEdge& y) {
-    return x.key != y.key ? x.key < y.key
-                          : (x.tri != y.tri ? x.tri < y.tri : x.corner < y.corner);
+  }
+  parallel_for(0, static_cast<std::int64_t>(nv), kGrain, [&](std::int64_t b, std::int64_t e) {
+    for (std::int64_t v = b; v < e; ++v) {
+      const auto first = he.begin() + bucket[static_cast<std::size_t>(v)];
+      const auto last = he.begin() + bucket[static_cast<std::size_t>(v) + 1];
+      if (last - first > 32) { // a high-degree vertex (fan apex): O(d log d)
+        std::stable_sort(first, last,
+                         [](const HalfEdge& x, const HalfEdge& y) { return x.key < y.key; });
+        continue;
+      }
+      for (auto i = first + (first != last); i < last; ++i) // stable insertion sort by key
+        for (auto j = i; j > first && (j - 1)->key > j->key; --j) std::iter_swap(j - 1, j);
+    }
   });
 
   DisjointSets vsets = vertex_sets(mesh);

@@ -5,8 +5,9 @@
 /// characteristic, genus, orientation), bounds. All lengths in mm.
 ///
 /// Method. `mesh_topology` makes three half-edges per triangle, keyed by the sorted vertex pair
-/// (min << 32 | max), sorts them (O(n log n) for n triangles) so that the half-edges of one
-/// undirected edge are adjacent, and classifies each edge by its number of triangles: 1 =
+/// (min << 32 | max), and groups them so that the half-edges of one undirected edge are adjacent
+/// (counting sort by the smaller vertex, then a stable sort by the larger one inside each vertex's
+/// bucket: O(n) for bounded vertex degree, O(n log n) at worst), and classifies each edge by its number of triangles: 1 =
 /// boundary, 2 = interior (oriented when the two triangles traverse it in opposite directions),
 /// 3+ = non-manifold. Components are found by union-find over vertices joined by triangles;
 /// fans around a vertex by union-find over triangle corners joined across interior edges.
