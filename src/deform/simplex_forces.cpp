@@ -141,31 +141,46 @@ bool sample_trilinear(ImageView<const float> img, const Vec3d& world, float& val
 
 GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz,
                                GradientSearchOptions opt)
-    : gx_(std::move(gx)), gy_(std::move(gy)), gz_(std::move(gz)), opt_(opt) {
-  if (!gx_.geometry().same_grid(gy_.geometry()) || !gx_.geometry().same_grid(gz_.geometry()))
+    : grid_(gx.geometry()), opt_(opt) {
+  if (!gx.geometry().same_grid(gy.geometry()) || !gx.geometry().same_grid(gz.geometry()))
     throw ParameterError("gradient components are on different grids");
   if (!(opt_.range_mm > 0) || !std::isfinite(opt_.range_mm))
     throw ParameterError("--range: must be positive (mm)");
   if (!(opt_.min_cos >= 0 && opt_.min_cos < 1))
     throw ParameterError("gradient search: min_cos must be in [0, 1)");
   if (!std::isfinite(opt_.balloon_mm)) throw ParameterError("--balloon: must be finite");
-  const auto& sp = gx_.geometry().spacing;
-  if (opt_.step_mm <= 0) opt_.step_mm = 0.5 * sp.minCoeff();
-  if (opt_.threshold <= 0) {
-    double mx = 0;
-    for (std::int64_t i = 0; i < gx_.count(); ++i)
-      mx = std::max(mx, std::sqrt(double(gx_[i]) * gx_[i] + double(gy_[i]) * gy_[i] +
-                                  double(gz_[i]) * gz_[i]));
-    opt_.threshold = 0.1 * mx;
+  world_to_index_ = grid_.spacing.cwiseInverse().asDiagonal() * grid_.direction.transpose();
+  g_.resize(static_cast<std::size_t>(gx.count()));
+  double mx = 0;
+  for (std::int64_t i = 0; i < gx.count(); ++i) {
+    g_[static_cast<std::size_t>(i)] = Eigen::Vector3f(gx[i], gy[i], gz[i]);
+    mx = std::max(mx, static_cast<double>(g_[static_cast<std::size_t>(i)].norm()));
   }
+  if (opt_.step_mm <= 0) opt_.step_mm = 0.5 * grid_.spacing.minCoeff();
+  if (opt_.threshold <= 0) opt_.threshold = 0.1 * mx;
 }
 
-bool GradientSearch::sample(const Vec3d& p, Vec3d& grad) const {
-  float x, y, z;
-  if (!sample_trilinear(gx_.view(), p, x) || !sample_trilinear(gy_.view(), p, y) ||
-      !sample_trilinear(gz_.view(), p, z))
+bool GradientSearch::sample_index(const Vec3d& x, Vec3d& grad) const {
+  const auto& s = grid_.size;
+  const bool flat = s[2] == 1;
+  if (!(x[0] >= 0 && x[1] >= 0 && x[0] <= static_cast<double>(s[0] - 1) &&
+        x[1] <= static_cast<double>(s[1] - 1)))
     return false;
-  grad = Vec3d(x, y, z);
+  if (!flat && !(x[2] >= 0 && x[2] <= static_cast<double>(s[2] - 1))) return false;
+  const auto i0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[0]), std::max<std::int64_t>(s[0] - 2, 0));
+  const auto j0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[1]), std::max<std::int64_t>(s[1] - 2, 0));
+  const auto k0 = flat ? 0 : std::min<std::int64_t>(static_cast<std::int64_t>(x[2]), std::max<std::int64_t>(s[2] - 2, 0));
+  const float fx = static_cast<float>(x[0] - static_cast<double>(i0));
+  const float fy = static_cast<float>(x[1] - static_cast<double>(j0));
+  const float fz = flat ? 0.f : static_cast<float>(x[2] - static_cast<double>(k0));
+  const std::int64_t dx = s[0] > 1 ? 1 : 0, dy = s[1] > 1 ? s[0] : 0, dz = flat ? 0 : s[0] * s[1];
+  const auto* p = g_.data() + (k0 * s[1] + j0) * s[0] + i0;
+  const Eigen::Vector3f c00 = p[0] * (1 - fx) + p[dx] * fx;
+  const Eigen::Vector3f c10 = p[dy] * (1 - fx) + p[dy + dx] * fx;
+  const Eigen::Vector3f c01 = p[dz] * (1 - fx) + p[dz + dx] * fx;
+  const Eigen::Vector3f c11 = p[dz + dy] * (1 - fx) + p[dz + dy + dx] * fx;
+  const Eigen::Vector3f v = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz;
+  grad = v.cast<double>();
   return true;
 }
 
@@ -183,12 +198,13 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
       const auto i = static_cast<std::size_t>(ii);
       const Vec3d& nrm = g.normal[i];
       if (nrm.squaredNorm() < 0.5) continue;
-      const Vec3d& p = mesh.points[i];
-      // Sample the whole line once (k = −K−1 .. K+1), then scan nearest-first.
+      // Sample the whole line once (k = −K−1 .. K+1) in index space, then scan nearest-first.
+      const Vec3d x0 = world_to_index_ * (mesh.points[i] - grid_.origin);
+      const Vec3d dxk = world_to_index_ * (opt_.step_mm * nrm);
       for (int k = -K - 1; k <= K + 1; ++k) {
         Vec3d gr;
         const auto idx = static_cast<std::size_t>(k + K + 1);
-        if (!sample(p + (k * opt_.step_mm) * nrm, gr)) {
+        if (!sample_index(x0 + static_cast<double>(k) * dxk, gr)) {
           mag[idx] = -1.0;
           ok[idx] = 0;
           continue;

@@ -80,8 +80,11 @@ public:
   const GradientSearchOptions& options() const { return opt_; }
 
 private:
-  bool sample(const Vec3d& p, Vec3d& grad) const;
-  Image<float> gx_, gy_, gz_;
+  /// Trilinear gradient at continuous index `x`; false outside the grid.
+  bool sample_index(const Vec3d& x, Vec3d& grad) const;
+  ImageGeometry grid_;
+  Mat3d world_to_index_; ///< (D·S)⁻¹
+  std::vector<Eigen::Vector3f> g_; ///< interleaved gradient, one cache line per voxel corner read
   GradientSearchOptions opt_;
 };
 

@@ -1,0 +1,255 @@
+#include "segment_simplex.hpp"
+
+#include "anatomesh/core/error.hpp"
+#include "anatomesh/deform/simplex_deformer.hpp"
+#include "anatomesh/image/filters.hpp"
+#include "anatomesh/io/image_io.hpp"
+#include "anatomesh/io/mesh_io.hpp"
+#include "anatomesh/io/provenance.hpp"
+#include "anatomesh/mesh/cuberille.hpp"
+#include "anatomesh/mesh/measures.hpp"
+#include "anatomesh/mesh/shapes.hpp"
+#include "anatomesh/mesh/voxelize.hpp"
+
+#include <chrono>
+#include <map>
+#include <cmath>
+#include <filesystem>
+#include <iostream>
+#include <sstream>
+
+namespace fs = std::filesystem;
+
+namespace anatomesh::cli {
+namespace {
+
+std::vector<double> parse_numbers(const std::string& text, const std::string& what) {
+  std::vector<double> v;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    try {
+      std::size_t used = 0;
+      v.push_back(std::stod(item, &used));
+      if (used != item.size() || !std::isfinite(v.back())) throw std::invalid_argument(item);
+    } catch (const std::exception&) {
+      throw ParameterError(what + ": '" + text + "' is not a comma-separated list of numbers");
+    }
+  }
+  return v;
+}
+
+/// Icosphere level whose dual has about `n` vertices (20·4^k).
+int level_for_vertices(int n) {
+  int k = 0;
+  while (k < 7 && 20.0 * std::pow(4.0, k + 1) <= 1.5 * n) ++k;
+  return k;
+}
+
+/// Global refinement (ALGORITHMS §3): dual → 1-to-4 midpoint subdivision → dual.
+SimplexMesh refine(const SimplexMesh& s) {
+  TriMesh t = s.dual_triangles();
+  TriMesh out;
+  out.points = t.points;
+  std::map<std::pair<int, int>, int> mid;
+  auto midpoint = [&](int a, int b) {
+    auto key = std::minmax(a, b);
+    auto it = mid.find(key);
+    if (it != mid.end()) return it->second;
+    const int id = static_cast<int>(out.points.size());
+    out.points.push_back(0.5 * (t.points[static_cast<std::size_t>(a)] + t.points[static_cast<std::size_t>(b)]));
+    mid.emplace(key, id);
+    return id;
+  };
+  for (const auto& f : t.triangles) {
+    const int ab = midpoint(f[0], f[1]), bc = midpoint(f[1], f[2]), ca = midpoint(f[2], f[0]);
+    out.triangles.push_back({f[0], ab, ca});
+    out.triangles.push_back({f[1], bc, ab});
+    out.triangles.push_back({f[2], ca, bc});
+    out.triangles.push_back({ab, bc, ca});
+  }
+  return SimplexMesh::dual_of(out);
+}
+
+SimplexMesh initial_mesh(const SimplexArgs& a, const ImageGeometry& g, int level) {
+  const int modes = (!a.init.empty()) + (!a.init_mesh.empty()) + (!a.init_mask.empty());
+  if (modes != 1)
+    throw ParameterError("segment simplex: give exactly one of --init sphere:X,Y,Z,R, "
+                         "--init-mesh FILE, --init-mask LABELS");
+  if (!a.init.empty()) {
+    if (a.init.rfind("sphere:", 0) != 0)
+      throw ParameterError("--init: '" + a.init + "' (expected sphere:X,Y,Z,R in world mm)");
+    const auto v = parse_numbers(a.init.substr(7), "--init");
+    if (v.size() != 4 || !(v[3] > 0))
+      throw ParameterError("--init: '" + a.init + "' (expected sphere:X,Y,Z,R with R > 0 mm)");
+    const Vec3d c(v[0], v[1], v[2]);
+    const Vec3d ci = g.world_to_index(c);
+    if (!(ci.minCoeff() >= -0.5) || ci[0] > g.size[0] - 0.5 || ci[1] > g.size[1] - 0.5 ||
+        ci[2] > g.size[2] - 0.5)
+      throw ParameterError("--init: the sphere centre lies outside the image");
+    SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, level));
+    for (auto& p : s.points) p = c + v[3] * p.normalized();
+    return s;
+  }
+  TriMesh t;
+  if (!a.init_mesh.empty()) {
+    t = read_mesh(a.init_mesh);
+  } else {
+    const Image<float> m = to_float(read_image(a.init_mask));
+    Image<std::uint8_t> mask(m.geometry(), 0);
+    std::int64_t n = 0;
+    for (std::int64_t i = 0; i < m.count(); ++i) n += (mask[i] = m[i] != 0 && !std::isnan(m[i]));
+    if (n == 0) throw InputError("--init-mask: '" + a.init_mask + "' is empty");
+    t = cuberille(mask.cview(), {});
+  }
+  if (t.empty()) throw InputError("segment simplex: the initial mesh is empty");
+  return SimplexMesh::dual_of(t);
+}
+
+} // namespace
+
+void add_simplex_options(CLI::App* s, SimplexArgs& a) {
+  s->add_option("IMAGE", a.image, "input image (3D)")->required();
+  s->add_option("OUT_MESH", a.out_mesh, "output mesh (.vtp .vtk .stl .ply .obj .off)")->required();
+  s->add_option("--init", a.init, "initial sphere sphere:X,Y,Z,R (world LPS mm)");
+  s->add_option("--init-mesh", a.init_mesh, "initial closed triangle mesh (its dual is used)");
+  s->add_option("--init-mask", a.init_mask, "initial label image (its block surface is used)");
+  s->add_option("--vertices", a.vertices, "vertices of the initial sphere (80..400000)")
+      ->check(CLI::Range(80, 400000))->default_val(2000);
+  s->add_option("--external-force", a.external,
+                "external force: gradient (line scan along normals; --force is the standard "
+                "overwrite flag, hence this name)")
+      ->default_val("gradient");
+  s->add_option("--polarity", a.polarity, "bright or dark object")->default_val("bright");
+  s->add_option("--threshold", a.threshold, "minimum gradient magnitude (0 = 10% of max)")
+      ->default_val(0.0);
+  s->add_option("--range", a.range, "search range along the normal, mm (> 0)")->default_val(10.0);
+  s->add_option("--sigma", a.sigma, "Gaussian scale of the gradient, mm (> 0)")->default_val(1.0);
+  s->add_option("--balloon", a.balloon, "mm per iteration along n where no edge is found")
+      ->default_val(0.0);
+  s->add_option("--alpha", a.alpha, "internal force weight")->default_val(0.3);
+  s->add_option("--beta", a.beta, "external force weight [0, 1]")->default_val(0.5);
+  s->add_option("--damping", a.damping, "damping [0, 1]")->default_val(0.35);
+  s->add_option("--scheme", a.scheme, "explicit, implicit-damping or semi-implicit")
+      ->default_val("explicit");
+  s->add_option("--regularity", a.regularity, "c0, c1, c2, g2 or shape")->default_val("c2");
+  s->add_option("--rigidity", a.rigidity, "neighbourhood size for C2/G2 (1..20)")->default_val(1);
+  auto* sch = s->add_option("--schedule", a.schedule,
+                            "global-to-local schedule, e.g. rigid,similarity,affine,local");
+  s->add_option("--locality", a.locality, "constant locality lambda in [0, 1] (affine constraint)")
+      ->excludes(sch);
+  s->add_option("--levels", a.levels, "coarse-to-fine levels (1..4)")
+      ->check(CLI::Range(1, 4))->default_val(1);
+  s->add_option("--iterations", a.iterations, "iterations of the local stage per level")
+      ->default_val(200);
+  s->add_option("--labels-out", a.labels_out, "voxelise the result on the image grid");
+  s->add_option("--trace", a.trace, "per-iteration trace (JSON)");
+}
+
+void run_simplex(Context& ctx, const SimplexArgs& a) {
+  ctx.check_output(a.out_mesh);
+  ctx.check_output(fs::path(a.out_mesh + ".json"));
+  if (!a.labels_out.empty()) ctx.check_output(a.labels_out);
+  if (!a.trace.empty()) ctx.check_output(a.trace);
+  if (a.external != "gradient")
+    throw ParameterError("--external-force: '" + a.external +
+                         "' is not available (allowed: gradient)");
+  if (a.polarity != "bright" && a.polarity != "dark")
+    throw ParameterError("--polarity: '" + a.polarity + "' (allowed: bright, dark)");
+  if (!(a.sigma > 0)) throw ParameterError("--sigma: must be > 0 mm");
+  SimplexDeformOptions opt;
+  opt.scheme = parse_scheme(a.scheme);
+  opt.internal.regularity = parse_regularity(a.regularity);
+  opt.alpha = a.alpha;
+  opt.beta = a.beta;
+  opt.damping = a.damping;
+  opt.rigidity = a.rigidity;
+  opt.iterations = a.iterations;
+  if (!a.schedule.empty()) opt.schedule = parse_schedule(a.schedule);
+  else if (a.locality >= 0) opt.schedule = {{TransformClass::affine, a.locality}};
+  else opt.schedule = parse_schedule("rigid,similarity,affine,local");
+
+  Image<float> img;
+  {
+    auto t = ctx.time(Phase::read);
+    img = to_float(read_image(a.image));
+  }
+  if (img.geometry().dimension != 3 || img.size(2) < 2)
+    throw InputError("segment simplex: '" + a.image + "' is not a 3D image");
+  const int fine_level = level_for_vertices(a.vertices);
+  const int coarse = std::max(0, fine_level - (a.levels - 1));
+  SimplexMesh mesh;
+  {
+    auto t = ctx.time(Phase::read);
+    mesh = initial_mesh(a, img.geometry(), coarse);
+  }
+  double deform_seconds = 0;
+  nlohmann::json trace = nlohmann::json::array();
+  int iterations = 0;
+  bool converged = false;
+  {
+    auto t = ctx.time(Phase::compute);
+    for (int l = a.levels - 1; l >= 0; --l) {
+      const double scale = std::pow(2.0, l);
+      const VectorImage grad = gradient(img.cview(), {.sigma_mm = a.sigma * scale});
+      GradientSearch search(grad.c[0], grad.c[1], grad.c[2],
+                            {.range_mm = a.range * scale,
+                             .threshold = a.threshold,
+                             .polarity = a.polarity == "bright" ? Polarity::bright : Polarity::dark,
+                             .balloon_mm = a.balloon});
+      SimplexDeformOptions lo = opt;
+      lo.rigidity = opt.rigidity + l;
+      if (l != a.levels - 1) lo.schedule = {{std::nullopt, 1.0}}; // global stages on the coarsest
+      const auto t0 = std::chrono::steady_clock::now();
+      SimplexDeformer d(std::move(mesh), &search, lo);
+      d.run(ctx.progress());
+      deform_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      for (const auto& r : d.trace()) {
+        trace.push_back({{"level", l}, {"iteration", r.iteration}, {"stage", r.stage},
+                         {"mean_displacement_mm", r.mean_displacement_mm},
+                         {"max_displacement_mm", r.max_displacement_mm},
+                         {"external_energy_mm2", r.external_energy},
+                         {"found_fraction", r.found_fraction}});
+      }
+      iterations += d.iterations_done();
+      converged = d.converged();
+      mesh = d.mesh();
+      if (l > 0 && mesh.vertex_count() * 4 <= static_cast<std::size_t>(a.vertices) * 2)
+        mesh = refine(mesh);
+    }
+  }
+  ctx.progress().finish_line();
+  const TriMesh out = mesh.to_triangles();
+  const auto topo = mesh_topology(out);
+  nlohmann::json metrics = {{"vertices", mesh.vertex_count()},
+                            {"iterations", iterations},
+                            {"converged", converged},
+                            {"area_mm2", mesh_area(out)},
+                            {"volume_mm3", mesh_volume(out)},
+                            {"genus", topo.genus}};
+  {
+    auto t = ctx.time(Phase::write);
+    write_mesh(out, a.out_mesh, {.force = ctx.force()});
+    if (!a.labels_out.empty())
+      write_image(AnyImage(voxelize(out, img.geometry())), a.labels_out, {.force = ctx.force()});
+    if (!a.trace.empty()) write_json_file(trace, a.trace, ctx.force());
+    nlohmann::json params = {{"scheme", a.scheme},   {"regularity", a.regularity},
+                             {"alpha", a.alpha},     {"beta", a.beta},
+                             {"damping", a.damping}, {"rigidity", a.rigidity},
+                             {"sigma_mm", a.sigma},  {"range_mm", a.range},
+                             {"levels", a.levels},   {"iterations", a.iterations},
+                             {"polarity", a.polarity}};
+    ctx.write_sidecar(a.out_mesh, {a.image}, params, metrics);
+  }
+  nlohmann::json j = ctx.summary();
+  j.update(metrics);
+  j["seconds"]["deform"] = deform_seconds;
+  j["output"] = a.out_mesh;
+  if (!ctx.json())
+    std::cout << "wrote " << a.out_mesh << " (" << mesh.vertex_count() << " vertices, "
+              << iterations << " iterations, " << (converged ? "converged" : "not converged")
+              << ")\n";
+  ctx.finish(j);
+}
+
+} // namespace anatomesh::cli

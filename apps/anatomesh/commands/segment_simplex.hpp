@@ -1,0 +1,22 @@
+#pragma once
+// `anatomesh segment simplex IMAGE OUT_MESH ...`: deformable 2-simplex mesh segmentation.
+// Declared here and hooked into the `segment` command (segment_commands.cpp) as a subcommand.
+#include "command.hpp"
+
+#include <string>
+
+namespace anatomesh::cli {
+
+struct SimplexArgs {
+  std::string image, out_mesh, init = "", init_mesh, init_mask, external = "gradient";
+  std::string polarity = "bright", scheme = "explicit", regularity = "c2", schedule;
+  std::string labels_out, trace;
+  int vertices = 2000, rigidity = 1, levels = 1, iterations = 200;
+  double threshold = 0, range = 10, sigma = 1.0, alpha = 0.3, beta = 0.5, damping = 0.35;
+  double locality = -1, balloon = 0;
+};
+
+void add_simplex_options(CLI::App* sub, SimplexArgs& a);
+void run_simplex(Context& ctx, const SimplexArgs& a);
+
+} // namespace anatomesh::cli
