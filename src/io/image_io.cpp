@@ -104,7 +104,12 @@ const char* known_extensions() {
   return ".nii, .nii.gz, .nrrd, .nhdr, .mha, .mhd, .png, .tif, .tiff, .dcm or a DICOM folder";
 }
 
-std::string quoted(const fs::path& p) { return "'" + p.string() + "'"; }
+std::string quoted(const fs::path& p) {
+  std::string s(1, '\'');
+  s += p.string();
+  s += '\'';
+  return s;
+}
 
 // ---------------------------------------------------------------- truncation checks
 
@@ -557,7 +562,7 @@ AnyImage read_with_itk(const fs::path& file, const ImageReadOptions& opt, const 
     }
     raw.resize(static_cast<std::size_t>(in_bytes));
     return raw.data();
-  });
+  }, expect_io == "GDCMImageIO");
   if (header_out) *header_out = hdr;
   if (is_direct) return direct;
   if (hdr.components > 1)

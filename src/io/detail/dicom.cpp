@@ -29,7 +29,12 @@ namespace fs = std::filesystem;
 namespace anatomesh::detail {
 namespace {
 
-std::string quoted(const fs::path& p) { return "'" + p.string() + "'"; }
+std::string quoted(const fs::path& p) {
+  std::string s(1, '\'');
+  s += p.string();
+  s += '\'';
+  return s;
+}
 
 std::vector<double> parse_numbers(const std::string& s) {
   std::vector<double> out;
@@ -131,8 +136,9 @@ ImageReadResult read_dicom(const fs::path& path, const ImageReadOptions& opt) {
                             " series; read the largest (" + info.series_uid + ", " +
                             std::to_string(files.size()) + " files) and skipped the others");
 
+  // Pass 1: headers only (geometry, positions, rescale), so that an irregular series is refused
+  // before any pixel is read.
   struct Slice {
-    Image<float> pixels;
     Vec3d ipp;
     double along = 0;
     fs::path file;
@@ -145,21 +151,18 @@ ImageReadResult read_dicom(const fs::path& path, const ImageReadOptions& opt) {
   for (std::size_t k = 0; k < files.size(); ++k) {
     const fs::path f = files[k];
     RawHeader h;
+    itk_read(f.string(), [&](const RawHeader& hh) -> void* {
+      h = hh;
+      return nullptr;
+    }, true);
+    const ImageGeometry g = to_geometry(h.geometry, f);
     if (k == 0) {
       // Memory for the whole stack (f32) before reading the slices.
-      itk_read(f.string(), [&](const RawHeader& hh) -> void* {
-        h = hh;
-        return nullptr;
-      });
-      if (h.io_class.empty()) throw FormatError(quoted(f) + ": not a readable DICOM file");
-      ImageGeometry g1 = to_geometry(h.geometry, f);
+      ImageGeometry g1 = g;
       g1.size[2] = static_cast<std::int64_t>(files.size());
       check_memory(static_cast<std::uint64_t>(g1.voxel_count()) * 4u, opt, path,
                    size_string(g1) + " DICOM series (f32)");
     }
-    Slice s;
-    AnyImage img = read_dicom_file(f, opt, h);
-    const ImageGeometry& g = geometry(img);
     if (g.size[2] != 1 || g.size[3] != 1)
       throw FormatError(quoted(f) + ": multi-frame file inside a series (" + size_string(g) +
                         "); read it on its own");
@@ -187,9 +190,9 @@ ImageReadResult read_dicom(const fs::path& path, const ImageReadOptions& opt) {
     }
     integral_rescale = integral_rescale && is_integral(tag_number(h, "0028|1053", 1)) &&
                        is_integral(tag_number(h, "0028|1052", 0));
+    Slice s;
     s.ipp = Vec3d(ipp[0], ipp[1], ipp[2]);
     s.along = normal.dot(s.ipp);
-    s.pixels = to_float(img);
     s.file = f;
     slices.push_back(std::move(s));
   }
@@ -256,11 +259,16 @@ ImageReadResult read_dicom(const fs::path& path, const ImageReadOptions& opt) {
   g.direction.col(0) = row;
   g.direction.col(1) = col;
   g.direction.col(2) = normal;
+  // Pass 2: the pixels, slice by slice in sorted order.
   Image<float> out(g);
   const std::int64_t per = g.size[0] * g.size[1];
-  for (int k = 0; k < n; ++k)
-    std::copy(slices[static_cast<std::size_t>(k)].pixels.buffer().begin(),
-              slices[static_cast<std::size_t>(k)].pixels.buffer().end(), out.data() + k * per);
+  for (int k = 0; k < n; ++k) {
+    RawHeader h;
+    const Image<float> px = to_float(read_dicom_file(slices[static_cast<std::size_t>(k)].file, opt, h));
+    if (px.count() != per)
+      throw FormatError(quoted(slices[static_cast<std::size_t>(k)].file) + ": slice size changed between reads");
+    std::copy(px.buffer().begin(), px.buffer().end(), out.data() + k * per);
+  }
   slices.clear();
   r.image = choose_output(std::move(out), integral_rescale);
   return r;

@@ -119,10 +119,15 @@ void register_image_io_factories() {
   });
 }
 
-void itk_read(const std::string& file, const std::function<void*(const RawHeader&)>& buffer_for) {
+void itk_read(const std::string& file, const std::function<void*(const RawHeader&)>& buffer_for,
+              bool direct_gdcm) {
   register_image_io_factories();
   try {
-    auto io = itk::ImageIOFactory::CreateImageIO(file.c_str(), itk::IOFileModeEnum::ReadMode);
+    itk::ImageIOBase::Pointer io;
+    if (direct_gdcm)
+      io = itk::GDCMImageIO::New();
+    else
+      io = itk::ImageIOFactory::CreateImageIO(file.c_str(), itk::IOFileModeEnum::ReadMode);
     RawHeader h;
     if (!io) {
       buffer_for(h);

@@ -49,7 +49,10 @@ void register_image_io_factories();
 /// component_size bytes, components interleaved, x fastest) is read into it. Throws FormatError
 /// naming the file when no IO can read it or ITK fails (message: `itk_failure_prefix` + ITK's
 /// first line). `io_class` is "" and nothing is read when no registered IO can read the file.
-void itk_read(const std::string& file, const std::function<void*(const RawHeader&)>& buffer_for);
+/// `direct_gdcm` skips the factory and uses GDCMImageIO directly (its CanReadFile parses the whole
+/// file, which is slow on some series).
+void itk_read(const std::string& file, const std::function<void*(const RawHeader&)>& buffer_for,
+              bool direct_gdcm = false);
 
 /// Writes a scalar image (component type one of u8, i16, u16, i32, f32, f64) with ITK's writer
 /// chosen by `file`'s extension. Throws IoError naming `shown_name` on failure.
