@@ -8,6 +8,25 @@
 /// left-handed too) and the pixel type survive every round trip. NIfTI's RAS is converted by ITK.
 /// Every failure is a FormatError/IoError naming the file; no reader allocates before checking that
 /// the header's pixel data fits in memory.
+///
+/// Pixel types read: u8, i16, u16, i32, f32, f64 as stored; i8 → i16; u32, i64, u64 → i32 when
+/// every value fits, else f64; RGB/RGBA (u8/u16, e.g. PNG) → grey of the same type with ITK's
+/// luminance weights (0.2125, 0.7154, 0.0721; alpha ignored); other multi-component pixels
+/// (vectors, tensors) → FormatError. NaN/±Inf float samples survive (niftilib's zeroing of them
+/// is undone). Truncated uncompressed NIfTI/MetaImage files and truncated .nii.gz are detected.
+///
+/// DICOM: a folder's largest series (most files; a warning names the skipped ones), slices sorted
+/// by position along row × column; the output is i16 when every rescale slope/intercept is
+/// integral and every value fits, else f32. Unequal steps (> 1% of the mean), gaps (step > slice
+/// thickness + 1%) and gantry tilt are reported in DicomSeriesInfo and refused unless
+/// `allow_irregular_slices`. Compressed transfer syntaxes that this GDCM cannot decode give a
+/// FormatError suggesting `gdcmconv --raw`.
+///
+/// Writing: the header is read back before the temporary file is renamed; a format that would
+/// lose the pixel type, the size or (unless `allow_geometry_loss`) the geometry beyond 1e-6
+/// relative is refused with ParameterError (PNG/TIFF keep no origin/direction; ITK's NIfTI IO keeps
+/// no time origin). .mhd/.nhdr are written with their data file into a temporary sub-folder and
+/// moved into place, so the header names the final data file.
 
 #include "anatomesh/image/image.hpp"
 
