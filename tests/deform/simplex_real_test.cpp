@@ -43,7 +43,7 @@ TEST(SimplexReal, BrainExtractionOnT1) {
                         {.range_mm = 8.0,
                          .threshold = 0.0,
                          .polarity = Polarity::bright,
-                         .balloon_mm = 0.0});
+                         .balloon_mm = 0.5});
   SimplexDeformOptions opt;
   opt.internal.regularity = Regularity::c2;
   opt.rigidity = 4;
