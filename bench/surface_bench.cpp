@@ -1,0 +1,248 @@
+// Iso-surface extraction: our MC33 marching cubes against vtkFlyingEdges3D and vtkMarchingCubes
+// in the same run, on the smooth benchmark field of ../shared/peers/mesh/make_inputs.py (4
+// Gaussian blobs + a Gaussian torus tube, iso 0.5) at 256³ and 512³, and on the real MR of the
+// ITK examples (iso 50.5), with 1 and 2 threads. Each benchmark reports triangles; the ratios
+// ours/peer are printed at the end of the run (medians over the repetitions).
+//
+//   build/release/bench/surface_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only
+//   SURFACE_BENCH_512=0 to skip the 512³ field (it needs ~2.5 GB).
+#include "anatomesh/core/parallel.hpp"
+#include "anatomesh/mesh/marching.hpp"
+#include "support/itk_bridge.hpp"
+
+#include <benchmark/benchmark.h>
+#include <itkImageFileReader.h>
+#include <itkNiftiImageIOFactory.h>
+#include <vtkFloatArray.h>
+#include <vtkFlyingEdges3D.h>
+#include <vtkImageData.h>
+#include <vtkMarchingCubes.h>
+#include <vtkPointData.h>
+#include <vtkPolyData.h>
+#include <vtkSmartPointer.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <string>
+
+// vtkSMPTools.h of VTK 9.1 does not compile as C++20 (template-id constructors); only its
+// static Initialize(int) is needed, declared here as in that header.
+class vtkSMPTools {
+public:
+  static void Initialize(int num_threads);
+};
+
+namespace {
+
+using anatomesh::Image;
+using anatomesh::ImageGeometry;
+
+Image<float> synth_field(std::int64_t n) {
+  ImageGeometry g;
+  g.size = {n, n, n, 1};
+  g.spacing = anatomesh::Vec3d(0.5, 0.5, 0.5) * (n == 512 ? 1.0 : 1.0);
+  Image<float> img(g);
+  const double blobs[4][5] = {{-0.35, -0.20, 0.00, 0.28, 1.0},
+                              {0.30, 0.25, 0.10, 0.24, 1.0},
+                              {0.05, -0.10, 0.40, 0.18, 0.9},
+                              {0.10, 0.40, -0.35, 0.16, 1.0}};
+  anatomesh::parallel_for(0, n, 1, [&](std::int64_t k0, std::int64_t k1) {
+    for (std::int64_t k = k0; k < k1; ++k)
+      for (std::int64_t j = 0; j < n; ++j)
+        for (std::int64_t i = 0; i < n; ++i) {
+          const double x = -1 + 2.0 * double(i) / double(n - 1);
+          const double y = -1 + 2.0 * double(j) / double(n - 1);
+          const double z = -1 + 2.0 * double(k) / double(n - 1);
+          double f = 0;
+          for (const auto& b : blobs) {
+            const double r2 = (x - b[0]) * (x - b[0]) + (y - b[1]) * (y - b[1]) + (z - b[2]) * (z - b[2]);
+            f += b[4] * std::exp(-r2 / (2 * b[3] * b[3]));
+          }
+          const double rho = std::sqrt(x * x + y * y);
+          const double d2 = (rho - 0.55) * (rho - 0.55) + (z + 0.3) * (z + 0.3);
+          f += std::exp(-d2 / (2 * 0.09 * 0.09));
+          img(i, j, k) = static_cast<float>(f);
+        }
+  });
+  return img;
+}
+
+Image<float> brain_mr() {
+  const std::filesystem::path path =
+      "/usr/share/doc/insighttoolkit5-examples/examples/Data/KmeansTest_T1UCharRaw.nii.gz";
+  if (!std::filesystem::exists(path)) return {};
+  itk::NiftiImageIOFactory::RegisterOneFactory();
+  using ItkImage = itk::Image<float, 3>;
+  auto reader = itk::ImageFileReader<ItkImage>::New();
+  reader->SetFileName(path.string());
+  reader->Update();
+  Image<float> img = anatomesh::test::from_itk<float, 3>(reader->GetOutput());
+  ImageGeometry g = img.geometry();
+  g.direction = anatomesh::Mat3d::Identity(); // VTK filters ignore direction: same work for both
+  img.set_geometry(g);
+  return img;
+}
+
+struct Input {
+  Image<float> image;
+  float iso = 0;
+  vtkSmartPointer<vtkImageData> vtk;
+};
+
+Input& input(const std::string& name) {
+  static std::map<std::string, std::unique_ptr<Input>> cache;
+  auto& slot = cache[name];
+  if (slot) return *slot;
+  slot = std::make_unique<Input>();
+  if (name == "mr") {
+    slot->image = brain_mr();
+    slot->iso = 50.5f;
+  } else {
+    slot->image = synth_field(name == "512" ? 512 : 256);
+    slot->iso = 0.5f;
+  }
+  if (slot->image.empty()) return *slot;
+  const auto& g = slot->image.geometry();
+  slot->vtk = vtkSmartPointer<vtkImageData>::New();
+  slot->vtk->SetDimensions(int(g.size[0]), int(g.size[1]), int(g.size[2]));
+  slot->vtk->SetSpacing(g.spacing[0], g.spacing[1], g.spacing[2]);
+  slot->vtk->SetOrigin(g.origin[0], g.origin[1], g.origin[2]);
+  auto arr = vtkSmartPointer<vtkFloatArray>::New();
+  arr->SetArray(slot->image.data(), slot->image.count(), 1);
+  slot->vtk->GetPointData()->SetScalars(arr);
+  return *slot;
+}
+
+bool skip(benchmark::State& state, const Input& in) {
+  if (in.image.empty()) {
+    state.SkipWithError("input missing");
+    return true;
+  }
+  return false;
+}
+
+void ours(benchmark::State& state, const std::string& name, int threads, bool normals) {
+  Input& in = input(name);
+  if (skip(state, in)) return;
+  anatomesh::set_threads(threads);
+  std::size_t tris = 0;
+  for (auto _ : state) {
+    auto mesh = anatomesh::marching_cubes(in.image.cview(), in.iso,
+                                          {.compute_normals = normals, .slab_layers = 8});
+    tris = mesh.triangle_count();
+    benchmark::DoNotOptimize(mesh.points.data());
+  }
+  state.counters["triangles"] = double(tris);
+  anatomesh::set_threads(0);
+}
+
+void vtk_fe(benchmark::State& state, const std::string& name, int threads, bool normals) {
+  Input& in = input(name);
+  if (skip(state, in)) return;
+  vtkSMPTools::Initialize(threads);
+  std::size_t tris = 0;
+  for (auto _ : state) {
+    auto fe = vtkSmartPointer<vtkFlyingEdges3D>::New();
+    fe->SetInputData(in.vtk);
+    fe->SetValue(0, in.iso);
+    fe->SetComputeNormals(normals);
+    fe->SetComputeScalars(false);
+    fe->Update();
+    tris = std::size_t(fe->GetOutput()->GetNumberOfCells());
+  }
+  state.counters["triangles"] = double(tris);
+}
+
+void vtk_mc(benchmark::State& state, const std::string& name, bool normals) {
+  Input& in = input(name);
+  if (skip(state, in)) return;
+  std::size_t tris = 0;
+  for (auto _ : state) {
+    auto mc = vtkSmartPointer<vtkMarchingCubes>::New();
+    mc->SetInputData(in.vtk);
+    mc->SetValue(0, in.iso);
+    mc->SetComputeNormals(normals);
+    mc->SetComputeScalars(false);
+    mc->Update();
+    tris = std::size_t(mc->GetOutput()->GetNumberOfCells());
+  }
+  state.counters["triangles"] = double(tris);
+}
+
+void register_all() {
+  std::vector<std::string> fields = {"256", "mr"};
+  const char* big = std::getenv("SURFACE_BENCH_512");
+  if (!big || std::string(big) != "0") fields.insert(fields.begin() + 1, "512");
+  for (const auto& f : fields) {
+    for (bool normals : {false, true}) {
+      const std::string suffix = f + (normals ? "/normals" : "/plain");
+      for (int t : {1, 2}) {
+        benchmark::RegisterBenchmark(("ours_mc33/" + suffix + "/threads:" + std::to_string(t)).c_str(),
+                                     [=](benchmark::State& s) { ours(s, f, t, normals); })
+            ->Unit(benchmark::kMillisecond)
+            ->UseRealTime();
+        benchmark::RegisterBenchmark(("vtkFlyingEdges3D/" + suffix + "/threads:" + std::to_string(t)).c_str(),
+                                     [=](benchmark::State& s) { vtk_fe(s, f, t, normals); })
+            ->Unit(benchmark::kMillisecond)
+            ->UseRealTime();
+      }
+      benchmark::RegisterBenchmark(("vtkMarchingCubes/" + suffix + "/threads:1").c_str(),
+                                   [=](benchmark::State& s) { vtk_mc(s, f, normals); })
+          ->Unit(benchmark::kMillisecond)
+          ->UseRealTime();
+    }
+  }
+}
+
+/// Collects per-benchmark median real times and prints ours/peer ratios at the end.
+class RatioReporter : public benchmark::ConsoleReporter {
+public:
+  void ReportRuns(const std::vector<Run>& runs) override {
+    ConsoleReporter::ReportRuns(runs);
+    for (const Run& r : runs) {
+      if (r.error_occurred) continue;
+      const bool agg = r.run_type == Run::RT_Aggregate;
+      if (agg && r.aggregate_name != "median") continue;
+      std::string name = r.run_name.str();
+      times_[name] = r.GetAdjustedRealTime();
+    }
+  }
+  void Finalize() override {
+    ConsoleReporter::Finalize();
+    std::printf("\nratios (peer time / our time; > 1 means ours is faster):\n");
+    for (const auto& [name, t] : times_) {
+      if (name.rfind("ours_mc33/", 0) != 0) continue;
+      const std::string rest = name.substr(std::string("ours_mc33/").size());
+      for (const char* peer : {"vtkFlyingEdges3D/", "vtkMarchingCubes/"}) {
+        auto it = times_.find(peer + rest);
+        if (it != times_.end())
+          std::printf("  %-40s %-18s %6.2fx\n", rest.c_str(), peer, it->second / t);
+      }
+      const auto two = rest.find("threads:1");
+      if (two != std::string::npos) {
+        std::string r2 = rest;
+        r2.replace(two, 9, "threads:2");
+        auto it = times_.find("ours_mc33/" + r2);
+        if (it != times_.end())
+          std::printf("  %-40s %-18s %6.2fx\n", rest.c_str(), "ours 2-thread speed-up", t / it->second);
+      }
+    }
+  }
+
+private:
+  std::map<std::string, double> times_;
+};
+
+} // namespace
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  register_all();
+  RatioReporter reporter;
+  benchmark::RunSpecifiedBenchmarks(&reporter);
+  benchmark::Shutdown();
+  return 0;
+}

@@ -1,0 +1,108 @@
+#pragma once
+/// \file
+/// Iso-surfaces of scalar images: topology-correct marching cubes (MC33) and marching tetrahedra.
+///
+/// **Marching cubes, faithful to the trilinear interpolant** (Lorensen & Cline 1987; the case set
+/// of Chernyaev 1995, MC33, as implemented by Lewiner, Lopes, Vieira & Tavares 2003). Each cell of
+/// 2×2×2 samples is classified by the signs of its corners (`value > iso` is inside; a value equal
+/// to iso counts as *below*). Instead of a hand-written 33-case table, the triangulation of every
+/// configuration is *derived* from the trilinear interpolant when the library starts:
+///  1. faces: on each cell face the iso-line segments join the crossed edges; on an ambiguous face
+///     (diagonal corners of equal sign) the asymptotic decider (Nielson & Hamann 1991) chooses the
+///     pairing from the sign of the bilinear saddle value. Both cells sharing a face evaluate the
+///     same expression on the same four values, so the surface is watertight by construction;
+///  2. chaining: the oriented segments form closed loops on the cell boundary (each crossed edge
+///     belongs to two faces of the cell);
+///  3. interior: a loop is closed by a disc, unless the trilinear interpolant connects two
+///     same-sign boundary patches through the cell interior (the "tunnel" cases 4.1.2, 6.1.2,
+///     7.4.2, 10.1.2, 12.1.2, 13.5.2 of MC33). That test is exact: the cell is swept in z, the
+///     topology of each bilinear slice changes only at the roots of the corner lines and of the
+///     slice's saddle quadratic, and a union–find over (interval, slice component) gives the
+///     3D components of {F > iso} and {F < iso}. When two patches are joined the two loops that
+///     border them are replaced by a triangulated tube.
+/// The disc and tube triangulations of all 256 × 2^6 (case, face decision) combinations are tabled
+/// once; the hot loop does only the face tests (ambiguous faces only) and, rarely, the interior
+/// sweep. Loops of 7 or more vertices get one extra vertex at their centroid (as Lewiner's vertex
+/// 12), so every crossed grid edge gives exactly one shared vertex and a few cells add one more.
+///
+/// **Passes** (flying-edges style, parallel over slabs of z with `parallel_for`): per voxel slice,
+/// one pass marks the crossed x- and y-edges and creates their vertices in scan order; one pass per
+/// cell layer creates the z-edge vertices and emits triangles, skipping rows whose four sample rows
+/// are uniform (per-row trim ranges). Vertex ids live in per-slice edge caches (no hash map).
+/// Slabs are merged in order, so the output is identical for every thread count. Cost O(N) for N
+/// voxels; memory: input + output + a few slices per slab.
+///
+/// **Geometry.** Vertices are in world millimetres (index → world through spacing, origin and
+/// direction); when det(direction) < 0 triangle order is flipped so that normals stay outward, i.e.
+/// pointing towards *lower* values (outward for an object brighter than iso). Optional vertex normals
+/// come from central-difference gradients in world space, interpolated along the edge.
+///
+/// **Degenerate cases.** A sample equal to iso is treated as lying infinitesimally below iso, so a
+/// vertex may coincide with a sample and produce zero-area triangles, but never a hole. A level
+/// set that reaches the image border is open there; `cap` closes it by treating the outside of the
+/// image as below iso (virtual padding: the cap lies half a voxel outside the border samples).
+/// NaN samples are refused (InputError).
+///
+/// **Parameter advice.** Pick iso half-way between object and background intensities; for a
+/// binary mask use 0.5 with `cap = true`. Use marching tetrahedra only when a result that does not
+/// depend on case tables is wanted: it makes about twice as many triangles, and its topology
+/// depends on the chosen diagonals (it is exact for the piecewise-linear interpolant on the tets).
+///
+/// **Marching tetrahedra** (Payne & Toga 1990; Hall & Warren; Nielson). Each cell is split into
+/// 6 tetrahedra around the main diagonal v0–v6 (all face diagonals point in +direction, so the
+/// split conforms between cells), or into 5 tetrahedra with the mirrored split in cells with odd
+/// i + j + k (so face diagonals match). One triangle per 1-vs-3 tetrahedron, two per 2-vs-2.
+
+#include "anatomesh/core/progress.hpp"
+#include "anatomesh/image/image.hpp"
+#include "anatomesh/mesh/trimesh.hpp"
+
+namespace anatomesh {
+
+struct MarchingCubesOptions {
+  /// Add a "normals" vertex attribute (3 × f32, unit, pointing towards lower values) from the
+  /// central-difference image gradient in world space. Default on.
+  bool compute_normals = true;
+  /// Close surfaces that reach the image border (outside of the image counts as below iso).
+  bool cap = false;
+  /// Cell layers per parallel task (≥ 1; default 8). The result does not depend on it.
+  int slab_layers = 8;
+  /// Progress and cancellation (checked once per slab).
+  Progress* progress = nullptr;
+};
+
+/// Iso-surface of a 3D image at `iso` with MC33 topology (see the file comment).
+/// \param image  3D scalar image (size ≥ 2 along each axis unless `cap`); world geometry honoured.
+/// \param iso    iso-value in image units; must be finite.
+/// \return       an indexed mesh in world mm; empty when the level set misses the image.
+/// \throw ParameterError when iso is not finite, the image is not 3D or too small, or
+///        `slab_layers` < 1; InputError when the image holds NaN.
+TriMesh marching_cubes(ImageView<const float> image, float iso,
+                       const MarchingCubesOptions& options = {});
+/// The same for a double image: the samples are converted to float once (a float copy of the
+/// image), iso is rounded to float.
+TriMesh marching_cubes(ImageView<const double> image, double iso,
+                       const MarchingCubesOptions& options = {});
+
+struct MarchingTetrahedraOptions {
+  /// 5 (alternating parity) or 6 (around the main diagonal v0–v6) tetrahedra per cell.
+  int split = 6;
+  /// As MarchingCubesOptions.
+  bool compute_normals = true;
+  bool cap = false;
+  Progress* progress = nullptr;
+};
+
+/// Iso-surface by marching tetrahedra; watertight, oriented like `marching_cubes`.
+/// \throw ParameterError when split ∉ {5, 6} or as for `marching_cubes`.
+TriMesh marching_tetrahedra(ImageView<const float> image, float iso,
+                            const MarchingTetrahedraOptions& options = {.split = 6});
+
+namespace detail {
+/// Test hook: the triangulation the MC33 tables give one cell with corner values `v` (corner
+/// order v0 = (0,0,0), v1 = (1,0,0), v2 = (1,1,0), v3 = (0,1,0), v4..v7 the same at z = 1),
+/// as triangles over local ids 0..11 (the cube edges) and 12 (centre vertex).
+std::vector<std::array<int, 3>> mc33_cell_triangles(const std::array<float, 8>& v, float iso);
+} // namespace detail
+
+} // namespace anatomesh

@@ -1,0 +1,504 @@
+// Generation of the MC33 tables from the topology of the trilinear interpolant, and the exact
+// interior test. See include/anatomesh/mesh/marching.hpp for the method.
+#include "mesh/detail/mc33_tables.hpp"
+
+#include <algorithm>
+#include <array>
+#include <bit>
+#include <map>
+#include <cmath>
+#include <numeric>
+
+namespace anatomesh::detail::mc33 {
+namespace {
+
+/// Union–find over a handful of nodes (no allocation).
+template <int N> struct SmallSets {
+  std::int8_t parent[N];
+  SmallSets() {
+    for (int i = 0; i < N; ++i) parent[i] = static_cast<std::int8_t>(i);
+  }
+  int find(int x) {
+    while (parent[x] != x) {
+      parent[x] = parent[parent[x]];
+      x = parent[x];
+    }
+    return x;
+  }
+  void unite(int a, int b) {
+    a = find(a);
+    b = find(b);
+    if (a != b) parent[std::max(a, b)] = static_cast<std::int8_t>(std::min(a, b));
+  }
+};
+
+int edge_of(int a, int b) {
+  for (int e = 0; e < 12; ++e) {
+    if ((edge_corners[e][0] == a && edge_corners[e][1] == b) ||
+        (edge_corners[e][0] == b && edge_corners[e][1] == a))
+      return e;
+  }
+  return -1;
+}
+
+bool is_ambiguous_face(int cube_case, int f) {
+  bool s[4];
+  for (int i = 0; i < 4; ++i) s[i] = (cube_case >> face_corners[f][i]) & 1;
+  return s[0] == s[2] && s[1] == s[3] && s[0] != s[1];
+}
+
+struct Point3 {
+  double x, y, z;
+};
+Point3 derived_point[kMaxDerived];
+Point3 edge_midpoint(int e) {
+  if (e >= 12) return derived_point[e - 12];
+  const int a = edge_corners[e][0], b = edge_corners[e][1];
+  return {0.5 * (corner_x[a] + corner_x[b]), 0.5 * (corner_y[a] + corner_y[b]),
+          0.5 * (corner_z[a] + corner_z[b])};
+}
+double dist2(const Point3& p, const Point3& q) {
+  return (p.x - q.x) * (p.x - q.x) + (p.y - q.y) * (p.y - q.y) + (p.z - q.z) * (p.z - q.z);
+}
+
+/// True when cube edges a and b lie on a common face. A chord between two such vertices could be
+/// chosen by the neighbouring cell too, giving an edge with four triangles, so chords never join
+/// them (only loop segments do).
+bool share_face_slow(int a, int b) {
+  for (const auto& c : face_corners) {
+    bool ha = false, hb = false;
+    for (int i = 0; i < 4; ++i) {
+      const int e = edge_of(c[i], c[(i + 1) % 4]);
+      ha = ha || e == a;
+      hb = hb || e == b;
+    }
+    if (ha && hb) return true;
+  }
+  return false;
+}
+
+bool share_face(int a, int b) {
+  if (a >= 12 || b >= 12) return false; // interior vertices are private to the cell
+  static const auto table = [] {
+    std::array<std::array<bool, 12>, 12> t{};
+    for (int x = 0; x < 12; ++x)
+      for (int y = 0; y < 12; ++y) t[static_cast<std::size_t>(x)][static_cast<std::size_t>(y)] = share_face_slow(x, y);
+    return t;
+  }();
+  return table[static_cast<std::size_t>(a)][static_cast<std::size_t>(b)];
+}
+
+/// Disc over a loop: a fan from the first vertex whose chords join no two vertices of a common
+/// face; around the centre (id 12) when there is none or the loop has 7 or more vertices.
+std::vector<LocalTri> disc(const std::vector<std::int8_t>& loop, std::int8_t centre_id,
+                           bool& centre) {
+  std::vector<LocalTri> tris;
+  const int n = static_cast<int>(loop.size());
+  auto at = [&](int i) { return loop[static_cast<std::size_t>(((i % n) + n) % n)]; };
+  centre = true;
+  if (n <= 6) {
+    for (int k = 0; k < n && centre; ++k) {
+      bool ok = true;
+      for (int i = 2; i <= n - 2 && ok; ++i) ok = !share_face(at(k), at(k + i));
+      if (!ok) continue;
+      centre = false;
+      for (int i = 1; i + 1 < n; ++i) tris.push_back({at(k), at(k + i), at(k + i + 1)});
+    }
+  }
+  if (centre) {
+    for (int i = 0; i < n; ++i) tris.push_back({centre_id, at(i), at(i + 1)});
+  }
+  return tris;
+}
+
+/// Triangulated annulus between loops a and b, both in their own boundary orientation: a is
+/// walked forwards and b backwards. Of all zipper paths (every start offset, every order of
+/// steps) the one with the shortest total diagonal length whose diagonals join no two vertices of
+/// a common face is taken.
+std::vector<LocalTri> band_search(const std::vector<std::int8_t>& a,
+                                  const std::vector<std::int8_t>& b) {
+  const int p = static_cast<int>(a.size()), q = static_cast<int>(b.size());
+  const std::vector<std::int8_t> br(b.rbegin(), b.rend());
+  auto A = [&](int i) { return a[static_cast<std::size_t>(i % p)]; };
+  double best_cost = 1e300;
+  int best_off = 0;
+  std::uint32_t best_path = 0; // bit s set: step s advances a
+  bool best_valid = false;
+  for (int off = 0; off < q; ++off) {
+    auto B = [&](int j) { return br[static_cast<std::size_t>((j + off) % q)]; };
+    for (std::uint32_t path = 0; path < (1u << (p + q)); ++path) {
+      if (std::popcount(path) != p) continue;
+      int i = 0, j = 0;
+      bool valid = !share_face(A(0), B(0));
+      double cost = dist2(edge_midpoint(A(0)), edge_midpoint(B(0)));
+      // each diagonal (i mod p, j mod q) may occur once, or the tube pinches
+      std::array<bool, 16 * 16> seen{};
+      seen[0] = true;
+      bool simple = true;
+      for (int s = 0; s < p + q; ++s) {
+        if ((path >> s) & 1) ++i;
+        else ++j;
+        if (i < p || j < q) {
+          valid = valid && !share_face(A(i), B(j));
+          cost += dist2(edge_midpoint(A(i)), edge_midpoint(B(j)));
+          bool& d = seen[static_cast<std::size_t>((i % p) * 16 + (j % q))];
+          if (d) simple = false;
+          d = true;
+        }
+      }
+      if (!simple) continue;
+      if ((valid && !best_valid) || (valid == best_valid && cost < best_cost)) {
+        best_valid = valid;
+        best_cost = cost;
+        best_off = off;
+        best_path = path;
+      }
+    }
+  }
+  auto B = [&](int j) { return br[static_cast<std::size_t>((j + best_off) % q)]; };
+  std::vector<LocalTri> tris;
+  int i = 0, j = 0;
+  for (int s = 0; s < p + q; ++s) {
+    if ((best_path >> s) & 1) {
+      tris.push_back({A(i), A(i + 1), B(j)});
+      ++i;
+    } else {
+      tris.push_back({B(j + 1), B(j), A(i)});
+      ++j;
+    }
+  }
+  return tris;
+}
+
+std::vector<LocalTri> band_memo(const std::vector<std::int8_t>& a,
+                                const std::vector<std::int8_t>& b) {
+  static std::map<std::pair<std::vector<std::int8_t>, std::vector<std::int8_t>>,
+                  std::vector<LocalTri>>
+      memo; // only used while the tables are built (under the static initialisation lock)
+  auto key = std::make_pair(a, b);
+  auto it = memo.find(key);
+  if (it == memo.end()) it = memo.emplace(key, band_search(a, b)).first;
+  return it->second;
+}
+
+bool band_valid(const std::vector<LocalTri>& tris, const std::vector<std::int8_t>& a) {
+  auto in_a = [&](int v) { return std::find(a.begin(), a.end(), v) != a.end(); };
+  for (const auto& t : tris)
+    for (int k = 0; k < 3; ++k) {
+      const int x = t[static_cast<std::size_t>(k)], y = t[static_cast<std::size_t>((k + 1) % 3)];
+      if (in_a(x) != in_a(y) && share_face(x, y)) return false;
+    }
+  return true;
+}
+
+/// Tube between loops a and b. When every direct zipper would join two vertices of a common
+/// face, the tube goes through a ring of three interior vertices (ids first_id .. first_id + 2,
+/// each half-way between a vertex of a and one of b), as two bands.
+std::vector<LocalTri> band(const std::vector<std::int8_t>& a, const std::vector<std::int8_t>& b,
+                           std::int8_t first_id, Derived& derived) {
+  std::vector<LocalTri> direct = band_memo(a, b);
+  if (band_valid(direct, a)) return direct;
+  const int p = static_cast<int>(a.size()), q = static_cast<int>(b.size());
+  const std::vector<std::int8_t> br(b.rbegin(), b.rend());
+  // alignment of b (reversed) against a with the smallest midpoint distances
+  int best_off = 0;
+  double best = 1e300;
+  for (int off = 0; off < q; ++off) {
+    double c = 0;
+    for (int k = 0; k < 3; ++k)
+      c += dist2(edge_midpoint(a[static_cast<std::size_t>(k * p / 3)]),
+                 edge_midpoint(br[static_cast<std::size_t>((k * q / 3 + off) % q)]));
+    if (c < best) {
+      best = c;
+      best_off = off;
+    }
+  }
+  std::vector<std::int8_t> ring;
+  for (int k = 0; k < 3; ++k) {
+    const int ea = a[static_cast<std::size_t>(k * p / 3)];
+    const int eb = br[static_cast<std::size_t>((k * q / 3 + best_off) % q)];
+    const auto id = static_cast<std::int8_t>(first_id + k);
+    derived[static_cast<std::size_t>(id - 12)] = static_cast<std::uint16_t>((1u << ea) | (1u << eb));
+    const Point3 pa = edge_midpoint(ea), pb = edge_midpoint(eb);
+    derived_point[id - 12] = {0.5 * (pa.x + pb.x), 0.5 * (pa.y + pb.y), 0.5 * (pa.z + pb.z)};
+    ring.push_back(id);
+  }
+  // the ring runs along b's direction: a → ring is one band, reversed ring → b the other
+  std::vector<std::int8_t> ring_as_b(ring.rbegin(), ring.rend());
+  std::vector<LocalTri> tris = band_search(a, ring_as_b);
+  const std::vector<std::int8_t> ring_fwd(ring_as_b.rbegin(), ring_as_b.rend());
+  std::vector<LocalTri> second = band_search(ring_fwd, b);
+  tris.insert(tris.end(), second.begin(), second.end());
+  return tris;
+}
+
+Entry build_entry(int cube_case, int mask) {
+  Entry entry;
+  auto pos = [&](int c) { return ((cube_case >> c) & 1) != 0; };
+  // 1. segments per face: succ[enter edge] = exit edge (positive on the right seen from outside)
+  int succ[12];
+  std::fill(succ, succ + 12, -1);
+  SmallSets<8> patches;
+  for (int f = 0; f < 6; ++f) {
+    const int* c = face_corners[f];
+    const bool amb = is_ambiguous_face(cube_case, f);
+    const bool join_pos = amb && ((mask >> f) & 1);
+    for (int i = 0; i < 4; ++i) {
+      const int a = c[i], b = c[(i + 1) % 4];
+      if (pos(a) == pos(b)) patches.unite(a, b);
+    }
+    if (amb) {
+      if (pos(c[0]) == join_pos) patches.unite(c[0], c[2]);
+      else patches.unite(c[1], c[3]);
+    }
+    auto e = [&](int i, int j) { return edge_of(c[(i + 4) % 4], c[(j + 4) % 4]); };
+    if (!amb) {
+      int enter = -1, exit = -1;
+      for (int i = 0; i < 4; ++i) {
+        const bool sa = pos(c[i]), sb = pos(c[(i + 1) % 4]);
+        if (!sa && sb) enter = e(i, i + 1);
+        if (sa && !sb) exit = e(i, i + 1);
+      }
+      if (enter >= 0) succ[enter] = exit;
+    } else {
+      for (int i = 0; i < 4; ++i) {
+        if (pos(c[i]) && !join_pos) succ[e(i - 1, i)] = e(i, i + 1); // cut off positive corner i
+        if (!pos(c[i]) && join_pos) succ[e(i, i + 1)] = e(i - 1, i); // cut off negative corner i
+      }
+    }
+  }
+  // 2. loops
+  bool used[12] = {};
+  for (int e0 = 0; e0 < 12; ++e0) {
+    if (succ[e0] < 0 || used[e0]) continue;
+    std::vector<std::int8_t> loop;
+    for (int e = e0; !used[e]; e = succ[e]) {
+      used[e] = true;
+      loop.push_back(static_cast<std::int8_t>(e));
+    }
+    entry.loops.push_back(std::move(loop));
+  }
+  for (std::size_t l = 0; l < entry.loops.size(); ++l) {
+    bool centre = false;
+    const auto id = static_cast<std::int8_t>(12 + l);
+    entry.discs.push_back(disc(entry.loops[l], id, centre));
+    entry.disc_uses_centre.push_back(centre ? 1 : 0);
+    if (centre) {
+      std::uint16_t mask = 0;
+      for (auto e : entry.loops[l]) mask = static_cast<std::uint16_t>(mask | (1u << e));
+      entry.derived[l] = mask;
+    }
+  }
+  // 3. tube candidates: two loops bordering the same patch of one sign and different patches of
+  // the other sign.
+  const int nl = static_cast<int>(entry.loops.size());
+  auto pos_corner = [&](int l) {
+    const int e = entry.loops[static_cast<std::size_t>(l)][0];
+    return pos(edge_corners[e][0]) ? edge_corners[e][0] : edge_corners[e][1];
+  };
+  auto neg_corner = [&](int l) {
+    const int e = entry.loops[static_cast<std::size_t>(l)][0];
+    return pos(edge_corners[e][0]) ? edge_corners[e][1] : edge_corners[e][0];
+  };
+  for (int la = 0; la < nl; ++la) {
+    for (int lb = la + 1; lb < nl; ++lb) {
+      const int pa = patches.find(pos_corner(la)), pb = patches.find(pos_corner(lb));
+      const int na = patches.find(neg_corner(la)), nb = patches.find(neg_corner(lb));
+      Tube t;
+      t.loop_a = static_cast<std::int8_t>(la);
+      t.loop_b = static_cast<std::int8_t>(lb);
+      if (pa != pb && na == nb) {
+        t.positive = true;
+        t.corner_a = static_cast<std::int8_t>(pos_corner(la));
+        t.corner_b = static_cast<std::int8_t>(pos_corner(lb));
+      } else if (na != nb && pa == pb) {
+        t.positive = false;
+        t.corner_a = static_cast<std::int8_t>(neg_corner(la));
+        t.corner_b = static_cast<std::int8_t>(neg_corner(lb));
+      } else {
+        continue;
+      }
+      const auto first = static_cast<std::int8_t>(16 + 3 * entry.tubes.size());
+      if (first + 2 >= 12 + kMaxDerived) continue; // never reached: at most 6 candidates
+      t.tris = band(entry.loops[static_cast<std::size_t>(la)],
+                    entry.loops[static_cast<std::size_t>(lb)], first, t.derived);
+      entry.tubes.push_back(std::move(t));
+    }
+  }
+  return entry;
+}
+
+Tables build_tables() {
+  Tables t;
+  t.entries.resize(256 * 64);
+  t.flat_begin.assign(256 * 64 + 1, 0);
+  for (int c = 0; c < 256; ++c) {
+    std::uint8_t amb = 0;
+    for (int f = 0; f < 6; ++f)
+      if (is_ambiguous_face(c, f)) amb = static_cast<std::uint8_t>(amb | (1u << f));
+    t.ambiguous_faces[c] = amb;
+  }
+  for (int c = 0; c < 256; ++c) {
+    bool any_tube = false;
+    for (int m = 0; m < 64; ++m) {
+      const int idx = c * 64 + m;
+      t.flat_begin[static_cast<std::size_t>(idx)] = static_cast<std::uint32_t>(t.flat.size());
+      if ((m & ~t.ambiguous_faces[c]) != 0) continue; // never looked up
+      Entry e = build_entry(c, m);
+      if (!e.tubes.empty()) any_tube = true;
+      for (auto d : e.derived)
+        if (d) any_tube = true; // interior vertices: handled by the general path
+      for (std::size_t l = 0; l < e.discs.size(); ++l) {
+        t.flat.insert(t.flat.end(), e.discs[l].begin(), e.discs[l].end());
+        if (e.disc_uses_centre[l]) t.uses_centre[idx] = 1;
+      }
+      t.entries[static_cast<std::size_t>(idx)] = std::move(e);
+    }
+    t.needs_test[c] = (t.ambiguous_faces[c] != 0 || any_tube) ? 1 : 0;
+  }
+  t.flat_begin[256 * 64] = static_cast<std::uint32_t>(t.flat.size());
+  return t;
+}
+
+} // namespace
+
+const Tables& tables() {
+  static const Tables t = build_tables();
+  return t;
+}
+
+int face_mask(const double b[8], int cube_case) {
+  const int amb = tables().ambiguous_faces[cube_case];
+  int mask = 0;
+  for (int f = 0; f < 6; ++f) {
+    if (!((amb >> f) & 1)) continue;
+    const int* c = face_corners[f];
+    // asymptotic decider: the saddle value is above iso iff the product of the positive diagonal
+    // exceeds that of the negative diagonal (the same expression for both cells of the face).
+    const double d02 = b[c[0]] * b[c[2]], d13 = b[c[1]] * b[c[3]];
+    const bool join_pos = b[c[0]] > 0 ? d02 > d13 : d13 > d02;
+    if (join_pos) mask |= 1 << f;
+  }
+  return mask;
+}
+
+void interior_components(const double b[8], int comp[8]) {
+  // Sweep in z: slice corners 0..3 (bottom order) interpolate b[c] and b[c + 4].
+  double events[16];
+  int ne = 0;
+  events[ne++] = 0.0;
+  for (int c = 0; c < 4; ++c) {
+    const double lo = b[c], hi = b[c + 4];
+    if ((lo > 0) != (hi > 0)) {
+      const double t = lo / (lo - hi);
+      if (t > 0 && t < 1) events[ne++] = t;
+    }
+  }
+  {
+    // D(t) = q0 q2 − q1 q3 with q_c = α_c + β_c t
+    double al[4], be[4];
+    for (int c = 0; c < 4; ++c) {
+      al[c] = b[c];
+      be[c] = b[c + 4] - b[c];
+    }
+    const double A = be[0] * be[2] - be[1] * be[3];
+    const double B = al[0] * be[2] + al[2] * be[0] - al[1] * be[3] - al[3] * be[1];
+    const double C = al[0] * al[2] - al[1] * al[3];
+    auto add = [&](double t) {
+      if (t > 0 && t < 1 && std::isfinite(t)) events[ne++] = t;
+    };
+    if (A == 0) {
+      if (B != 0) add(-C / B);
+    } else {
+      const double disc = B * B - 4 * A * C;
+      if (disc >= 0) {
+        const double s = std::sqrt(disc);
+        const double qv = -0.5 * (B + (B >= 0 ? s : -s));
+        if (qv != 0) {
+          add(qv / A);
+          add(C / qv);
+        } else {
+          add(-B / (2 * A));
+        }
+      }
+    }
+  }
+  events[ne++] = 1.0;
+  std::sort(events, events + ne);
+  // nodes: 8 cube corners + 4 per interval (at most 7 intervals)
+  SmallSets<8 + 4 * 8> sets;
+  int prev_sign[4] = {0, 0, 0, 0};
+  int intervals = 0;
+  for (int k = 0; k + 1 < ne; ++k) {
+    if (!(events[k + 1] > events[k])) continue;
+    const double t = 0.5 * (events[k] + events[k + 1]);
+    double q[4];
+    int s[4];
+    for (int c = 0; c < 4; ++c) {
+      q[c] = b[c] + (b[c + 4] - b[c]) * t;
+      s[c] = q[c] > 0 ? 1 : -1;
+    }
+    const int base = 8 + 4 * intervals;
+    for (int c = 0; c < 4; ++c) {
+      if (s[c] == s[(c + 1) % 4]) sets.unite(base + c, base + (c + 1) % 4);
+    }
+    if (s[0] == s[2] && s[1] == s[3] && s[0] != s[1]) {
+      const double d02 = q[0] * q[2], d13 = q[1] * q[3];
+      const bool join_pos = s[0] > 0 ? d02 > d13 : d13 > d02;
+      if ((s[0] > 0) == join_pos) sets.unite(base + 0, base + 2);
+      else sets.unite(base + 1, base + 3);
+    }
+    if (intervals == 0) {
+      for (int c = 0; c < 4; ++c) sets.unite(c, base + c);
+    } else {
+      for (int c = 0; c < 4; ++c)
+        if (s[c] == prev_sign[c]) sets.unite(base - 4 + c, base + c);
+    }
+    for (int c = 0; c < 4; ++c) prev_sign[c] = s[c];
+    ++intervals;
+  }
+  const int last = 8 + 4 * (intervals - 1);
+  for (int c = 0; c < 4; ++c) sets.unite(c + 4, last + c);
+  for (int c = 0; c < 8; ++c) comp[c] = sets.find(c);
+}
+
+bool cell_triangles(const double b[8], int cube_case, std::vector<LocalTri>& out,
+                    Derived& derived) {
+  const Tables& t = tables();
+  const int mask = face_mask(b, cube_case);
+  const int idx = cube_case * 64 + mask;
+  const Entry& e = t.entries[static_cast<std::size_t>(idx)];
+  derived.fill(0);
+  if (e.tubes.empty()) {
+    out.insert(out.end(), t.flat.begin() + t.flat_begin[static_cast<std::size_t>(idx)],
+               t.flat.begin() + t.flat_begin[static_cast<std::size_t>(idx) + 1]);
+    derived = e.derived;
+    return t.uses_centre[idx] != 0;
+  }
+  int comp[8];
+  interior_components(b, comp);
+  std::uint32_t consumed = 0;
+  bool centre = false;
+  for (const Tube& tube : e.tubes) {
+    if (comp[tube.corner_a] != comp[tube.corner_b]) continue;
+    if ((consumed >> tube.loop_a) & 1 || (consumed >> tube.loop_b) & 1) continue;
+    consumed |= (1u << tube.loop_a) | (1u << tube.loop_b);
+    out.insert(out.end(), tube.tris.begin(), tube.tris.end());
+    for (int k = 0; k < kMaxDerived; ++k)
+      if (tube.derived[static_cast<std::size_t>(k)]) {
+        derived[static_cast<std::size_t>(k)] = tube.derived[static_cast<std::size_t>(k)];
+        centre = true;
+      }
+  }
+  for (std::size_t l = 0; l < e.loops.size(); ++l) {
+    if ((consumed >> l) & 1) continue;
+    out.insert(out.end(), e.discs[l].begin(), e.discs[l].end());
+    if (e.disc_uses_centre[l]) {
+      derived[l] = e.derived[l];
+      centre = true;
+    }
+  }
+  return centre;
+}
+
+} // namespace anatomesh::detail::mc33
