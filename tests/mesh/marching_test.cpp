@@ -221,8 +221,8 @@ TEST(MarchingCubes, EveryConfigurationMatchesTrilinearTopology) {
       }
       // the sampled reference is trusted where two resolutions agree (a saddle within a fine
       // voxel of the iso-value makes the sampling itself ambiguous)
-      const RefTopology ref = trilinear_reference(img, 0.0f, 10);
-      const RefTopology ref2 = trilinear_reference(img, 0.0f, 15);
+      const RefTopology ref = trilinear_reference(img, 0.0f, 16);
+      const RefTopology ref2 = trilinear_reference(img, 0.0f, 27);
       if (ref.surfaces != ref2.surfaces || ref.euler != ref2.euler) {
         ++unstable;
         continue;
