@@ -27,6 +27,9 @@ public:
     app.add_option("--pixel-type", pixel_type_,
                    "images: convert samples to u8, i16, u16, i32, f32 or f64 (rounded and clamped "
                    "to the type's range)");
+    app.add_flag("--allow-irregular", allow_irregular_,
+                 "DICOM: accept series with gaps or unequal slice spacing (stacked at the mean "
+                 "step; the irregularity is reported)");
     app.add_flag("--ras", ras_,
                  "meshes: write RAS coordinates (3D Slicer's model convention) instead of LPS");
   }
@@ -60,14 +63,17 @@ public:
     j["input"] = in_;
     j["output"] = out_;
     nlohmann::json params = {{"pixel_type", pixel_type_.empty() ? nullptr : nlohmann::json(pixel_type_)},
-                             {"ras", ras_}};
+                             {"ras", ras_},
+                             {"allow_irregular", allow_irregular_}};
     nlohmann::json metrics = nlohmann::json::object();
     std::string coords = "LPS";
     if (in_image) {
       AnyImage img;
       {
         auto t = ctx.time(Phase::read);
-        img = read_image(in_);
+        ImageReadResult rr = read_image_ex(in_, {.max_bytes = 0, .allow_irregular_slices = allow_irregular_});
+        for (const auto& w : rr.dicom.warnings) ctx.warn("'" + in_ + "': " + w);
+        img = std::move(rr.image);
       }
       const PixelType from = pixel_type(img);
       if (target && *target != from) {
@@ -121,7 +127,7 @@ public:
 
 private:
   std::string in_, out_, pixel_type_;
-  bool ras_ = false;
+  bool ras_ = false, allow_irregular_ = false;
 };
 
 const Registrar reg{{

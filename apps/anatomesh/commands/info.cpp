@@ -53,7 +53,9 @@ private:
     ImageReadResult r;
     {
       auto t = ctx.time(Phase::read);
-      r = read_image_ex(path_);
+      // info only inspects: irregular DICOM series are read (at their mean step) and their
+      // irregularities reported as warnings instead of being refused.
+      r = read_image_ex(path_, {.max_bytes = 0, .allow_irregular_slices = true});
     }
     ImageStats s;
     {
