@@ -1,4 +1,4 @@
-// Binary morphology with a ball in mm (through the exact EDT) and hole filling.
+// Binary morphology with a ball in mm (through the exact EDT).
 #include "anatomesh/image/morphology.hpp"
 #include "anatomesh/image/distance.hpp"
 #include "image/detail/filter_util.hpp"
@@ -61,40 +61,6 @@ Image<std::uint8_t> morphology(ImageView<const std::uint8_t> mask, MorphOp op,
   }
   }
   throw ParameterError("morphology: unknown operation");
-}
-
-Image<std::uint8_t> fill_holes(ImageView<const std::uint8_t> mask) {
-  const ImageGeometry& g = mask.geometry;
-  detail::check_filter_input(g, mask.count(), "fill holes");
-  const std::int64_t nx = g.size[0], ny = g.size[1], nz = g.size[2];
-  Image<std::uint8_t> out(g, 1);
-  std::vector<std::int64_t> stack;
-  auto push = [&](std::int64_t i, std::int64_t j, std::int64_t k) {
-    const std::int64_t o = g.offset(i, j, k);
-    if (mask[o] == 0 && out[o] == 1) {
-      out[o] = 0;
-      stack.push_back(o);
-    }
-  };
-  for (std::int64_t k = 0; k < nz; ++k)
-    for (std::int64_t j = 0; j < ny; ++j)
-      for (std::int64_t i = 0; i < nx; ++i) {
-        const bool border = i == 0 || j == 0 || i == nx - 1 || j == ny - 1 ||
-                            (nz > 1 && (k == 0 || k == nz - 1));
-        if (border) push(i, j, k);
-      }
-  while (!stack.empty()) {
-    const std::int64_t o = stack.back();
-    stack.pop_back();
-    const std::int64_t i = o % nx, j = (o / nx) % ny, k = o / (nx * ny);
-    if (i > 0) push(i - 1, j, k);
-    if (i + 1 < nx) push(i + 1, j, k);
-    if (j > 0) push(i, j - 1, k);
-    if (j + 1 < ny) push(i, j + 1, k);
-    if (k > 0) push(i, j, k - 1);
-    if (k + 1 < nz) push(i, j, k + 1);
-  }
-  return out;
 }
 
 } // namespace anatomesh

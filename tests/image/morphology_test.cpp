@@ -1,4 +1,4 @@
-// Binary morphology against ITK's BinaryDilate/ErodeImageFilter with a ball, and hole filling.
+// Binary morphology against ITK's BinaryDilate/ErodeImageFilter with a ball.
 #include "anatomesh/image/morphology.hpp"
 #include "image/filter_fixtures.hpp"
 #include "support/itk_bridge.hpp"
@@ -99,27 +99,6 @@ TEST(Morphology, OpenAndCloseAreIdempotentAndOrdered) {
   EXPECT_EQ(same.buffer(), std::vector<std::uint8_t>(m.buffer().begin(), m.buffer().end()));
 }
 
-TEST(Morphology, FillHolesFillsAHollowShellIntoABall) {
-  const ImageGeometry g = make_geometry(25, 21, 17, Vec3d(0.9, 1.1, 1.4));
-  Image<std::uint8_t> shell(g, 0), ball(g, 0);
-  for (std::int64_t k = 0; k < 17; ++k)
-    for (std::int64_t j = 0; j < 21; ++j)
-      for (std::int64_t i = 0; i < 25; ++i) {
-        const double x = (i - 12) * 0.9, y = (j - 10) * 1.1, z = (k - 8) * 1.4;
-        const double r = std::sqrt(x * x + y * y + z * z);
-        shell(i, j, k) = r < 8.0 && r > 5.0;
-        ball(i, j, k) = r < 8.0;
-      }
-  const auto filled = fill_holes(shell.cview());
-  EXPECT_EQ(filled.buffer(), ball.buffer());
-  // a cavity open to the border is not a hole
-  Image<std::uint8_t> cup = shell;
-  for (std::int64_t i = 12; i < 25; ++i) cup(i, 10, 8) = 0;
-  for (std::int64_t i = 12; i < 25; ++i) cup(i, 10, 8) = 0;
-  const auto f2 = fill_holes(cup.cview());
-  EXPECT_EQ(f2(12, 10, 8), 0);
-}
-
 TEST(Morphology, BadInput) {
   const ImageGeometry g = make_geometry(8, 8, 8, Vec3d(1, 1, 1));
   const Image<std::uint8_t> m(g, 1);
@@ -132,5 +111,4 @@ TEST(Morphology, BadInput) {
   g4.size[3] = 2;
   const Image<std::uint8_t> m4(g4, 1);
   EXPECT_THROW(dilate(m4.cview(), 1.0), InputError);
-  EXPECT_THROW(fill_holes(m4.cview()), InputError);
 }

@@ -1,6 +1,6 @@
 #pragma once
 /// \file
-/// Binary morphology with a ball of radius r mm, and hole filling.
+/// Binary morphology with a ball of radius r mm.
 ///
 /// **Method.** The structuring element is the set of voxel offsets o with Σ_a (o_a h_a)² ≤ r²: a
 /// ball in mm, hence an ellipsoid in voxels on anisotropic grids (direction cosines do not matter:
@@ -14,8 +14,7 @@
 /// Equivalence with ITK: ITK's BinaryBallStructuringElement of integer radius R_a voxels is the
 /// ellipsoid Σ (o_a / (R_a + ½))² ≤ 1, which is our ball when r = (R_a + ½) h_a on every axis.
 ///
-/// **Hole filling**: background components (6-connected in 3D, 4-connected in 2D) that do not
-/// touch the image border become foreground. O(N).
+/// Hole filling, connected components and the largest component live in segment/components.hpp.
 ///
 /// Masks are u8, nonzero = foreground; outputs are 0/1.
 
@@ -41,8 +40,5 @@ inline Image<std::uint8_t> erode(ImageView<const std::uint8_t> m, double radius_
 inline Image<std::uint8_t> dilate(ImageView<const std::uint8_t> m, double radius_mm) {
   return morphology(m, MorphOp::dilate, {.radius_mm = radius_mm});
 }
-
-/// Fills background regions not connected to the image border.
-Image<std::uint8_t> fill_holes(ImageView<const std::uint8_t> mask);
 
 } // namespace anatomesh
