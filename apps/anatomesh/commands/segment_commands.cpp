@@ -1,0 +1,289 @@
+// `anatomesh segment threshold|grow|confidence|em IN OUT ...`: voxel segmentation.
+#include "command.hpp"
+
+#include "anatomesh/core/error.hpp"
+#include "anatomesh/io/image_io.hpp"
+#include "anatomesh/segment/em.hpp"
+#include "anatomesh/segment/region_grow.hpp"
+#include "anatomesh/segment/threshold.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <filesystem>
+#include <iostream>
+#include <sstream>
+
+namespace fs = std::filesystem;
+
+namespace anatomesh::cli {
+namespace {
+
+/// Parses "X,Y,Z" (or "X,Y" for 2D) into a voxel index; with `world`, mm mapped through `g`.
+Index3 parse_seed(const std::string& text, const ImageGeometry& g, bool world) {
+  std::vector<double> v;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    try {
+      std::size_t used = 0;
+      v.push_back(std::stod(item, &used));
+      if (used != item.size()) throw std::invalid_argument(item);
+    } catch (const std::exception&) {
+      throw ParameterError("--seed: '" + text + "' is not X,Y,Z");
+    }
+  }
+  if (v.size() == 2) v.push_back(0);
+  if (v.size() != 3 || !std::isfinite(v[0]) || !std::isfinite(v[1]) || !std::isfinite(v[2]))
+    throw ParameterError("--seed: '" + text + "' is not X,Y,Z");
+  Vec3d idx(v[0], v[1], v[2]);
+  if (world) idx = g.world_to_index(idx);
+  for (int a = 0; a < 3; ++a)
+    if (!world && idx[a] != std::round(idx[a]))
+      throw ParameterError("--seed: '" + text + "' must be integer voxel indices (or use --seed-world)");
+  return {std::llround(idx[0]), std::llround(idx[1]), std::llround(idx[2])};
+}
+
+Image<std::uint8_t> read_mask(const std::string& path, const ImageGeometry& g) {
+  const Image<float> m = to_float(read_image(path));
+  if (!m.geometry().same_grid(g, 1e-4))
+    throw InputError("--mask: '" + path + "' is not on the grid of the input image");
+  Image<std::uint8_t> out(g, 0);
+  for (std::int64_t i = 0; i < out.count(); ++i) out[i] = m[i] != 0 && !std::isnan(m[i]);
+  return out;
+}
+
+nlohmann::json seeds_json(const std::vector<Index3>& s) {
+  nlohmann::json j = nlohmann::json::array();
+  for (const auto& x : s) j.push_back({x[0], x[1], x[2]});
+  return j;
+}
+
+std::int64_t count_nonzero(const Image<std::uint8_t>& m) {
+  std::int64_t n = 0;
+  for (auto v : m.buffer()) n += v != 0;
+  return n;
+}
+
+class SegmentCommand final : public Command {
+public:
+  void add_options(CLI::App& app) override {
+    app.require_subcommand(1, 1);
+    auto io = [&](CLI::App* s) {
+      s->add_option("IN", in_, "input image")->required();
+      s->add_option("OUT", out_, "output label image")->required();
+    };
+    threshold_ = app.add_subcommand("threshold", "band threshold, Otsu, or multi-level Otsu");
+    io(threshold_);
+    threshold_->add_option("--lower", lower_, "lower bound (inclusive) of the band");
+    threshold_->add_option("--upper", upper_, "upper bound (inclusive) of the band");
+    threshold_->add_flag("--otsu", otsu_, "Otsu's threshold: foreground is I > t");
+    threshold_->add_option("--multi-otsu", multi_otsu_, "K classes (2..16): labels 0..K-1");
+    threshold_->add_option("--bins", bins_, "histogram bins for Otsu (2..65536)")->default_val(128);
+    threshold_->add_option("--mask", mask_, "only voxels with mask != 0 (output 0 outside)");
+
+    grow_ = app.add_subcommand("grow", "connected threshold region growing from seeds");
+    io(grow_);
+    grow_->add_option("--seed", seeds_, "seed X,Y,Z in voxel indices (repeatable)")->required();
+    grow_->add_flag("--seed-world", seed_world_, "seeds are world LPS mm");
+    grow_->add_option("--lower", lower_, "lower bound (inclusive)")->required();
+    grow_->add_option("--upper", upper_, "upper bound (inclusive)")->required();
+    grow_->add_option("--connectivity", connectivity_, "6, 18 or 26 (4/8 in 2D)")->default_val(6);
+
+    confidence_ = app.add_subcommand("confidence", "confidence connected (ITK's algorithm)");
+    io(confidence_);
+    confidence_->add_option("--seed", seeds_, "seed X,Y,Z in voxel indices (repeatable)")
+        ->required();
+    confidence_->add_flag("--seed-world", seed_world_, "seeds are world LPS mm");
+    confidence_->add_option("--multiplier", multiplier_, "band half-width in sigmas (> 0)")
+        ->default_val(2.5);
+    confidence_->add_option("--iterations", iterations_, "re-estimations (0..100)")->default_val(4);
+    confidence_->add_option("--radius", radius_, "seed neighbourhood radius in voxels (0..20)")
+        ->default_val(1);
+    confidence_->add_option("--connectivity", connectivity_, "6, 18 or 26")->default_val(6);
+
+    em_ = app.add_subcommand("em", "EM tissue classes with a gain field (Wells et al. 1996)");
+    io(em_);
+    em_->add_option("--classes", classes_, "K classes (2..16), numbered by intensity")
+        ->default_val(3);
+    em_->add_option("--mask", mask_, "voxels to classify (default: every voxel > 0)");
+    em_->add_option("--bias-field", bias_out_, "write the estimated gain field here");
+    em_->add_option("--corrected", corrected_out_, "write the bias-corrected image here");
+    em_->add_option("--probabilities", prob_prefix_,
+                    "write per-class posteriors to PREFIX<k>.nii.gz");
+    em_->add_option("--iterations", em_iterations_, "maximum iterations (1..1000)")
+        ->default_val(30);
+    em_->add_option("--bias-smoothness", smoothness_, "sigma of the gain low-pass in mm (> 0)")
+        ->default_val(30.0);
+    em_->add_option("--init", init_, "kmeans or otsu")->default_val("kmeans");
+    em_->add_flag("--no-bias", no_bias_, "plain Gaussian mixture (no gain field)");
+  }
+
+  void run(Context& ctx) override {
+    ctx.check_output(out_);
+    ctx.check_output(fs::path(out_ + ".json"));
+    for (const auto* p : {&bias_out_, &corrected_out_})
+      if (!p->empty()) ctx.check_output(*p);
+    Image<float> img;
+    {
+      auto t = ctx.time(Phase::read);
+      img = to_float(read_image(in_));
+    }
+    nlohmann::json params, metrics;
+    Image<std::uint8_t> out;
+    std::vector<fs::path> inputs{in_};
+    if (threshold_->parsed()) run_threshold(ctx, img, out, params, metrics, inputs);
+    else if (grow_->parsed() || confidence_->parsed()) run_grow(ctx, img, out, params, metrics);
+    else run_em(ctx, img, out, params, metrics, inputs);
+    {
+      auto t = ctx.time(Phase::write);
+      write_image(AnyImage(std::move(out)), out_, {.force = ctx.force()});
+      ctx.write_sidecar(out_, inputs, params, metrics);
+    }
+    nlohmann::json j = ctx.summary();
+    j["output"] = out_;
+    j["parameters"] = params;
+    j.update(metrics);
+    if (!ctx.json()) std::cout << "wrote " << out_ << "\n" << metrics.dump(2) << "\n";
+    ctx.finish(j);
+  }
+
+private:
+  void run_threshold(Context& ctx, const Image<float>& img, Image<std::uint8_t>& out,
+                     nlohmann::json& params, nlohmann::json& metrics,
+                     std::vector<fs::path>& inputs) {
+    const int modes = (otsu_ ? 1 : 0) + (multi_otsu_ ? 1 : 0) +
+                      (!std::isnan(lower_) || !std::isnan(upper_) ? 1 : 0);
+    if (modes != 1)
+      throw ParameterError("segment threshold: give exactly one of --lower/--upper, --otsu, "
+                           "--multi-otsu K");
+    Image<std::uint8_t> mask;
+    if (!mask_.empty()) {
+      auto t = ctx.time(Phase::read);
+      mask = read_mask(mask_, img.geometry());
+      inputs.push_back(mask_);
+    }
+    auto t = ctx.time(Phase::compute);
+    const Image<std::uint8_t>* m = mask_.empty() ? nullptr : &mask;
+    if (otsu_ || multi_otsu_) {
+      const int K = otsu_ ? 2 : multi_otsu_;
+      const auto th = multi_otsu_thresholds(img.cview(), K, {.bins = bins_, .mask = m});
+      out = apply_thresholds(img.cview(), th, m);
+      params = {{"method", otsu_ ? "otsu" : "multi-otsu"}, {"classes", K}, {"bins", bins_}};
+      metrics["thresholds"] = th;
+    } else {
+      const double lo = std::isnan(lower_) ? -INFINITY : lower_;
+      const double hi = std::isnan(upper_) ? INFINITY : upper_;
+      out = binary_threshold(img.cview(), lo, hi);
+      if (m)
+        for (std::int64_t i = 0; i < out.count(); ++i) out[i] = (*m)[i] ? out[i] : 0;
+      params = {{"method", "band"}, {"lower", lo}, {"upper", hi}};
+    }
+    metrics["foreground_voxels"] = count_nonzero(out);
+  }
+
+  void run_grow(Context& ctx, const Image<float>& img, Image<std::uint8_t>& out,
+                nlohmann::json& params, nlohmann::json& metrics) {
+    std::vector<Index3> seeds;
+    for (const auto& s : seeds_) seeds.push_back(parse_seed(s, img.geometry(), seed_world_));
+    auto t = ctx.time(Phase::compute);
+    if (grow_->parsed()) {
+      out = connected_threshold(img.cview(), seeds,
+                                {.lower = lower_, .upper = upper_, .connectivity = connectivity_});
+      params = {{"method", "connected-threshold"}, {"lower", lower_}, {"upper", upper_},
+                {"connectivity", connectivity_}, {"seeds", seeds_json(seeds)}};
+    } else {
+      auto r = confidence_connected(img.cview(), seeds,
+                                    {.multiplier = multiplier_, .iterations = iterations_,
+                                     .initial_radius = radius_, .connectivity = connectivity_});
+      out = std::move(r.mask);
+      params = {{"method", "confidence-connected"}, {"multiplier", multiplier_},
+                {"iterations", iterations_}, {"radius", radius_},
+                {"connectivity", connectivity_}, {"seeds", seeds_json(seeds)}};
+      metrics["mean"] = r.mean;
+      metrics["stddev"] = std::sqrt(r.variance);
+      metrics["lower"] = r.lower;
+      metrics["upper"] = r.upper;
+    }
+    const std::int64_t n = count_nonzero(out);
+    metrics["voxels"] = n;
+    metrics["volume_mm3"] = double(n) * img.geometry().voxel_volume();
+  }
+
+  void run_em(Context& ctx, const Image<float>& img, Image<std::uint8_t>& out,
+              nlohmann::json& params, nlohmann::json& metrics, std::vector<fs::path>& inputs) {
+    if (init_ != "kmeans" && init_ != "otsu")
+      throw ParameterError("--init: '" + init_ + "' (allowed: kmeans, otsu)");
+    Image<std::uint8_t> mask;
+    if (!mask_.empty()) {
+      auto t = ctx.time(Phase::read);
+      mask = read_mask(mask_, img.geometry());
+      inputs.push_back(mask_);
+    }
+    EmResult r;
+    {
+      auto t = ctx.time(Phase::compute);
+      r = em_segment(img, mask_.empty() ? nullptr : &mask,
+                     {.classes = classes_, .max_iterations = em_iterations_,
+                      .bias_smoothness_mm = smoothness_, .estimate_bias = !no_bias_,
+                      .init = init_ == "otsu" ? EmInit::otsu : EmInit::kmeans,
+                      .probabilities = !prob_prefix_.empty()},
+                     ctx.progress());
+    }
+    params = {{"method", "em"}, {"classes", classes_}, {"iterations", em_iterations_},
+              {"bias_smoothness_mm", smoothness_}, {"init", init_}, {"bias", !no_bias_}};
+    nlohmann::json cls = nlohmann::json::array();
+    for (std::size_t k = 0; k < r.classes.size(); ++k) {
+      std::int64_t n = 0;
+      for (auto v : r.labels.buffer()) n += v == k + 1;
+      cls.push_back({{"label", k + 1}, {"mean", r.classes[k].mean},
+                     {"sigma_log", r.classes[k].sigma_log}, {"prior", r.classes[k].prior},
+                     {"voxels", n}, {"volume_mm3", double(n) * img.geometry().voxel_volume()}});
+    }
+    metrics["classes"] = cls;
+    metrics["iterations"] = r.iterations;
+    metrics["converged"] = r.converged;
+    auto t = ctx.time(Phase::write);
+    if (!bias_out_.empty()) write_image(AnyImage(r.bias_field), bias_out_, {.force = ctx.force()});
+    if (!corrected_out_.empty())
+      write_image(AnyImage(r.corrected), corrected_out_, {.force = ctx.force()});
+    for (std::size_t k = 0; k < r.probabilities.size(); ++k)
+      write_image(AnyImage(r.probabilities[k]), prob_prefix_ + std::to_string(k + 1) + ".nii.gz",
+                  {.force = ctx.force()});
+    out = std::move(r.labels);
+  }
+
+  CLI::App *threshold_ = nullptr, *grow_ = nullptr, *confidence_ = nullptr, *em_ = nullptr;
+  std::string in_, out_, mask_, bias_out_, corrected_out_, prob_prefix_, init_ = "kmeans";
+  std::vector<std::string> seeds_;
+  double lower_ = NAN, upper_ = NAN, multiplier_ = 2.5, smoothness_ = 30;
+  bool otsu_ = false, seed_world_ = false, no_bias_ = false;
+  int multi_otsu_ = 0, bins_ = 128, connectivity_ = 6, iterations_ = 4, radius_ = 1;
+  int classes_ = 3, em_iterations_ = 30;
+};
+
+const Registrar reg{{
+    .name = "segment",
+    .synopsis = "voxel segmentation: threshold, grow, confidence, em",
+    .description =
+        "Pixel-based segmentation (lecture seed 001). 'threshold': a band [--lower, --upper], "
+        "Otsu, or multi-level Otsu (K classes). 'grow': connected threshold from seeds (voxel "
+        "indices; --seed-world for mm). 'confidence': ITK's confidence-connected region growing "
+        "(mean +- k sigma around the seeds, re-estimated N times). 'em': Gaussian tissue classes "
+        "in the log domain with a smooth multiplicative gain field (Wells et al.), labels 1..K by "
+        "increasing intensity, optional gain field, corrected image and posteriors.",
+    .examples = {"anatomesh segment threshold t1.nii.gz mask.nii.gz --otsu",
+                 "anatomesh segment grow slice.png wm.nii.gz --seed 60,116 --lower 150 --upper 180",
+                 "anatomesh segment confidence slice.png wm.nii.gz --seed 60,116 --multiplier 2.5 "
+                 "--iterations 5 --radius 2",
+                 "anatomesh segment em t1.nii.gz classes.nii.gz --classes 3 --mask brain.nii.gz "
+                 "--bias-field gain.nii.gz"},
+    .references = {"N. Otsu, A threshold selection method from gray-level histograms, IEEE SMC "
+                   "9(1), 1979",
+                   "W. M. Wells, W. E. L. Grimson, R. Kikinis, F. A. Jolesz, Adaptive "
+                   "segmentation of MRI data, IEEE TMI 15(4), 1996"},
+    .make = [] { return std::make_unique<SegmentCommand>(); },
+}};
+
+} // namespace
+} // namespace anatomesh::cli
