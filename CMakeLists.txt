@@ -22,11 +22,13 @@ find_package(CLI11 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)
 # ITK and VTK are found here but linked only by src/io, src/report and the tests (DESIGN.md §2).
 find_package(ITK 5 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIONIFTI ITKIONRRD ITKIOMeta
              ITKIOPNG ITKIOTIFF ITKIOGDCM ITKImageIntensity
              ITKSmoothing ITKMathematicalMorphology # Smoothing, Morphology: filter tests (F)
-             ITKRegionGrowing) # RegionGrowing: ConnectedThreshold reference in segment tests (D)
+             ITKRegionGrowing # RegionGrowing: ConnectedThreshold reference in segment tests (D)
+             ITKBiasCorrection ITKClassifiers ITKStatistics ITKConnectedComponents) # N4/k-means/CC refs (H)
 find_package(VTK 9 REQUIRED COMPONENTS CommonCore CommonDataModel IOLegacy IOXML IOGeometry IOPLY
              IOImage FiltersCore)
 # One Eigen for the whole project: ITK 5.2 (Debian) bundles Eigen 3.3.9 unmangled in namespace

@@ -4,7 +4,14 @@
 # Declares library target anatomesh_<module> from src/<module>/*.cpp (and src/<module>/detail/*.cpp),
 # with the public headers in include/anatomesh/<module>/.
 function(anatomesh_warnings target)
-  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic)
+  # Designated initialisers that leave members at their defaults are the house style for Options
+  # structs (DESIGN.md §4); GCC 12's -Wmissing-field-initializers flags exactly that, so it is off.
+  # GCC 12's -Wrestrict has false positives inside <string> when inlining operator+ (GCC bug
+  # 105329); with -Werror they would fail CI on correct code, so that one warning is off too.
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wno-missing-field-initializers)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    target_compile_options(${target} PRIVATE -Wno-restrict)
+  endif()
   if(ANATOMESH_WERROR)
     target_compile_options(${target} PRIVATE -Werror)
   endif()

@@ -6,7 +6,7 @@ anatomesh_module(mesh DEPS anatomesh_core)
 
 # io: the only module that includes ITK (images) and, with report, VTK (meshes).
 anatomesh_module(io DEPS anatomesh_image anatomesh_mesh nlohmann_json::nlohmann_json
-                 PRIVATE_DEPS ${ITK_LIBRARIES} ${VTK_LIBRARIES} OpenSSL::Crypto)
+                 PRIVATE_DEPS ${ITK_LIBRARIES} ${VTK_LIBRARIES} OpenSSL::Crypto ZLIB::ZLIB)
 target_include_directories(anatomesh_io SYSTEM PRIVATE ${ITK_INCLUDE_DIRS})
 vtk_module_autoinit(TARGETS anatomesh_io MODULES ${VTK_LIBRARIES})
 

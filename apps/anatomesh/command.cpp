@@ -146,7 +146,11 @@ nlohmann::json Context::summary() const {
 void Context::finish(nlohmann::json j) const {
   if (!options_.json) return;
   const auto base = summary();
-  j["seconds"] = base["seconds"];
+  // Keep command-specific timings (e.g. "deform") beside the standard read/compute/write.
+  nlohmann::json secs = j.contains("seconds") && j["seconds"].is_object() ? j["seconds"]
+                                                                          : nlohmann::json::object();
+  secs.update(base["seconds"]);
+  j["seconds"] = secs;
   j["threads"] = base["threads"];
   if (!j.contains("command")) j["command"] = command_;
   std::cout << j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) << std::endl;

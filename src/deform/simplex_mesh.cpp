@@ -178,6 +178,39 @@ TriMesh SimplexMesh::dual_triangles() const {
   return out;
 }
 
+SimplexMesh SimplexMesh::refined() const {
+  const TriMesh t = dual_triangles();
+  TriMesh out;
+  out.points = t.points;
+  std::vector<std::pair<std::uint64_t, std::int32_t>> mids; // sorted edge key → midpoint id
+  mids.reserve(t.triangles.size() * 3);
+  for (const auto& f : t.triangles)
+    for (int k = 0; k < 3; ++k) {
+      const auto a = std::min(f[k], f[(k + 1) % 3]), b = std::max(f[k], f[(k + 1) % 3]);
+      mids.emplace_back(edge_key(a, b), -1);
+    }
+  std::sort(mids.begin(), mids.end());
+  mids.erase(std::unique(mids.begin(), mids.end()), mids.end());
+  for (auto& [key, id] : mids) {
+    id = static_cast<std::int32_t>(out.points.size());
+    const auto a = static_cast<std::size_t>(key >> 32), b = static_cast<std::size_t>(key & 0xffffffffu);
+    out.points.push_back(0.5 * (t.points[a] + t.points[b]));
+  }
+  auto mid = [&](std::int32_t u, std::int32_t v) {
+    const auto key = edge_key(std::min(u, v), std::max(u, v));
+    return std::lower_bound(mids.begin(), mids.end(), std::make_pair(key, INT32_MIN))->second;
+  };
+  out.triangles.reserve(t.triangles.size() * 4);
+  for (const auto& f : t.triangles) {
+    const auto ab = mid(f[0], f[1]), bc = mid(f[1], f[2]), ca = mid(f[2], f[0]);
+    out.triangles.push_back({f[0], ab, ca});
+    out.triangles.push_back({f[1], bc, ab});
+    out.triangles.push_back({f[2], ca, bc});
+    out.triangles.push_back({ab, bc, ca});
+  }
+  return dual_of(out);
+}
+
 void SimplexGeometry::resize(std::size_t n) {
   normal.resize(n);
   eps.resize(n);

@@ -89,7 +89,14 @@ void flip_lps_ras(TriMesh& mesh) {
           a->values);
 }
 
-std::string quoted(const fs::path& p) { return "'" + p.string() + "'"; }
+std::string quoted(const fs::path& p) {
+  // Built by append: GCC 12 reports a false -Wrestrict for "'" + std::string&& (GCC bug 105329).
+  std::string out;
+  const std::string s = p.string();
+  out.reserve(s.size() + 2);
+  out.append(1, '\'').append(s).append(1, '\'');
+  return out;
+}
 
 } // namespace detail
 

@@ -1,5 +1,6 @@
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/deform/simplex_deformer.hpp"
+#include "anatomesh/deform/simplex_segment.hpp"
 #include "anatomesh/image/filters.hpp"
 #include "anatomesh/image/phantom.hpp"
 #include "anatomesh/mesh/measures.hpp"
@@ -227,4 +228,41 @@ TEST(SimplexDeformer, SchemesShareFixedPoints) {
     EXPECT_LT(std::sqrt(s / static_cast<double>(ref_mesh.points.size())), 1e-3)
         << static_cast<int>(scheme);
   }
+}
+
+TEST(SimplexMesh, GlobalRefinementQuadruplesVerticesKeepsGenus) {
+  const SimplexMesh s = SimplexMesh::dual_of(make_torus(4.0, 1.5, 16, 8));
+  const SimplexMesh r = s.refined();
+  EXPECT_NO_THROW(r.validate());
+  EXPECT_EQ(r.vertex_count(), 4 * s.vertex_count());
+  EXPECT_EQ(r.genus(), 1);
+}
+
+TEST(SimplexSegment, CoarseToFineRecoversDistantInitialisation) {
+  // A sphere phantom and an initial sphere offset by more than the fine search range: one level
+  // locks onto nothing useful, three levels (ranges ×4, ×2, ×1) reach the boundary.
+  PhantomOptions po;
+  po.size = 48;
+  po.spacing = Vec3d(1.0, 1.0, 1.25);
+  po.noise_sigma = 3.0;
+  const Phantom ph = make_phantom(PhantomKind::sphere, po);
+  const auto& grid = ph.image.geometry();
+  const double r0 = 16.0; // the object's radius is 16.8 mm
+  const Vec3d c = fov_centre(grid) + Vec3d(5.0, 5.0, 0.0); // 7.1 mm off, fine range 2 mm
+  SimplexSegmentOptions so;
+  so.sigma_mm = 1.0;
+  so.search = {.range_mm = 2.0, .polarity = Polarity::bright};
+  so.deform.internal.regularity = Regularity::c2;
+  so.deform.schedule = parse_schedule("local");
+  so.deform.iterations = 150;
+  so.target_vertices = 1280;
+  double dsc[2];
+  for (int levels : {1, 3}) {
+    so.levels = levels;
+    const int level = levels == 1 ? 3 : 2; // start coarser when refining
+    const auto res = simplex_segment(ph.image, sphere_mesh(c, r0, level), so);
+    dsc[levels == 1 ? 0 : 1] = dice(voxelize(res.mesh.to_triangles(), grid), ph.labels);
+  }
+  EXPECT_LT(dsc[0], 0.9) << "single level unexpectedly succeeded";
+  EXPECT_GE(dsc[1], 0.97) << "coarse-to-fine failed";
 }

@@ -1,5 +1,6 @@
 // `anatomesh segment threshold|grow|confidence|em IN OUT ...`: voxel segmentation.
 #include "command.hpp"
+#include "segment_simplex.hpp"
 
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/io/image_io.hpp"
@@ -117,9 +118,16 @@ public:
         ->default_val(30.0);
     em_->add_option("--init", init_, "kmeans or otsu")->default_val("kmeans");
     em_->add_flag("--no-bias", no_bias_, "plain Gaussian mixture (no gain field)");
+
+    simplex_ = app.add_subcommand("simplex", "deformable 2-simplex mesh (Delingette 1999)");
+    add_simplex_options(simplex_, simplex_args_);
   }
 
   void run(Context& ctx) override {
+    if (simplex_->parsed()) {
+      run_simplex(ctx, simplex_args_);
+      return;
+    }
     ctx.check_output(out_);
     ctx.check_output(fs::path(out_ + ".json"));
     for (const auto* p : {&bias_out_, &corrected_out_})
@@ -253,7 +261,9 @@ private:
     out = std::move(r.labels);
   }
 
-  CLI::App *threshold_ = nullptr, *grow_ = nullptr, *confidence_ = nullptr, *em_ = nullptr;
+  CLI::App *threshold_ = nullptr, *grow_ = nullptr, *confidence_ = nullptr, *em_ = nullptr,
+           *simplex_ = nullptr;
+  SimplexArgs simplex_args_;
   std::string in_, out_, mask_, bias_out_, corrected_out_, prob_prefix_, init_ = "kmeans";
   std::vector<std::string> seeds_;
   double lower_ = NAN, upper_ = NAN, multiplier_ = 2.5, smoothness_ = 30;
@@ -264,24 +274,34 @@ private:
 
 const Registrar reg{{
     .name = "segment",
-    .synopsis = "voxel segmentation: threshold, grow, confidence, em",
+    .synopsis = "segmentation: threshold, grow, confidence, em (voxels); simplex (deformable mesh)",
     .description =
         "Pixel-based segmentation (lecture seed 001). 'threshold': a band [--lower, --upper], "
         "Otsu, or multi-level Otsu (K classes). 'grow': connected threshold from seeds (voxel "
         "indices; --seed-world for mm). 'confidence': ITK's confidence-connected region growing "
         "(mean +- k sigma around the seeds, re-estimated N times). 'em': Gaussian tissue classes "
         "in the log domain with a smooth multiplicative gain field (Wells et al.), labels 1..K by "
-        "increasing intensity, optional gain field, corrected image and posteriors.",
+        "increasing intensity, optional gain field, corrected image and posteriors. 'simplex': a "
+        "2-simplex mesh deformed by internal (C0/C1/C2/G2/shape) and gradient line-scan forces, "
+        "rigid -> similarity -> affine -> local, optionally coarse-to-fine; writes the mesh, a "
+        "voxelised label map and the iteration trace.",
     .examples = {"anatomesh segment threshold t1.nii.gz mask.nii.gz --otsu",
                  "anatomesh segment grow slice.png wm.nii.gz --seed 60,116 --lower 150 --upper 180",
                  "anatomesh segment confidence slice.png wm.nii.gz --seed 60,116 --multiplier 2.5 "
                  "--iterations 5 --radius 2",
                  "anatomesh segment em t1.nii.gz classes.nii.gz --classes 3 --mask brain.nii.gz "
-                 "--bias-field gain.nii.gz"},
+                 "--bias-field gain.nii.gz",
+                 "anatomesh segment simplex t1.nii.gz brain.vtp --init sphere:127,160,127,60 "
+                 "--rigidity 4 --alpha 0.6 --beta 0.2 --sigma 3 --balloon 0.5 --labels-out "
+                 "brain.nii.gz"},
     .references = {"N. Otsu, A threshold selection method from gray-level histograms, IEEE SMC "
                    "9(1), 1979",
                    "W. M. Wells, W. E. L. Grimson, R. Kikinis, F. A. Jolesz, Adaptive "
-                   "segmentation of MRI data, IEEE TMI 15(4), 1996"},
+                   "segmentation of MRI data, IEEE TMI 15(4), 1996",
+                   "H. Delingette, General object reconstruction based on simplex meshes, IJCV "
+                   "32(2), 1999",
+                   "J. Montagnat, H. Delingette, Globally constrained deformable models for 3D "
+                   "object reconstruction, Signal Processing 71(2), 1998"},
     .make = [] { return std::make_unique<SegmentCommand>(); },
 }};
 

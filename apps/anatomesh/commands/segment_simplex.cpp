@@ -1,7 +1,7 @@
 #include "segment_simplex.hpp"
 
 #include "anatomesh/core/error.hpp"
-#include "anatomesh/deform/simplex_deformer.hpp"
+#include "anatomesh/deform/simplex_segment.hpp"
 #include "anatomesh/image/filters.hpp"
 #include "anatomesh/io/image_io.hpp"
 #include "anatomesh/io/mesh_io.hpp"
@@ -12,7 +12,6 @@
 #include "anatomesh/mesh/voxelize.hpp"
 
 #include <chrono>
-#include <map>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
@@ -44,31 +43,6 @@ int level_for_vertices(int n) {
   int k = 0;
   while (k < 7 && 20.0 * std::pow(4.0, k + 1) <= 1.5 * n) ++k;
   return k;
-}
-
-/// Global refinement (ALGORITHMS §3): dual → 1-to-4 midpoint subdivision → dual.
-SimplexMesh refine(const SimplexMesh& s) {
-  TriMesh t = s.dual_triangles();
-  TriMesh out;
-  out.points = t.points;
-  std::map<std::pair<int, int>, int> mid;
-  auto midpoint = [&](int a, int b) {
-    auto key = std::minmax(a, b);
-    auto it = mid.find(key);
-    if (it != mid.end()) return it->second;
-    const int id = static_cast<int>(out.points.size());
-    out.points.push_back(0.5 * (t.points[static_cast<std::size_t>(a)] + t.points[static_cast<std::size_t>(b)]));
-    mid.emplace(key, id);
-    return id;
-  };
-  for (const auto& f : t.triangles) {
-    const int ab = midpoint(f[0], f[1]), bc = midpoint(f[1], f[2]), ca = midpoint(f[2], f[0]);
-    out.triangles.push_back({f[0], ab, ca});
-    out.triangles.push_back({f[1], bc, ab});
-    out.triangles.push_back({f[2], ca, bc});
-    out.triangles.push_back({ab, bc, ca});
-  }
-  return SimplexMesh::dual_of(out);
 }
 
 SimplexMesh initial_mesh(const SimplexArgs& a, const ImageGeometry& g, int level) {
@@ -156,7 +130,6 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
                          "' is not available (allowed: gradient)");
   if (a.polarity != "bright" && a.polarity != "dark")
     throw ParameterError("--polarity: '" + a.polarity + "' (allowed: bright, dark)");
-  if (!(a.sigma > 0)) throw ParameterError("--sigma: must be > 0 mm");
   SimplexDeformOptions opt;
   opt.scheme = parse_scheme(a.scheme);
   opt.internal.regularity = parse_regularity(a.regularity);
@@ -183,41 +156,36 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
     auto t = ctx.time(Phase::read);
     mesh = initial_mesh(a, img.geometry(), coarse);
   }
-  double deform_seconds = 0;
-  nlohmann::json trace = nlohmann::json::array();
-  int iterations = 0;
-  bool converged = false;
+  SimplexSegmentResult res;
   {
     auto t = ctx.time(Phase::compute);
-    for (int l = a.levels - 1; l >= 0; --l) {
-      const double scale = std::pow(2.0, l);
-      const VectorImage grad = gradient(img.cview(), {.sigma_mm = a.sigma * scale});
-      GradientSearch search(grad.c[0], grad.c[1], grad.c[2],
-                            {.range_mm = a.range * scale,
-                             .threshold = a.threshold,
-                             .polarity = a.polarity == "bright" ? Polarity::bright : Polarity::dark,
-                             .balloon_mm = a.balloon});
-      SimplexDeformOptions lo = opt;
-      lo.rigidity = opt.rigidity + l;
-      if (l != a.levels - 1) lo.schedule = {{std::nullopt, 1.0}}; // global stages on the coarsest
-      const auto t0 = std::chrono::steady_clock::now();
-      SimplexDeformer d(std::move(mesh), &search, lo);
-      d.run(ctx.progress());
-      deform_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      for (const auto& r : d.trace()) {
-        trace.push_back({{"level", l}, {"iteration", r.iteration}, {"stage", r.stage},
-                         {"mean_displacement_mm", r.mean_displacement_mm},
-                         {"max_displacement_mm", r.max_displacement_mm},
-                         {"external_energy_mm2", r.external_energy},
-                         {"found_fraction", r.found_fraction}});
-      }
-      iterations += d.iterations_done();
-      converged = d.converged();
-      mesh = d.mesh();
-      if (l > 0 && mesh.vertex_count() * 4 <= static_cast<std::size_t>(a.vertices) * 2)
-        mesh = refine(mesh);
-    }
+    SimplexSegmentOptions so;
+    so.levels = a.levels;
+    so.sigma_mm = a.sigma;
+    so.search = {.range_mm = a.range,
+                 .threshold = a.threshold,
+                 .polarity = a.polarity == "bright" ? Polarity::bright : Polarity::dark,
+                 .balloon_mm = a.balloon};
+    so.deform = opt;
+    so.target_vertices = static_cast<std::size_t>(a.vertices);
+    res = simplex_segment(img, std::move(mesh), so, ctx.progress());
   }
+  nlohmann::json trace = nlohmann::json::array();
+  for (std::size_t k = 0; k < res.trace.size(); ++k) {
+    const auto& r = res.trace[k];
+    nlohmann::json T = nlohmann::json::array();
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j) T.push_back(r.transform(i, j));
+    trace.push_back({{"level", res.trace_level[k]}, {"iteration", r.iteration}, {"stage", r.stage},
+                     {"mean_displacement_mm", r.mean_displacement_mm},
+                     {"max_displacement_mm", r.max_displacement_mm},
+                     {"external_energy_mm2", r.external_energy},
+                     {"found_fraction", r.found_fraction}, {"transform", T}});
+  }
+  mesh = std::move(res.mesh);
+  const int iterations = res.iterations;
+  const bool converged = res.converged;
+  const double deform_seconds = res.deform_seconds;
   ctx.progress().finish_line();
   const TriMesh out = mesh.to_triangles();
   const auto topo = mesh_topology(out);

@@ -56,6 +56,10 @@ public:
   /// The dual triangulation: one vertex per face (centroid), one triangle per simplex vertex.
   TriMesh dual_triangles() const;
 
+  /// Global refinement for multi-resolution (ALGORITHMS §3): dual triangulation → 1-to-4
+  /// midpoint subdivision → dual; about 4× the vertices, same genus.
+  SimplexMesh refined() const;
+
   /// Throws TopologyError unless every vertex has three distinct neighbours that list it back,
   /// every face cycle is consistent with the neighbour order, and 2E = 3V.
   void validate() const;
