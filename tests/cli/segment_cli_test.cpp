@@ -1,0 +1,116 @@
+// The `segment` and `components` commands end to end: results against the library and the
+// phantom truth, JSON summaries, exit codes and one-line errors on bad input. The standard
+// options (--json, --force) belong to `segment`, so they come before its method word.
+#include "anatomesh/image/phantom.hpp"
+#include "anatomesh/io/image_io.hpp"
+#include "anatomesh/segment/components.hpp"
+#include "anatomesh/segment/region_grow.hpp"
+#include "segment/segment_fixtures.hpp"
+#include "support/paths.hpp"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <filesystem>
+
+using namespace anatomesh;
+namespace fs = std::filesystem;
+using anatomesh::test::run_cli;
+
+namespace {
+
+std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
+
+struct Brain {
+  fs::path dir, image, mask;
+  Phantom ph;
+};
+
+Brain write_brain(const std::string& name) {
+  Brain b;
+  b.dir = anatomesh::test::scratch_dir(name);
+  b.ph = make_phantom(PhantomKind::brain3,
+                      {.size = 40, .spacing = {1.5, 1.3, 1.8},
+                       .direction = anatomesh::test::oblique_direction(),
+                       .noise_sigma = 3, .bias = 0.25, .seed = 4});
+  Image<std::uint8_t> m(b.ph.labels.geometry(), 0);
+  for (std::int64_t i = 0; i < m.count(); ++i) m[i] = b.ph.labels[i] > 0;
+  b.image = b.dir / "brain.nii.gz";
+  b.mask = b.dir / "mask.nii.gz";
+  write_image(AnyImage(b.ph.image), b.image);
+  write_image(AnyImage(m), b.mask);
+  return b;
+}
+
+} // namespace
+
+TEST(SegmentCli, EmOnBrain3MatchesTruth) {
+  const Brain b = write_brain("segment_cli_em");
+  const fs::path out = b.dir / "classes.nii.gz", gain = b.dir / "gain.nii.gz";
+  const auto r = run_cli("segment --json em " + q(b.image) + " " + q(out) + " --classes 3 --mask " +
+                         q(b.mask) + " --bias-smoothness 6 --bias-field " + q(gain));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["classes"].size(), 3u);
+  EXPECT_TRUE(j.contains("seconds"));
+  const Image<std::uint8_t> labels = cast_image<std::uint8_t>(to_float(read_image(out)));
+  EXPECT_TRUE(labels.geometry().same_grid(b.ph.labels.geometry(), 1e-4));
+  for (int c = 1; c <= 3; ++c)
+    EXPECT_GE(anatomesh::test::dice(labels, b.ph.labels, c, c), 0.95) << c;
+  EXPECT_TRUE(fs::exists(gain));
+  EXPECT_TRUE(fs::exists(out.string() + ".json"));
+}
+
+TEST(SegmentCli, ThresholdGrowAndComponents) {
+  const Brain b = write_brain("segment_cli_misc");
+  const fs::path th = b.dir / "otsu.nii.gz", grow = b.dir / "grow.nii.gz", cc = b.dir / "cc.nii.gz";
+  auto r = run_cli("segment --json threshold " + q(b.image) + " " + q(th) + " --multi-otsu 3");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["thresholds"].size(), 2u);
+  const Vec3d ci = b.ph.image.geometry().world_to_index(b.ph.centre_mm);
+  const Index3 seed{std::llround(ci.x()), std::llround(ci.y()), std::llround(ci.z())};
+  const std::string s = std::to_string(seed[0]) + "," + std::to_string(seed[1]) + "," +
+                        std::to_string(seed[2]);
+  r = run_cli("segment --json grow " + q(b.image) + " " + q(grow) + " --seed " + s +
+              " --lower 60 --upper 1000 --connectivity 26");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto lib = connected_threshold(b.ph.image.cview(), {seed},
+                                       {.lower = 60, .upper = 1000, .connectivity = 26});
+  const Image<std::uint8_t> cli = cast_image<std::uint8_t>(to_float(read_image(grow)));
+  EXPECT_EQ(cli.buffer(), lib.buffer());
+  r = run_cli("components " + q(grow) + " " + q(cc) + " --connectivity 6 --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["components"].get<std::size_t>(),
+            connected_components(lib.cview(), 6).table.size());
+}
+
+TEST(SegmentCli, BadInputGivesOneLineErrors) {
+  const Brain b = write_brain("segment_cli_bad");
+  const fs::path out = b.dir / "o.nii.gz";
+  auto expect_fail = [](const anatomesh::test::RunResult& r, const std::string& word) {
+    EXPECT_EQ(r.exit_code, 1) << r.err;
+    EXPECT_NE(r.err.find("anatomesh: error:"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find(word), std::string::npos) << r.err;
+    EXPECT_LE(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  };
+  expect_fail(run_cli("segment grow " + q(b.image) + " " + q(out) +
+                      " --seed 500,1,1 --lower 1 --upper 2"),
+              "--seed");
+  expect_fail(run_cli("segment threshold " + q(b.image) + " " + q(out)), "--otsu");
+  Image<std::uint8_t> empty(b.ph.labels.geometry(), 0);
+  const fs::path em = b.dir / "empty.nii.gz";
+  write_image(AnyImage(empty), em);
+  expect_fail(run_cli("segment em " + q(b.image) + " " + q(out) + " --mask " + q(em)), "empty");
+  expect_fail(run_cli("segment em " + q(b.image) + " " + q(out) + " --mask " + q(b.mask) +
+                      " --classes 40"),
+              "--classes");
+  expect_fail(run_cli("components " + q(b.mask) + " " + q(out) + " --connectivity 7"),
+              "--connectivity");
+  EXPECT_FALSE(fs::exists(out));
+  // An existing output is refused without --force.
+  ASSERT_EQ(run_cli("components " + q(b.mask) + " " + q(out)).exit_code, 0);
+  expect_fail(run_cli("components " + q(b.mask) + " " + q(out)), "exists");
+  EXPECT_EQ(run_cli("components " + q(b.mask) + " " + q(out) + " --force").exit_code, 0);
+}
