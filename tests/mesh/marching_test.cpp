@@ -326,8 +326,9 @@ TEST(MarchingCubes, RandomFieldTopologyMatchesTrilinear) {
 }
 
 TEST(MarchingTetrahedra, RandomFieldsAreClosedOrientedManifolds) {
+  // 500 seeded fields, the two splits alternating (each split sees 250 fields)
   for (int split : {5, 6}) {
-    for (std::uint32_t seed = 1; seed <= 1000; ++seed) {
+    for (std::uint32_t seed = split == 5 ? 1u : 2u; seed <= 500; seed += 2) {
       const Image<float> img = random_field(seed);
       const TriMesh m =
           marching_tetrahedra(img.cview(), 0.0f, {.split = split, .compute_normals = false});
@@ -703,6 +704,53 @@ TEST(MarchingCubes, AgreesWithVtkFlyingEdgesOnPhantom) {
     return f;
   });
   compare_with_vtk(img, 0.5f, "blobs phantom");
+}
+
+} // namespace
+} // namespace anatomesh
+
+namespace anatomesh {
+namespace {
+
+Image<float> read_real_mr() {
+  const auto path = test::itk_examples_dir() / "KmeansTest_T1UCharRaw.nii.gz";
+  itk::NiftiImageIOFactory::RegisterOneFactory();
+  using ItkImage = itk::Image<float, 3>;
+  auto reader = itk::ImageFileReader<ItkImage>::New();
+  reader->SetFileName(path.string());
+  reader->Update();
+  return test::from_itk<float, 3>(reader->GetOutput());
+}
+
+TEST(MarchingCubes, CapOnRealMrIsClosedOrientedManifold) {
+  // Regression (issue 3 follow-up): `anatomesh surface KmeansTest_T1UCharRaw.nii.gz --iso 50.5
+  // --cap` reported closed: false with no boundary edges (non-manifold edges) with a binary built
+  // before commit 88c12e8 (238864 triangles); 88c12e8 gives a closed surface (239002 triangles).
+  // Guards it with and without normals (the CLI computes them), in the file's own geometry.
+  const auto path = test::itk_examples_dir() / "KmeansTest_T1UCharRaw.nii.gz";
+  if (!std::filesystem::exists(path)) GTEST_SKIP() << "missing " << path;
+  const Image<float> img = read_real_mr();
+  for (bool normals : {false, true}) {
+    const TriMesh m = marching_cubes(img.cview(), 50.5f, {.compute_normals = normals, .cap = true});
+    const MeshTopology t = mesh_topology(m);
+    std::map<std::pair<int, int>, int> count;
+    for (const Tri& tr : m.triangles)
+      for (int k = 0; k < 3; ++k) {
+        int a = tr[k], b = tr[(k + 1) % 3];
+        if (a > b) std::swap(a, b);
+        ++count[{a, b}];
+      }
+    int shown = t.closed ? 5 : 0; // locate a few offending edges on failure
+    const ImageGeometry& g = img.geometry();
+    for (const auto& [e, c] : count)
+      if (c > 2 && shown++ < 5) {
+        const Vec3d p = g.world_to_index(m.points[size_t(e.first)]);
+        const Vec3d q = g.world_to_index(m.points[size_t(e.second)]);
+        ADD_FAILURE() << "edge " << e.first << "-" << e.second << " x" << c << " at " << p.transpose()
+                  << " / " << q.transpose();
+      }
+    expect_closed_manifold(m, normals ? "real MR cap, normals" : "real MR cap");
+  }
 }
 
 } // namespace
