@@ -253,6 +253,10 @@ int run_main(int argc, char** argv) {
     sub->add_flag("--json", std_opts.json, "print a machine-readable JSON summary on stdout");
     auto cmd = info->make();
     cmd->add_options(*sub);
+    // Standard options may follow a method word too (`segment em IN OUT --json`): nested
+    // subcommands pass options they do not know to their command.
+    for (CLI::App* nested : sub->get_subcommands([](CLI::App*) { return true; }))
+      nested->fallthrough();
     entries.push_back({info, sub, std::move(cmd)});
   }
 
