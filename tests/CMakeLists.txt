@@ -29,6 +29,9 @@ foreach(dir ${test_dirs})
   add_executable(anatomesh_tests_${name} ${tsrcs})
   target_link_libraries(anatomesh_tests_${name} PRIVATE anatomesh_test_support GTest::gtest_main)
   anatomesh_warnings(anatomesh_tests_${name})
+  # ITK's filter templates (e.g. NeighborhoodOperator<T, 2>) trip GCC 12's -Warray-bounds at -O3
+  # inside ITK's own headers; the tests instantiate them as references, so that warning is off here.
+  target_compile_options(anatomesh_tests_${name} PRIVATE -Wno-array-bounds)
   if(name STREQUAL "cli")
     add_dependencies(anatomesh_tests_cli anatomesh) # the CLI tests run the built executable
   endif()

@@ -98,7 +98,9 @@ TEST(Distance, SignedMatchesItkSignedMaurerDistanceMap) {
     std::int64_t inside_neg = 0;
     for (std::int64_t n = 0; n < m.count(); ++n) {
       if (m[n] && ours.distance[n] < 0) ++inside_neg;
-      if (!m[n]) ASSERT_GT(ours.distance[n], 0);
+      if (!m[n]) {
+        ASSERT_GT(ours.distance[n], 0);
+      }
       // the feature of every voxel is a contour voxel (distance 0)
       ASSERT_EQ(ours.distance[ours.feature[static_cast<std::size_t>(n)]], 0.0f);
     }
