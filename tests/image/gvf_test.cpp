@@ -99,8 +99,11 @@ TEST(Gvf, RingFieldPointsToTheRingFromBothSides) {
         ASSERT_LT((g.direction * vv - ww).norm(), 1e-5 + 1e-4 * vv.norm());
         if (r < 2.5 || std::abs(r - R) < 2.5 || r > R + 8) continue;
         const double radial = vv.dot(d / r);
-        if (r < R) ASSERT_GT(radial, 0) << "inside at r=" << r;
-        else ASSERT_LT(radial, 0) << "outside at r=" << r;
+        if (r < R) {
+          ASSERT_GT(radial, 0) << "inside at r=" << r;
+        } else {
+          ASSERT_LT(radial, 0) << "outside at r=" << r;
+        }
         // mostly radial
         ASSERT_GT(std::abs(radial), 0.9 * vv.norm()) << r;
         ++checked;
@@ -180,8 +183,11 @@ TEST(Gvf, ThreeDimensionalSphere) {
         if (r < 2 || std::abs(r - 7) < 2.5 || r > 10) continue;
         const std::int64_t o = g.offset(i, j, k);
         const double radial = Vec3d(v.c[0][o], v.c[1][o], v.c[2][o]).dot(d / r);
-        if (r < 7) ASSERT_GT(radial, 0);
-        else ASSERT_LT(radial, 0);
+        if (r < 7) {
+          ASSERT_GT(radial, 0);
+        } else {
+          ASSERT_LT(radial, 0);
+        }
         ++checked;
       }
   EXPECT_GT(checked, 200);
