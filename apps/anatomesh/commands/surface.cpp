@@ -6,6 +6,7 @@
 #include "anatomesh/io/image_io.hpp"
 #include "anatomesh/io/mesh_io.hpp"
 #include "anatomesh/mesh/cuberille.hpp"
+#include "anatomesh/mesh/dual.hpp"
 #include "anatomesh/mesh/marching.hpp"
 #include "anatomesh/mesh/measures.hpp"
 
@@ -106,8 +107,9 @@ public:
                   "with the label in the 'labels' face attribute");
     g->require_option(0, 1);
     app.add_option("--method", method_, "mc (MC33 marching cubes, default), mt (marching "
-                                         "tetrahedra), cuberille (voxel faces; labels only)")
-        ->check(CLI::IsMember({"mc", "mt", "cuberille"}));
+                                         "tetrahedra), cuberille (voxel faces; labels only), dual "
+                                         "(surface nets on the voxel faces; labels only)")
+        ->check(CLI::IsMember({"mc", "mt", "cuberille", "dual"}));
     app.add_option("--mt-split", mt_split_, "tetrahedra per cell for --method mt: 5 or 6")
         ->check(CLI::IsMember({5, 6}));
     app.add_option("--connectivity", connectivity_,
@@ -130,8 +132,8 @@ public:
       throw InputError("'" + in_ + "' is 4D (" + std::to_string(g.size[3]) +
                        " frames); extract a frame first");
     const bool label_input = label_.has_value() || !labels_.empty();
-    if (method_ == "cuberille" && !label_input)
-      throw ParameterError("--method cuberille needs --label or --labels");
+    if ((method_ == "cuberille" || method_ == "dual") && !label_input)
+      throw ParameterError("--method " + method_ + " needs --label or --labels");
     const bool cap = cap_ || label_input;
 
     TriMesh mesh;
@@ -231,6 +233,8 @@ private:
     if (n == 0) return {};
     if (method_ == "cuberille")
       return cuberille(mask.cview(), {.connectivity = connectivity_, .label = 1});
+    if (method_ == "dual")
+      return dual_surface(mask.cview(), {.connectivity = connectivity_, .label = 1});
     Image<float> f(lab.geometry(), 0.0f);
     for (std::int64_t v = 0; v < lab.count(); ++v) f[v] = mask[v];
     return extract(f, 0.5f, cap, ctx);
