@@ -112,33 +112,6 @@ void internal_forces(const SimplexMesh& mesh, const SimplexGeometry& g, const Ne
   });
 }
 
-bool sample_trilinear(ImageView<const float> img, const Vec3d& world, float& value) {
-  const Vec3d x = img.geometry.world_to_index(world);
-  const auto& s = img.geometry.size;
-  const bool flat = s[2] == 1;
-  if (!(x[0] >= 0 && x[1] >= 0 && x[0] <= static_cast<double>(s[0] - 1) &&
-        x[1] <= static_cast<double>(s[1] - 1)))
-    return false;
-  if (!flat && !(x[2] >= 0 && x[2] <= static_cast<double>(s[2] - 1))) return false;
-  const auto i0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[0]), std::max<std::int64_t>(s[0] - 2, 0));
-  const auto j0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[1]), std::max<std::int64_t>(s[1] - 2, 0));
-  const auto k0 = flat ? 0 : std::min<std::int64_t>(static_cast<std::int64_t>(x[2]), std::max<std::int64_t>(s[2] - 2, 0));
-  const double fx = x[0] - static_cast<double>(i0), fy = x[1] - static_cast<double>(j0);
-  const double fz = flat ? 0.0 : x[2] - static_cast<double>(k0);
-  const auto i1 = std::min(i0 + 1, s[0] - 1), j1 = std::min(j0 + 1, s[1] - 1);
-  const auto k1 = flat ? 0 : std::min(k0 + 1, s[2] - 1);
-  auto at = [&](std::int64_t i, std::int64_t j, std::int64_t k) {
-    return static_cast<double>(img(i, j, k));
-  };
-  const double c00 = at(i0, j0, k0) * (1 - fx) + at(i1, j0, k0) * fx;
-  const double c10 = at(i0, j1, k0) * (1 - fx) + at(i1, j1, k0) * fx;
-  const double c01 = at(i0, j0, k1) * (1 - fx) + at(i1, j0, k1) * fx;
-  const double c11 = at(i0, j1, k1) * (1 - fx) + at(i1, j1, k1) * fx;
-  const double c0 = c00 * (1 - fy) + c10 * fy, c1 = c01 * (1 - fy) + c11 * fy;
-  value = static_cast<float>(c0 * (1 - fz) + c1 * fz);
-  return true;
-}
-
 GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz,
                                GradientSearchOptions opt)
     : grid_(gx.geometry()), opt_(opt) {

@@ -54,9 +54,6 @@ void internal_forces(const SimplexMesh& mesh, const SimplexGeometry& g,
                      const Neighborhoods& nbh, const InternalForceOptions& opt,
                      const SimplexReference* reference, std::vector<Vec3d>& f_int);
 
-/// Samples an image trilinearly at a world point; false outside the image.
-bool sample_trilinear(ImageView<const float> img, const Vec3d& world, float& value);
-
 enum class Polarity { bright, dark }; ///< object brighter / darker than its surroundings
 
 /// Gradient line-scan search for the closest boundary point along each vertex normal.
