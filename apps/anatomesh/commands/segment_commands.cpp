@@ -10,6 +10,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
@@ -22,18 +23,9 @@ namespace {
 
 /// Parses "X,Y,Z" (or "X,Y" for 2D) into a voxel index; with `world`, mm mapped through `g`.
 Index3 parse_seed(const std::string& text, const ImageGeometry& g, bool world) {
-  std::vector<double> v;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    try {
-      std::size_t used = 0;
-      v.push_back(std::stod(item, &used));
-      if (used != item.size()) throw std::invalid_argument(item);
-    } catch (const std::exception&) {
-      throw ParameterError("--seed: '" + text + "' is not X,Y,Z");
-    }
-  }
+  const auto n = static_cast<std::size_t>(std::count(text.begin(), text.end(), ',')) + 1;
+  if (n != 2 && n != 3) throw ParameterError("--seed: '" + text + "' is not X,Y,Z");
+  std::vector<double> v = parse_numbers(text, n, "--seed");
   if (v.size() == 2) v.push_back(0);
   if (v.size() != 3 || !std::isfinite(v[0]) || !std::isfinite(v[1]) || !std::isfinite(v[2]))
     throw ParameterError("--seed: '" + text + "' is not X,Y,Z");

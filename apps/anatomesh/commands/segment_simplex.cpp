@@ -22,22 +22,6 @@ namespace fs = std::filesystem;
 namespace anatomesh::cli {
 namespace {
 
-std::vector<double> parse_numbers(const std::string& text, const std::string& what) {
-  std::vector<double> v;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    try {
-      std::size_t used = 0;
-      v.push_back(std::stod(item, &used));
-      if (used != item.size() || !std::isfinite(v.back())) throw std::invalid_argument(item);
-    } catch (const std::exception&) {
-      throw ParameterError(what + ": '" + text + "' is not a comma-separated list of numbers");
-    }
-  }
-  return v;
-}
-
 /// Icosphere level whose dual has about `n` vertices (20·4^k).
 int level_for_vertices(int n) {
   int k = 0;
@@ -53,8 +37,8 @@ SimplexMesh initial_mesh(const SimplexArgs& a, const ImageGeometry& g, int level
   if (!a.init.empty()) {
     if (a.init.rfind("sphere:", 0) != 0)
       throw ParameterError("--init: '" + a.init + "' (expected sphere:X,Y,Z,R in world mm)");
-    const auto v = parse_numbers(a.init.substr(7), "--init");
-    if (v.size() != 4 || !(v[3] > 0))
+    const auto v = parse_numbers(a.init.substr(7), 4, "--init");
+    if (!(v[3] > 0))
       throw ParameterError("--init: '" + a.init + "' (expected sphere:X,Y,Z,R with R > 0 mm)");
     const Vec3d c(v[0], v[1], v[2]);
     const Vec3d ci = g.world_to_index(c);
