@@ -28,7 +28,8 @@ find_package(ITK 5 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIONIFTI ITKIO
              ITKIOPNG ITKIOTIFF ITKIOGDCM ITKImageIntensity
              ITKSmoothing ITKMathematicalMorphology # Smoothing, Morphology: filter tests (F)
              ITKRegionGrowing # RegionGrowing: ConnectedThreshold reference in segment tests (D)
-             ITKBiasCorrection ITKClassifiers ITKStatistics ITKConnectedComponents) # N4/k-means/CC refs (H)
+             ITKBiasCorrection ITKClassifiers ITKStatistics ITKConnectedComponents # N4/k-means/CC refs (H)
+             ITKDeformableMesh) # DeformableSimplexMesh3DFilter: simplex test and benchmark peer (E)
 find_package(VTK 9 REQUIRED COMPONENTS CommonCore CommonDataModel IOLegacy IOXML IOGeometry IOPLY
              IOImage FiltersCore)
 # One Eigen for the whole project: ITK 5.2 (Debian) bundles Eigen 3.3.9 unmangled in namespace

@@ -1,0 +1,152 @@
+// Ours against ITK's DeformableSimplexMesh3DBalloonForceFilter (ITKDeformableMesh) on the same
+// ellipsoid phantom and the same initial 2-simplex mesh (ours, copied vertex by vertex into an
+// itk::SimplexMesh with the same neighbour order, so both normals point outward).
+//
+// ITK is a peer, not an oracle: its internal normal force is identically zero (ALGORITHMS.md §5:
+// ComputeInternalForce evaluates L at the current angle twice), it updates in place (Gauss-Seidel)
+// and needs origin 0 and spacing 1. Both results are voxelised by the same code (ours) on the
+// phantom grid and compared with the phantom's exact labels; the test prints both Dice values and
+// both deformation times and asserts only that ours is good and not worse than ITK's.
+#include "anatomesh/deform/simplex_deformer.hpp"
+#include "anatomesh/image/filters.hpp"
+#include "anatomesh/image/phantom.hpp"
+#include "anatomesh/mesh/measures.hpp"
+#include "anatomesh/mesh/shapes.hpp"
+#include "anatomesh/mesh/voxelize.hpp"
+#include "support/itk_bridge.hpp"
+
+#include <gtest/gtest.h>
+
+#include <itkDefaultDynamicMeshTraits.h>
+#include <itkDeformableSimplexMesh3DBalloonForceFilter.h>
+#include <itkGradientMagnitudeRecursiveGaussianImageFilter.h>
+#include <itkGradientRecursiveGaussianImageFilter.h>
+#include <itkSigmoidImageFilter.h>
+#include <itkSimplexMesh.h>
+
+#include <chrono>
+#include <cstdio>
+
+using namespace anatomesh;
+
+namespace {
+
+using ItkTraits = itk::DefaultDynamicMeshTraits<double, 3, 3, double, double>;
+using ItkSimplex = itk::SimplexMesh<double, 3, ItkTraits>;
+using ItkBalloon = itk::DeformableSimplexMesh3DBalloonForceFilter<ItkSimplex, ItkSimplex>;
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+double dice(const Image<std::uint8_t>& a, const Image<std::uint8_t>& b) {
+  std::int64_t na = 0, nb = 0, both = 0;
+  for (std::int64_t i = 0; i < a.count(); ++i) {
+    na += a[i] != 0;
+    nb += b[i] != 0;
+    both += a[i] != 0 && b[i] != 0;
+  }
+  return 2.0 * static_cast<double>(both) / static_cast<double>(na + nb);
+}
+
+/// Our simplex mesh as an itk::SimplexMesh: same points, same neighbour order (so ITK's normal
+/// (n1 − n0)×(n2 − n0) is ours), uniform reference metrics.
+ItkSimplex::Pointer to_itk_simplex(const SimplexMesh& m) {
+  auto out = ItkSimplex::New();
+  for (std::size_t i = 0; i < m.vertex_count(); ++i) {
+    ItkSimplex::PointType p;
+    for (int a = 0; a < 3; ++a) p[static_cast<unsigned>(a)] = m.points[i][a];
+    out->SetPoint(i, p);
+    auto* g = new itk::SimplexMeshGeometry();
+    g->referenceMetrics.Fill(1.0 / 3.0);
+    out->SetGeometryData(i, g);
+    for (int k = 0; k < 3; ++k)
+      out->AddNeighbor(i, static_cast<ItkSimplex::PointIdentifier>(m.neighbors[i][static_cast<std::size_t>(k)]));
+  }
+  return out;
+}
+
+} // namespace
+
+TEST(SimplexItk, BalloonSphereToEllipsoidAgainstItk) {
+  // ITK's filter requires origin 0 and unit spacing: the phantom is built on that grid.
+  PhantomOptions po;
+  po.size = 64;
+  po.noise_sigma = 5.0;
+  po.seed = 11;
+  const Phantom ph = make_phantom(PhantomKind::ellipsoid, po);
+  const auto& grid = ph.image.geometry();
+  const Vec3d centre = grid.index_to_world(Vec3d(31.5, 31.5, 31.5));
+  // Semi-axes 25.6, 19.2, 14.1 mm: a sphere of 10 mm lies inside and must inflate.
+  SimplexMesh init = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 3));
+  for (auto& p : init.points) p = centre + 10.0 * p.normalized();
+  const int iterations = 300;
+
+  // --- ITK: edge map (as the peer in ../shared/peers/seg and ITK's own test), balloon filter.
+  const auto t_itk_prep = std::chrono::steady_clock::now();
+  using F = itk::Image<float, 3>;
+  auto gm = itk::GradientMagnitudeRecursiveGaussianImageFilter<F, F>::New();
+  gm->SetInput(test::to_itk(ph.image));
+  gm->SetSigma(1.0);
+  auto sg = itk::SigmoidImageFilter<F, F>::New();
+  sg->SetInput(gm->GetOutput());
+  sg->SetOutputMinimum(0);
+  sg->SetOutputMaximum(1);
+  sg->SetAlpha(3.0);
+  sg->SetBeta(15.0);
+  auto gr = itk::GradientRecursiveGaussianImageFilter<F, ItkBalloon::GradientImageType>::New();
+  gr->SetInput(sg->GetOutput());
+  gr->SetSigma(1.0);
+  gr->Update();
+  const double itk_prep = seconds_since(t_itk_prep);
+  auto itk_mesh = to_itk_simplex(init);
+  const auto t_itk = std::chrono::steady_clock::now();
+  auto df = ItkBalloon::New();
+  df->SetInput(itk_mesh);
+  df->SetGradient(gr->GetOutput());
+  df->SetKappa(0.1);
+  df->SetAlpha(0.1);
+  df->SetBeta(2.0);
+  df->SetGamma(0.05);
+  df->SetRigidity(1);
+  df->SetIterations(iterations);
+  df->Update();
+  const double itk_seconds = seconds_since(t_itk);
+  SimplexMesh itk_result = init;
+  {
+    const auto* pts = df->GetOutput()->GetPoints();
+    ASSERT_EQ(pts->Size(), init.vertex_count());
+    for (std::size_t i = 0; i < init.vertex_count(); ++i)
+      for (int a = 0; a < 3; ++a) itk_result.points[i][a] = pts->ElementAt(i)[static_cast<unsigned>(a)];
+  }
+
+  // --- Ours: line-scan gradient search with a balloon where nothing is found, C2, explicit.
+  const auto t_our_prep = std::chrono::steady_clock::now();
+  const VectorImage grad = gradient(ph.image.cview(), {.sigma_mm = 1.0});
+  GradientSearch search(grad.c[0], grad.c[1], grad.c[2],
+                        {.range_mm = 3.0, .polarity = Polarity::bright, .balloon_mm = 0.5});
+  const double our_prep = seconds_since(t_our_prep);
+  SimplexDeformOptions opt;
+  opt.internal.regularity = Regularity::c2;
+  opt.alpha = 0.3;
+  opt.beta = 0.5;
+  opt.iterations = iterations;
+  const auto t_our = std::chrono::steady_clock::now();
+  SimplexDeformer ours(init, &search, opt);
+  ours.run();
+  const double our_seconds = seconds_since(t_our);
+
+  const double d_itk = dice(voxelize(itk_result.to_triangles(), grid), ph.labels);
+  const double d_our = dice(voxelize(ours.mesh().to_triangles(), grid), ph.labels);
+  std::printf("ellipsoid 64^3, %zu vertices: ITK balloon Dice %.4f, %d iterations, deform %.3f s "
+              "(edge map %.3f s); ours Dice %.4f, %d iterations (%s), deform %.3f s "
+              "(gradient %.3f s); per iteration ITK/ours %.1fx\n",
+              init.vertex_count(), d_itk, iterations, itk_seconds, itk_prep, d_our,
+              ours.iterations_done(), ours.converged() ? "converged" : "not converged",
+              our_seconds, our_prep,
+              (itk_seconds / iterations) / (our_seconds / std::max(1, ours.iterations_done())));
+  EXPECT_GT(d_itk, 0.5) << "the ITK peer did not run as configured (sanity of the comparison)";
+  EXPECT_GE(d_our, 0.97);
+  EXPECT_GE(d_our, d_itk - 0.005);
+  EXPECT_TRUE(mesh_topology(ours.mesh().to_triangles()).closed);
+}
