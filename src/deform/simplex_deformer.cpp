@@ -43,7 +43,7 @@ std::vector<DeformStage> parse_schedule(std::string_view text) {
   return out;
 }
 
-SimplexDeformer::SimplexDeformer(SimplexMesh mesh, const GradientSearch* search,
+SimplexDeformer::SimplexDeformer(SimplexMesh mesh, const ExternalForce* search,
                                  SimplexDeformOptions opt)
     : mesh_(std::move(mesh)), search_(search), opt_(std::move(opt)) {
   if (mesh_.vertex_count() < 4) throw ParameterError("simplex mesh: fewer than 4 vertices");

@@ -2,6 +2,7 @@
 
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/parallel.hpp"
+#include "anatomesh/image/filters.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -203,6 +204,30 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
       if (!found[i] && opt_.balloon_mm != 0.0) f[i] = opt_.balloon_mm * nrm;
     }
   });
+}
+
+ExternalForceKind parse_external_force(std::string_view n) {
+  if (n == "gradient") return ExternalForceKind::gradient;
+  if (n == "region") return ExternalForceKind::region;
+  if (n == "distance") return ExternalForceKind::distance;
+  throw ParameterError("--external-force: unknown value '" + std::string(n) +
+                       "' (allowed: gradient, region, distance)");
+}
+
+std::unique_ptr<ExternalForce> make_external_force(const Image<float>& image,
+                                                   const SimplexMesh& /*mesh*/,
+                                                   const ExternalForceOptions& opt) {
+  if (!(opt.sigma_mm > 0) || !std::isfinite(opt.sigma_mm))
+    throw ParameterError("--sigma: must be > 0 mm");
+  switch (opt.kind) {
+  case ExternalForceKind::gradient: {
+    const VectorImage grad = gradient(image.cview(), {.sigma_mm = opt.sigma_mm});
+    return std::make_unique<GradientSearch>(grad.c[0], grad.c[1], grad.c[2], opt.search);
+  }
+  case ExternalForceKind::region:
+  case ExternalForceKind::distance: break;
+  }
+  throw ParameterError("--external-force: only 'gradient' is available in this build");
 }
 
 } // namespace anatomesh

@@ -18,17 +18,21 @@ SimplexSegmentResult simplex_segment(const Image<float>& image, SimplexMesh mesh
   for (int l = o.levels - 1; l >= 0; --l) {
     progress.check();
     const double scale = std::pow(2.0, l);
-    const VectorImage grad = gradient(image.cview(), {.sigma_mm = o.sigma_mm * scale});
     GradientSearchOptions so = o.search;
     so.range_mm *= scale;
     if (so.step_mm > 0) so.step_mm *= scale;
-    GradientSearch search(grad.c[0], grad.c[1], grad.c[2], so);
+    const auto force = make_external_force(image, mesh,
+                                           {.kind = o.force,
+                                            .sigma_mm = o.sigma_mm * scale,
+                                            .search = so,
+                                            .region = o.region,
+                                            .distance = o.distance});
     SimplexDeformOptions d = o.deform;
     d.rigidity = o.deform.rigidity + l;
     d.max_step_mm = o.deform.max_step_mm * scale;
     if (l != o.levels - 1) d.schedule = {{std::nullopt, 1.0}};
     const auto t0 = std::chrono::steady_clock::now();
-    SimplexDeformer def(std::move(mesh), &search, d);
+    SimplexDeformer def(std::move(mesh), force.get(), d);
     def.run(progress);
     res.deform_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     for (const auto& r : def.trace()) {

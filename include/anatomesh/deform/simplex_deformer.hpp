@@ -63,8 +63,9 @@ struct DeformIteration {
 
 class SimplexDeformer {
 public:
-  /// `search` may be null (internal forces only). Throws ParameterError for bad options.
-  SimplexDeformer(SimplexMesh mesh, const GradientSearch* search, SimplexDeformOptions opt);
+  /// `force` may be null (internal forces only); it must outlive the deformer. Throws
+  /// ParameterError for bad options.
+  SimplexDeformer(SimplexMesh mesh, const ExternalForce* force, SimplexDeformOptions opt);
 
   /// Sets the reference shape for shape memory / the shape prior (default: the initial mesh).
   void set_reference(const SimplexReference& ref) { reference_ = ref; }
@@ -83,7 +84,7 @@ private:
   void solve_semi_implicit(const std::vector<Vec3d>& rhs, double alpha_eff);
 
   SimplexMesh mesh_;
-  const GradientSearch* search_;
+  const ExternalForce* search_;
   SimplexDeformOptions opt_;
   Neighborhoods nbh_;
   SimplexReference reference_;

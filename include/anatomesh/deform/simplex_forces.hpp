@@ -20,6 +20,7 @@
 #include "anatomesh/deform/simplex_mesh.hpp"
 #include "anatomesh/image/image.hpp"
 
+#include <memory>
 #include <optional>
 #include <string_view>
 #include <vector>
@@ -66,14 +67,26 @@ struct GradientSearchOptions {
   double balloon_mm = 0.0;  ///< displacement along n where nothing is found (+ inflates)
 };
 
+/// An external force: for every vertex a displacement f_ext (world mm, usually along the normal:
+/// Closest(p) − p projected on n) and whether a boundary point was found (only those vertices
+/// feed the global transform fit). Implementations are immutable after construction, so one
+/// force may serve several deformers; compute() must be deterministic whatever the thread count.
+class ExternalForce {
+public:
+  virtual ~ExternalForce() = default;
+  /// Resizes and fills `f_ext` and `found` (one entry per vertex of `mesh`).
+  virtual void compute(const SimplexMesh& mesh, const SimplexGeometry& g,
+                       std::vector<Vec3d>& f_ext, std::vector<std::uint8_t>& found) const = 0;
+};
+
 /// Precomputed gradient field of the (smoothed) image in world coordinates.
-class GradientSearch {
+class GradientSearch final : public ExternalForce {
 public:
   /// `gx, gy, gz`: world-frame gradient components on one grid (see image/filters.hpp gradient()).
   GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz, GradientSearchOptions opt);
   /// f_ext per vertex and whether a boundary point was found.
   void compute(const SimplexMesh& mesh, const SimplexGeometry& g, std::vector<Vec3d>& f_ext,
-               std::vector<std::uint8_t>& found) const;
+               std::vector<std::uint8_t>& found) const override;
   const GradientSearchOptions& options() const { return opt_; }
 
 private:
@@ -84,5 +97,31 @@ private:
   std::vector<Eigen::Vector3f> g_; ///< interleaved gradient, one cache line per voxel corner read
   GradientSearchOptions opt_;
 };
+
+/// Which external force simplex segmentation uses (CLI `--external-force`).
+enum class ExternalForceKind { gradient, region, distance };
+/// "gradient", "region", "distance"; ParameterError naming `--external-force` otherwise.
+ExternalForceKind parse_external_force(std::string_view name);
+
+/// Options of the region and distance forces (the line-scan options are shared with the gradient
+/// search: range, step, polarity, balloon).
+struct RegionForceOptions {};
+struct DistanceForceOptions {};
+
+/// Everything needed to build one external force on one image (one pyramid level).
+struct ExternalForceOptions {
+  ExternalForceKind kind = ExternalForceKind::gradient;
+  double sigma_mm = 1.0;          ///< Gaussian scale of the image features, mm, > 0
+  GradientSearchOptions search{}; ///< line-scan parameters shared by all kinds
+  RegionForceOptions region{};
+  DistanceForceOptions distance{};
+};
+
+/// Builds the force of `opt.kind` on `image` (3D, any geometry). `mesh` is the current model,
+/// used where the force estimates something from it (the region force's intensity models).
+/// \throw ParameterError for bad options, InputError for an unusable image.
+std::unique_ptr<ExternalForce> make_external_force(const Image<float>& image,
+                                                   const SimplexMesh& mesh,
+                                                   const ExternalForceOptions& opt);
 
 } // namespace anatomesh

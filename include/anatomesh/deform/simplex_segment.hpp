@@ -17,6 +17,9 @@ struct SimplexSegmentOptions {
   int levels = 1;             ///< 1..4
   double sigma_mm = 1.0;      ///< gradient scale at the finest level, > 0
   GradientSearchOptions search{};  ///< range etc. at the finest level
+  ExternalForceKind force = ExternalForceKind::gradient; ///< built per level (make_external_force)
+  RegionForceOptions region{};     ///< for ExternalForceKind::region
+  DistanceForceOptions distance{}; ///< for ExternalForceKind::distance
   SimplexDeformOptions deform{};   ///< schedule, forces, iterations per level
   std::size_t target_vertices = 0; ///< refine between levels up to about this many (0 = never)
 };
