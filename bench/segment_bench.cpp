@@ -1,23 +1,33 @@
-// Segmentation against ITK in the same run, each with 1 and 2 threads
-// (anatomesh::set_threads / itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads):
-//  - EM with a gain field on brain3 (128³, ±25 % bias, noise σ 3) against ITK's
-//    N4BiasFieldCorrection (3 levels × 20/15/10 iterations) + 3-class ScalarImageKmeans;
+// Segmentation against ITK in the same run, with 1 and 2 threads
+// (anatomesh::set_threads / itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads).
+// Each iteration runs ours and then ITK's on the same input (interleaved, so that load from
+// other processes hits both alike); the counters are medians over the iterations:
+// ours_s, itk_s and ratio = itk_s / ours_s (> 1: we are faster).
+//  - EM with a gain field against ITK's N4BiasFieldCorrection (3 levels × 20/15/10 iterations)
+//    + 3-class ScalarImageKmeans, on a 256³ brain3 phantom with partial volume (PSF σ 1 mm),
+//    ±25 % bias and noise σ 6; also the mean Dice over CSF/grey/white of both (dice_ours,
+//    dice_itk) against the exact labels.
 //  - connected components (26-connected) of a 256³ mask of 3000 random overlapping balls against
-//    itk::ConnectedComponentImageFilter (fully connected).
-// Ratio = ITK time / ours (> 1: we are faster).
+//    itk::ConnectedComponentImageFilter (fully connected) + RelabelComponentImageFilter (both
+//    sides then label by size).
 #include "anatomesh/core/parallel.hpp"
 #include "anatomesh/image/phantom.hpp"
 #include "anatomesh/segment/components.hpp"
 #include "anatomesh/segment/em.hpp"
+#include "segment/segment_fixtures.hpp"
 #include "support/itk_bridge.hpp"
 
 #include <benchmark/benchmark.h>
 #include <itkConnectedComponentImageFilter.h>
 #include <itkMultiThreaderBase.h>
 #include <itkN4BiasFieldCorrectionImageFilter.h>
+#include <itkRelabelComponentImageFilter.h>
 #include <itkScalarImageKmeansImageFilter.h>
 
 #include <algorithm>
+#include <array>
+#include <chrono>
+#include <ctime>
 #include <random>
 #include <vector>
 
@@ -30,6 +40,49 @@ void threads(int t) {
   itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads(static_cast<itk::ThreadIdType>(t));
 }
 
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n == 0 ? 0 : n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+/// CPU seconds used by the whole process (all threads, kernel time included).
+double process_cpu_s() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
+}
+
+/// Times `ours()` then `peer()` in every iteration; reports medians of the wall times and their
+/// ratio, and medians of the process CPU times (on a loaded machine the CPU ratio of the
+/// one-thread runs is the steadier measure of work).
+template <class Ours, class Peer>
+void paired(benchmark::State& s, Ours&& ours, Peer&& peer) {
+  using clock = std::chrono::steady_clock;
+  std::vector<double> to, tp, co, cp;
+  for (auto _ : s) {
+    const double c0 = process_cpu_s();
+    const auto t0 = clock::now();
+    ours();
+    const auto t1 = clock::now();
+    const double c1 = process_cpu_s();
+    peer();
+    const auto t2 = clock::now();
+    const double c2 = process_cpu_s();
+    to.push_back(std::chrono::duration<double>(t1 - t0).count());
+    tp.push_back(std::chrono::duration<double>(t2 - t1).count());
+    co.push_back(c1 - c0);
+    cp.push_back(c2 - c1);
+    s.SetIterationTime(to.back() + tp.back());
+  }
+  s.counters["ours_s"] = median(to);
+  s.counters["itk_s"] = median(tp);
+  s.counters["ratio"] = median(tp) / median(to);
+  s.counters["ours_cpu_s"] = median(co);
+  s.counters["itk_cpu_s"] = median(cp);
+  s.counters["cpu_ratio"] = median(cp) / median(co);
+}
+
 struct Brain {
   Phantom ph;
   Image<std::uint8_t> mask;
@@ -37,14 +90,86 @@ struct Brain {
 
 const Brain& brain() {
   static const Brain b = [] {
-    Brain r{make_phantom(PhantomKind::brain3, {.size = 128, .spacing = {1.0, 1.0, 1.2},
-                                               .noise_sigma = 3.0, .bias = 0.25, .seed = 4}),
+    Brain r{test::partial_volume_brain3({.size = 256, .spacing = {1.0, 1.0, 1.2},
+                                         .noise_sigma = 6.0, .bias = 0.25, .seed = 4},
+                                        1.0),
             {}};
     r.mask = Image<std::uint8_t>(r.ph.labels.geometry(), 0);
     for (std::int64_t i = 0; i < r.mask.count(); ++i) r.mask[i] = r.ph.labels[i] > 0;
     return r;
   }();
   return b;
+}
+
+constexpr EmOptions kEm{.classes = 3, .max_iterations = 40, .bias_smoothness_mm = 20};
+
+Image<std::uint8_t> ours_em(const Brain& b) { return em_segment(b.ph.image, &b.mask, kEm).labels; }
+
+/// N4 then 3-class k-means on the masked voxels (packed into an n × 1 × 1 image: the k-means
+/// filter has no mask); labels 1..3 by increasing final mean, 0 outside the mask.
+Image<std::uint8_t> itk_n4_kmeans(const Brain& b) {
+  using F = itk::Image<float, 3>;
+  using M = itk::Image<std::uint8_t, 3>;
+  auto n4 = itk::N4BiasFieldCorrectionImageFilter<F, M, F>::New();
+  n4->SetInput(test::to_itk(b.ph.image));
+  n4->SetMaskImage(test::to_itk(b.mask));
+  n4->SetNumberOfFittingLevels(3);
+  itk::N4BiasFieldCorrectionImageFilter<F, M, F>::VariableSizeArrayType it(3);
+  it[0] = 20;
+  it[1] = 15;
+  it[2] = 10;
+  n4->SetMaximumNumberOfIterations(it);
+  n4->Update();
+  const float* c = n4->GetOutput()->GetBufferPointer();
+  std::vector<std::int64_t> idx;
+  std::vector<float> v;
+  for (std::int64_t i = 0; i < b.mask.count(); ++i)
+    if (b.mask[i]) {
+      idx.push_back(i);
+      v.push_back(c[i]);
+    }
+  auto packed = F::New();
+  F::RegionType r;
+  r.SetSize(0, v.size());
+  r.SetSize(1, 1);
+  r.SetSize(2, 1);
+  packed->SetRegions(r);
+  packed->Allocate();
+  std::copy(v.begin(), v.end(), packed->GetBufferPointer());
+  std::sort(v.begin(), v.end());
+  auto km = itk::ScalarImageKmeansImageFilter<F, M>::New();
+  km->SetInput(packed);
+  for (double q : {1.0 / 6, 0.5, 5.0 / 6})
+    km->AddClassWithInitialMean(v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1))]);
+  km->Update();
+  const auto means = km->GetFinalMeans();
+  std::array<int, 3> order{0, 1, 2};
+  std::sort(order.begin(), order.end(), [&](int x, int y) { return means[x] < means[y]; });
+  std::array<std::uint8_t, 3> label_of{};
+  for (int k = 0; k < 3; ++k) label_of[static_cast<std::size_t>(order[static_cast<std::size_t>(k)])] = static_cast<std::uint8_t>(k + 1);
+  Image<std::uint8_t> out(b.mask.geometry(), 0);
+  const std::uint8_t* kl = km->GetOutput()->GetBufferPointer();
+  for (std::size_t k = 0; k < idx.size(); ++k) out[idx[k]] = label_of[kl[k]];
+  return out;
+}
+
+double mean_dice(const Image<std::uint8_t>& l, const Image<std::uint8_t>& truth) {
+  double d = 0;
+  for (int c = 1; c <= 3; ++c) d += test::dice(l, truth, c, c) / 3;
+  return d;
+}
+
+void BM_EmVsN4Kmeans(benchmark::State& s) {
+  threads(static_cast<int>(s.range(0)));
+  const Brain& b = brain();
+  Image<std::uint8_t> a, r;
+  paired(s, [&] { a = ours_em(b); }, [&] { r = itk_n4_kmeans(b); });
+  s.counters["dice_ours"] = mean_dice(a, b.ph.labels);
+  s.counters["dice_itk"] = mean_dice(r, b.ph.labels);
+  for (int c = 1; c <= 3; ++c) {
+    s.counters["dice_ours_" + std::to_string(c)] = test::dice(a, b.ph.labels, c, c);
+    s.counters["dice_itk_" + std::to_string(c)] = test::dice(r, b.ph.labels, c, c);
+  }
 }
 
 const Image<std::uint8_t>& balls() {
@@ -71,78 +196,48 @@ const Image<std::uint8_t>& balls() {
   return m;
 }
 
-void BM_Em_Ours(benchmark::State& s) {
-  threads(static_cast<int>(s.range(0)));
-  const Brain& b = brain();
-  for (auto _ : s)
-    benchmark::DoNotOptimize(
-        em_segment(b.ph.image, &b.mask, {.classes = 3, .max_iterations = 40, .bias_smoothness_mm = 6})
-            .labels.data());
-}
-void BM_N4Kmeans_Itk(benchmark::State& s) {
-  threads(static_cast<int>(s.range(0)));
-  using F = itk::Image<float, 3>;
-  using M = itk::Image<std::uint8_t, 3>;
-  const Brain& b = brain();
-  auto in = test::to_itk(b.ph.image);
-  auto mk = test::to_itk(b.mask);
-  for (auto _ : s) {
-    auto n4 = itk::N4BiasFieldCorrectionImageFilter<F, M, F>::New();
-    n4->SetInput(in);
-    n4->SetMaskImage(mk);
-    n4->SetNumberOfFittingLevels(3);
-    itk::N4BiasFieldCorrectionImageFilter<F, M, F>::VariableSizeArrayType it(3);
-    it[0] = 20;
-    it[1] = 15;
-    it[2] = 10;
-    n4->SetMaximumNumberOfIterations(it);
-    n4->Update();
-    // k-means on the masked voxels, packed into an n × 1 × 1 image (the filter has no mask).
-    const float* c = n4->GetOutput()->GetBufferPointer();
-    std::vector<float> v;
-    for (std::int64_t i = 0; i < b.mask.count(); ++i)
-      if (b.mask[i]) v.push_back(c[i]);
-    auto packed = F::New();
-    F::RegionType r;
-    r.SetSize(0, v.size());
-    r.SetSize(1, 1);
-    r.SetSize(2, 1);
-    packed->SetRegions(r);
-    packed->Allocate();
-    std::copy(v.begin(), v.end(), packed->GetBufferPointer());
-    std::sort(v.begin(), v.end());
-    auto km = itk::ScalarImageKmeansImageFilter<F, M>::New();
-    km->SetInput(packed);
-    for (double q : {1.0 / 6, 0.5, 5.0 / 6})
-      km->AddClassWithInitialMean(v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1))]);
-    km->Update();
-    benchmark::DoNotOptimize(km->GetOutput()->GetBufferPointer());
-  }
-}
-
-void BM_Components_Ours(benchmark::State& s) {
+void BM_Components(benchmark::State& s) {
   threads(static_cast<int>(s.range(0)));
   const Image<std::uint8_t>& m = balls();
-  for (auto _ : s) benchmark::DoNotOptimize(connected_components(m.cview(), 26).table.size());
+  auto in = test::to_itk(m);
+  std::size_t ours_n = 0, itk_n = 0;
+  paired(
+      s, [&] { ours_n = connected_components(m.cview(), 26).table.size(); },
+      [&] {
+        using L = itk::Image<std::uint32_t, 3>;
+        auto f = itk::ConnectedComponentImageFilter<itk::Image<std::uint8_t, 3>, L>::New();
+        f->SetInput(in);
+        f->SetFullyConnected(true);
+        auto rl = itk::RelabelComponentImageFilter<L, L>::New();
+        rl->SetInput(f->GetOutput());
+        rl->Update();
+        itk_n = rl->GetNumberOfObjects();
+      });
+  s.counters["components"] = static_cast<double>(ours_n);
+  if (ours_n != itk_n) s.SkipWithError("component counts differ from ITK");
 }
-void BM_Components_Itk(benchmark::State& s) {
+
+/// Connected components alone, against ITK's ConnectedComponentImageFilter without relabelling.
+void BM_ComponentsUnsorted(benchmark::State& s) {
   threads(static_cast<int>(s.range(0)));
-  auto in = test::to_itk(balls());
-  for (auto _ : s) {
-    auto f = itk::ConnectedComponentImageFilter<itk::Image<std::uint8_t, 3>,
-                                                itk::Image<std::uint32_t, 3>>::New();
-    f->SetInput(in);
-    f->SetFullyConnected(true);
-    f->Update();
-    benchmark::DoNotOptimize(f->GetObjectCount());
-  }
+  const Image<std::uint8_t>& m = balls();
+  auto in = test::to_itk(m);
+  paired(
+      s, [&] { benchmark::DoNotOptimize(connected_components(m.cview(), 26).table.size()); },
+      [&] {
+        auto f = itk::ConnectedComponentImageFilter<itk::Image<std::uint8_t, 3>,
+                                                    itk::Image<std::uint32_t, 3>>::New();
+        f->SetInput(in);
+        f->SetFullyConnected(true);
+        f->Update();
+        benchmark::DoNotOptimize(f->GetObjectCount());
+      });
 }
 
 } // namespace
 
-BENCHMARK(BM_Em_Ours)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(2)->UseRealTime();
-BENCHMARK(BM_N4Kmeans_Itk)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(2)->UseRealTime();
-BENCHMARK(BM_Components_Ours)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
-BENCHMARK(BM_Components_Itk)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
+BENCHMARK(BM_Components)->Arg(1)->Arg(2)->Iterations(5)->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ComponentsUnsorted)->Arg(1)->Arg(2)->Iterations(5)->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_EmVsN4Kmeans)->Arg(1)->Arg(2)->Iterations(3)->UseManualTime()->Unit(benchmark::kMillisecond);
 
 BENCHMARK_MAIN();

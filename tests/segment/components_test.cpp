@@ -4,6 +4,8 @@
 #include "anatomesh/segment/components.hpp"
 
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/core/parallel.hpp"
+#include "anatomesh/segment/connectivity.hpp"
 #include "anatomesh/image/phantom.hpp"
 #include "anatomesh/segment/threshold.hpp"
 #include "segment/segment_fixtures.hpp"
@@ -14,6 +16,7 @@
 #include <itkRelabelComponentImageFilter.h>
 
 #include <map>
+#include <queue>
 #include <random>
 
 using namespace anatomesh;
@@ -51,7 +54,128 @@ Image<std::uint8_t> random_mask(std::uint64_t seed, double fill) {
   return binary_threshold(s.cview(), t, 1e9);
 }
 
+/// Reference labelling by breadth-first flood fill over the voxel neighbourhood (independent of
+/// the run-based algorithm): labels in raster order of each component's first voxel.
+Image<std::int32_t> flood_fill_labels(const Image<std::uint8_t>& m, int connectivity) {
+  const auto& g = m.geometry();
+  const auto offs = neighbour_offsets(connectivity, g.size[2] == 1);
+  Image<std::int32_t> lab(g, 0);
+  std::int32_t next = 0;
+  for (std::int64_t k = 0; k < g.size[2]; ++k)
+    for (std::int64_t j = 0; j < g.size[1]; ++j)
+      for (std::int64_t i = 0; i < g.size[0]; ++i) {
+        if (!m(i, j, k) || lab(i, j, k)) continue;
+        ++next;
+        std::queue<Index3> q;
+        q.push({i, j, k});
+        lab(i, j, k) = next;
+        while (!q.empty()) {
+          const Index3 p = q.front();
+          q.pop();
+          for (const auto& d : offs) {
+            const std::int64_t a = p[0] + d[0], b = p[1] + d[1], c = p[2] + d[2];
+            if (!g.contains(a, b, c) || !m(a, b, c) || lab(a, b, c)) continue;
+            lab(a, b, c) = next;
+            q.push({a, b, c});
+          }
+        }
+      }
+  return lab;
+}
+
+/// Random mask of isolated voxels and short runs (many components, many seams between slabs).
+Image<std::uint8_t> speckle_mask(std::int64_t nx, std::int64_t ny, std::int64_t nz,
+                                 std::uint64_t seed, double fill) {
+  ImageGeometry g;
+  g.dimension = nz == 1 ? 2 : 3;
+  g.size = {nx, ny, nz, 1};
+  g.spacing = {0.8, 1.1, 1.7};
+  g.direction = anatomesh::test::oblique_direction(0.3);
+  Image<std::uint8_t> m(g, 0);
+  std::mt19937_64 rng(seed);
+  std::bernoulli_distribution b(fill);
+  for (auto& v : m.buffer()) v = b(rng) ? 1 : 0;
+  return m;
+}
+
 } // namespace
+
+TEST(Components, MatchFloodFillForEveryConnectivityIn2DAnd3D) {
+  // Random speckle near the percolation threshold: thousands of components, long thin ones that
+  // cross the 8-slice slab seams, every diagonal case of the run overlap test.
+  struct Case {
+    std::int64_t nx, ny, nz;
+    double fill;
+  };
+  for (const Case& cs : {Case{23, 17, 41, 0.22}, Case{37, 29, 1, 0.45}, Case{1, 9, 70, 0.5},
+                         Case{64, 3, 19, 0.3}}) {
+    const auto m = speckle_mask(cs.nx, cs.ny, cs.nz, 11, cs.fill);
+    for (int c : {6, 18, 26}) {
+      SCOPED_TRACE(std::to_string(cs.nx) + "x" + std::to_string(cs.ny) + "x" +
+                   std::to_string(cs.nz) + " c" + std::to_string(c));
+      const auto ref = flood_fill_labels(m, c);
+      const Components ours = connected_components(m.cview(), c);
+      std::int32_t nref = 0;
+      for (auto v : ref.buffer()) nref = std::max(nref, v);
+      ASSERT_EQ(static_cast<std::int32_t>(ours.table.size()), nref);
+      std::map<std::int32_t, std::int32_t> fwd, bwd;
+      std::map<std::int32_t, std::int64_t> size;
+      std::map<std::int32_t, Index3> lo, hi;
+      for (std::int64_t k = 0; k < cs.nz; ++k)
+        for (std::int64_t j = 0; j < cs.ny; ++j)
+          for (std::int64_t i = 0; i < cs.nx; ++i) {
+            const std::int32_t a = ours.labels(i, j, k), b = ref(i, j, k);
+            ASSERT_EQ(a == 0, b == 0);
+            if (!a) continue;
+            ASSERT_EQ(fwd.emplace(a, b).first->second, b);
+            ASSERT_EQ(bwd.emplace(b, a).first->second, a);
+            ++size[a];
+            auto [l, fresh] = lo.emplace(a, Index3{i, j, k});
+            auto [h, fresh2] = hi.emplace(a, Index3{i, j, k});
+            for (int d = 0; d < 3; ++d) {
+              const std::int64_t x = d == 0 ? i : d == 1 ? j : k;
+              l->second[static_cast<std::size_t>(d)] = std::min(l->second[static_cast<std::size_t>(d)], x);
+              h->second[static_cast<std::size_t>(d)] = std::max(h->second[static_cast<std::size_t>(d)], x);
+            }
+          }
+      // Sizes descending, ties in order of first voxel (= the flood fill's label order).
+      for (std::size_t l = 0; l < ours.table.size(); ++l) {
+        const auto& t = ours.table[l];
+        EXPECT_EQ(t.voxels, size[t.label]);
+        EXPECT_EQ(t.bbox_min, lo[t.label]);
+        EXPECT_EQ(t.bbox_max, hi[t.label]);
+        if (l) {
+          const auto& p = ours.table[l - 1];
+          ASSERT_GE(p.voxels, t.voxels);
+          if (p.voxels == t.voxels) {
+            EXPECT_LT(fwd[p.label], fwd[t.label]);
+          }
+        }
+      }
+    }
+  }
+}
+
+TEST(Components, IdenticalForAnyThreadCount) {
+  const auto m = speckle_mask(48, 40, 60, 5, 0.3);
+  set_threads(1);
+  const Components a = connected_components(m.cview(), 26);
+  const auto fa = fill_holes(m.cview(), 6);
+  const auto la = largest_component(m.cview(), 18);
+  set_threads(2);
+  const Components b = connected_components(m.cview(), 26);
+  const auto fb = fill_holes(m.cview(), 6);
+  const auto lb = largest_component(m.cview(), 18);
+  set_threads(0);
+  EXPECT_EQ(a.labels.buffer(), b.labels.buffer());
+  ASSERT_EQ(a.table.size(), b.table.size());
+  for (std::size_t l = 0; l < a.table.size(); ++l) {
+    EXPECT_EQ(a.table[l].voxels, b.table[l].voxels);
+    EXPECT_EQ(a.table[l].centroid_mm, b.table[l].centroid_mm);
+  }
+  EXPECT_EQ(fa.buffer(), fb.buffer());
+  EXPECT_EQ(la.buffer(), lb.buffer());
+}
 
 TEST(Components, MatchItkConnectedComponentsUpToLabelPermutation) {
   for (std::uint64_t seed : {1u, 2u}) {
@@ -197,4 +321,14 @@ TEST(Components, BadInput) {
   }
   EXPECT_THROW(connected_components(empty.cview(), 10), ParameterError);
   EXPECT_THROW(fill_holes(empty.cview(), 0), ParameterError);
+  EXPECT_THROW(largest_component(empty.cview(), 5), ParameterError);
+  g.dimension = 4;
+  g.size = {4, 4, 4, 3};
+  Image<std::uint8_t> frames(g, 1);
+  try {
+    (void)connected_components(frames.cview());
+    ADD_FAILURE() << "4D mask accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("frame"), std::string::npos);
+  }
 }

@@ -1,9 +1,14 @@
 #pragma once
-// Shared helpers of the segment tests: small images from literals, oblique geometry, Dice.
+// Shared helpers of the segment tests (and bench/segment_bench.cpp): small images from literals,
+// oblique geometry, Dice, a brain3 phantom with partial volume.
+#include "anatomesh/image/filters.hpp"
 #include "anatomesh/image/image.hpp"
+#include "anatomesh/image/phantom.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <random>
 #include <vector>
 
 namespace anatomesh::test {
@@ -42,6 +47,38 @@ template <class A, class B> double dice(const Image<A>& a, const Image<B>& b, in
     nb += y;
   }
   return na + nb > 0 ? 2 * inter / (na + nb) : 1.0;
+}
+
+/// brain3 made harder, closer to MR: the noise-free tissue image is blurred by a Gaussian PSF of
+/// `psf_mm` (partial volume: boundary voxels mix the two classes, smooth boundaries), then
+/// multiplied by the phantom's ±`options.bias` gain and given Gaussian noise of
+/// `options.noise_sigma` (std::mt19937_64 seeded with `options.seed`), clipped below at 1 (MR
+/// magnitudes are positive). Labels stay the exact voxel-centre labels; `bias_field` is the
+/// gain applied.
+inline Phantom partial_volume_brain3(PhantomOptions options, double psf_mm) {
+  const double noise = options.noise_sigma;
+  options.noise_sigma = 0;
+  Phantom ph = make_phantom(PhantomKind::brain3, options);
+  if (ph.bias_field.empty()) ph.bias_field = Image<float>(ph.image.geometry(), 1.0f);
+  Image<float> clean = ph.image;
+  for (std::int64_t i = 0; i < clean.count(); ++i) clean[i] /= ph.bias_field[i];
+  const Image<float> blurred = gaussian(clean.cview(), {.sigma_mm = psf_mm});
+  std::mt19937_64 rng(options.seed);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  for (std::int64_t i = 0; i < clean.count(); ++i)
+    ph.image[i] = static_cast<float>(
+        std::max(1.0, double(blurred[i]) * ph.bias_field[i] + noise * n01(rng)));
+  return ph;
+}
+
+/// The EM tests' brain3 (64³ on an anisotropic oblique grid): ±25 % bias, noise σ `noise`,
+/// partial volume from a PSF of σ `psf_mm`.
+inline Phantom em_test_brain3(double bias = 0.25, double noise = 6.0, double psf_mm = 1.0,
+                              std::uint64_t seed = 4) {
+  return partial_volume_brain3({.size = 64, .spacing = {1.5, 1.3, 1.8}, .origin = {-40, 10, 3},
+                                .direction = oblique_direction(), .noise_sigma = noise,
+                                .bias = bias, .seed = seed},
+                               psf_mm);
 }
 
 } // namespace anatomesh::test

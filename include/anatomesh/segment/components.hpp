@@ -3,11 +3,22 @@
 /// Connected components of a mask, labelled by decreasing size, with a table; hole filling and
 /// the largest component.
 ///
-/// Labelling is a two-pass union–find over the raster order (Rosenfeld & Pfaltz) with the
-/// chosen neighbourhood, O(N α(N)); labels are then sorted by size (voxel count) descending, ties
-/// by the raster position of their first voxel, so label 1 is the largest. Fill-holes: background
-/// components (in the complementary connectivity: 26 ↔ 6, 18 ↔ 6) that do not touch the image
-/// border become foreground. Works on 2D and 3D images (4D: frame by frame is the caller's job).
+/// Method: run-length union–find. Each image row is cut into maximal x-runs of foreground
+/// (one pass, in parallel over rows); a run is united with the runs it touches in the earlier
+/// rows of its neighbourhood (row j−1 of its slice; rows j−1, j, j+1 of the previous slice in 3D),
+/// found by a two-pointer sweep over the two sorted run lists — a run widened by one voxel on each
+/// side models the diagonal (edge/corner) neighbours. Unions link the larger root below the
+/// smaller with path halving, so every component's root is its first run in raster order, whatever
+/// the order of the unions. The rows are processed in fixed slabs (8 z-slices in 3D, 64 rows in
+/// 2D) in parallel, then the slabs are joined along their seams, so the result is bit-identical
+/// for any thread count. Cost O(N) to scan plus O(R α(R)) for R runs — far fewer than voxels on
+/// compact shapes. Labels are then sorted by size (voxel count) descending, ties by the raster
+/// position of their first voxel, so label 1 is the largest (ITK's ConnectedComponentImageFilter
+/// + RelabelComponentImageFilter give the same partition; ITK breaks size ties by its own
+/// label order). The table (voxels, volume, centroid, bounding box) is summed exactly from runs.
+/// Fill-holes: background components (in the complementary connectivity: 26 ↔ 6, 18 → 6) that
+/// do not touch the image border become foreground. Works on 2D and 3D images; a 4D image is an
+/// InputError (label frame by frame).
 
 #include "anatomesh/core/types.hpp"
 #include "anatomesh/image/image.hpp"
