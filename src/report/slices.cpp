@@ -3,6 +3,8 @@
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/parallel.hpp"
 
+#include <Eigen/Geometry>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -291,6 +293,50 @@ SliceView render_orthogonal_slices(const Image<float>& image, const Image<std::i
     x += pl.width + o.gap_pixels;
   }
   return view;
+}
+
+std::vector<ContourSegment> mesh_contour(const TriMesh& mesh, const SlicePlane& plane) {
+  const Vec3d nrm = plane.right.cross(plane.down);
+  std::vector<double> dist(mesh.points.size());
+  for (std::size_t i = 0; i < mesh.points.size(); ++i)
+    dist[i] = (mesh.points[i] - plane.top_left).dot(nrm);
+  std::vector<ContourSegment> out;
+  for (const Tri& t : mesh.triangles) {
+    std::array<Vec2d, 2> ends;
+    int n = 0;
+    for (int e = 0; e < 3; ++e) {
+      const auto i = std::size_t(t[std::size_t(e)]), j = std::size_t(t[std::size_t((e + 1) % 3)]);
+      const double di = dist[i], dj = dist[j];
+      if ((di >= 0) == (dj >= 0)) continue; // on-plane vertices count as positive
+      const double u = di / (di - dj);
+      const Vec3d p = mesh.points[i] + u * (mesh.points[j] - mesh.points[i]);
+      if (n < 2) ends[std::size_t(n)] = plane.world_to_pixel(p);
+      ++n;
+    }
+    if (n == 2) out.push_back({ends[0], ends[1]});
+  }
+  return out;
+}
+
+void draw_mesh_contour(SliceView& view, const TriMesh& mesh, std::array<std::uint8_t, 3> colour) {
+  for (const SlicePanel& panel : view.panels) {
+    const SlicePlane& pl = panel.plane;
+    auto put = [&](double c, double r) {
+      const long ci = std::lround(c), ri = std::lround(r);
+      if (ci < 0 || ri < 0 || ci >= pl.width || ri >= pl.height) return;
+      std::uint8_t* p = view.image.at(panel.x0 + int(ci), panel.y0 + int(ri));
+      for (int ch = 0; ch < 3; ++ch) p[ch] = colour[std::size_t(ch)];
+    };
+    for (const ContourSegment& s : mesh_contour(mesh, pl)) {
+      const Vec2d d = s.b - s.a;
+      const int steps = std::max(1, int(std::ceil(d.cwiseAbs().maxCoeff() * 2)));
+      if (steps > 4 * (pl.width + pl.height)) continue; // a segment far outside the panel
+      for (int k = 0; k <= steps; ++k) {
+        const Vec2d q = s.a + (double(k) / steps) * d;
+        put(q[0], q[1]);
+      }
+    }
+  }
 }
 
 } // namespace anatomesh::report

@@ -23,9 +23,14 @@
 /// percentile pass over the image when no window is given.
 /// Degenerate cases: a world point outside the image gives black panels (not an error); NaN
 /// samples are drawn black; a constant image gets window [v − 0.5, v + 0.5].
+///
+/// Mesh contours (`draw_mesh_contour`): the exact intersection of a triangle mesh with each panel's
+/// plane, drawn as lines over the picture — the way to look at a deformable model's result without
+/// voxelising it (a voxelised label map shows the mesh only to within a voxel).
 
 #include "anatomesh/core/types.hpp"
 #include "anatomesh/image/image.hpp"
+#include "anatomesh/mesh/trimesh.hpp"
 
 #include <array>
 #include <cstdint>
@@ -115,6 +120,23 @@ struct SliceView {
 /// options out of range, InputError when the image has no finite sample and no window is given.
 SliceView render_orthogonal_slices(const Image<float>& image, const Image<std::int32_t>* labels,
                                    const SliceViewOptions& options = {});
+
+/// A segment of a mesh contour in a panel, in continuous pixel coordinates (column, row) of the
+/// panel (pixel centres at integers, as `SlicePlane::world_to_pixel`).
+struct ContourSegment {
+  Vec2d a, b;
+};
+
+/// The intersection of a triangle mesh (world LPS mm) with the plane of `plane`: one segment per
+/// triangle that the plane crosses. A vertex exactly on the plane counts as lying on its positive
+/// side (symbolic perturbation), so a closed mesh gives closed polylines and no triangle yields a
+/// point or a doubled segment. O(triangles).
+std::vector<ContourSegment> mesh_contour(const TriMesh& mesh, const SlicePlane& plane);
+
+/// Draws the contour of `mesh` on every panel of `view` (1-pixel anti-aliasing-free lines, clipped
+/// to each panel) in `colour`. The mesh is in world LPS mm, like the panels.
+void draw_mesh_contour(SliceView& view, const TriMesh& mesh,
+                       std::array<std::uint8_t, 3> colour = {255, 255, 0});
 
 /// The world centre of an image's voxel grid (mm).
 Vec3d image_centre(const ImageGeometry& g);
