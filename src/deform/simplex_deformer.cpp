@@ -58,6 +58,8 @@ SimplexDeformer::SimplexDeformer(SimplexMesh mesh, const ExternalForce* search,
   if (opt_.iterations < 1 || opt_.iterations > 1000000)
     throw ParameterError("--iterations: must be in [1, 1000000]");
   if (!(opt_.max_step_mm > 0)) throw ParameterError("max step must be positive (mm)");
+  if (!(opt_.tolerance_mm >= 0) || !(opt_.mean_tolerance_mm >= 0))
+    throw ParameterError("--tolerance: must be >= 0 mm");
   if (opt_.schedule.empty()) throw ParameterError("--schedule: empty");
   for (const auto& s : opt_.schedule)
     if (!(s.locality >= 0 && s.locality <= 1)) throw ParameterError("--locality: must be in [0, 1]");
@@ -67,7 +69,8 @@ SimplexDeformer::SimplexDeformer(SimplexMesh mesh, const ExternalForce* search,
   reference_ = SimplexReference::of(geom_);
 }
 
-void SimplexDeformer::solve_semi_implicit(const std::vector<Vec3d>& rhs, double a) {
+void SimplexDeformer::solve_semi_implicit(const std::vector<Vec3d>& rhs, double a,
+                                          std::vector<Vec3d>& out) {
   const auto n = static_cast<int>(mesh_.vertex_count());
   const bool memory =
       opt_.internal.regularity == Regularity::shape || opt_.internal.shape_memory;
@@ -90,10 +93,10 @@ void SimplexDeformer::solve_semi_implicit(const std::vector<Vec3d>& rhs, double 
     for (int c = 0; c < 3; ++c) {
       for (int i = 0; i < n; ++i) {
         b[i] = rhs[static_cast<std::size_t>(i)][c];
-        x[i] = mesh_.points[static_cast<std::size_t>(i)][c];
+        x[i] = out[static_cast<std::size_t>(i)][c];
       }
       x = solver.solveWithGuess(b, x);
-      for (int i = 0; i < n; ++i) mesh_.points[static_cast<std::size_t>(i)][c] = x[i];
+      for (int i = 0; i < n; ++i) out[static_cast<std::size_t>(i)][c] = x[i];
     }
   };
   if (memory) {
@@ -105,9 +108,22 @@ void SimplexDeformer::solve_semi_implicit(const std::vector<Vec3d>& rhs, double 
   }
 }
 
+namespace {
+
+/// Sums of one chunk of vertices, merged in chunk order (deterministic).
+struct ChunkSums {
+  double a = 0, b = 0;
+  std::int64_t count = 0;
+};
+
+constexpr std::int64_t kGrain = 2048;
+
+} // namespace
+
 DeformIteration SimplexDeformer::step() {
   const DeformStage& st = opt_.schedule[std::min(stage_, opt_.schedule.size() - 1)];
   const auto n = mesh_.vertex_count();
+  const auto ni = static_cast<std::int64_t>(n);
   compute_geometry(mesh_, geom_);
   InternalForceOptions iopt = opt_.internal;
   const bool semi = opt_.scheme == Scheme::semi_implicit;
@@ -123,84 +139,111 @@ DeformIteration SimplexDeformer::step() {
   DeformIteration rec;
   rec.iteration = static_cast<int>(trace_.size());
   rec.stage = static_cast<int>(stage_);
-  std::size_t nfound = 0;
-  double energy = 0;
-  for (std::size_t i = 0; i < n; ++i)
-    if (found_[i]) {
-      ++nfound;
-      energy += f_ext_[i].squaredNorm();
-    }
+  const ChunkSums found = parallel_reduce(
+      0, ni, kGrain, ChunkSums{},
+      [&](std::int64_t b, std::int64_t e) {
+        ChunkSums c;
+        for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i)
+          if (found_[i]) {
+            ++c.count;
+            c.a += f_ext_[i].squaredNorm();
+          }
+        return c;
+      },
+      [](ChunkSums x, const ChunkSums& y) {
+        x.a += y.a;
+        x.count += y.count;
+        return x;
+      });
+  const auto nfound = static_cast<std::size_t>(found.count);
   rec.found_fraction = n ? static_cast<double>(nfound) / static_cast<double>(n) : 0.0;
-  rec.external_energy = nfound ? energy / static_cast<double>(nfound) : 0.0;
+  rec.external_energy = nfound ? found.a / static_cast<double>(nfound) : 0.0;
 
   // Global fit on the vertices that found a boundary (targets c_i = p_i + f_ext,i).
-  std::vector<Vec3d> f_glob(n, Vec3d::Zero());
   double residual = 0;
   const double lambda = st.transform ? st.locality : 1.0;
-  if (st.transform && nfound >= 4) {
-    std::vector<Vec3d> from, to;
-    from.reserve(nfound);
-    to.reserve(nfound);
-    for (std::size_t i = 0; i < n; ++i)
-      if (found_[i]) {
-        from.push_back(mesh_.points[i]);
-        to.push_back(mesh_.points[i] + f_ext_[i]);
+  const bool global = st.transform.has_value();
+  if (global) {
+    f_glob_.assign(n, Vec3d::Zero());
+    if (nfound >= 4) {
+      from_.clear();
+      to_.clear();
+      for (std::size_t i = 0; i < n; ++i)
+        if (found_[i]) {
+          from_.push_back(mesh_.points[i]);
+          to_.push_back(mesh_.points[i] + f_ext_[i]);
+        }
+      try {
+        rec.transform = fit_transform(*st.transform, from_, to_);
+      } catch (const InputError&) {
+        rec.transform = Mat4d::Identity();
       }
-    try {
-      rec.transform = fit_transform(*st.transform, from, to);
-    } catch (const InputError&) {
-      rec.transform = Mat4d::Identity();
+      for (std::size_t i = 0; i < n; ++i)
+        f_glob_[i] = apply_transform(rec.transform, mesh_.points[i]) - mesh_.points[i];
+      for (std::size_t k = 0; k < from_.size(); ++k)
+        residual += (apply_transform(rec.transform, from_[k]) - to_[k]).squaredNorm();
     }
-    for (std::size_t i = 0; i < n; ++i) f_glob[i] = apply_transform(rec.transform, mesh_.points[i]) - mesh_.points[i];
-    for (std::size_t k = 0; k < from.size(); ++k)
-      residual += (apply_transform(rec.transform, from[k]) - to[k]).squaredNorm();
   }
+  auto force_of = [&](std::size_t i) -> Vec3d {
+    const Vec3d local = opt_.alpha * f_int_[i] + opt_.beta * f_ext_[i];
+    return global ? Vec3d(lambda * local + (1 - lambda) * f_glob_[i]) : local;
+  };
 
   const double c = opt_.damping;
-  std::vector<Vec3d> next(n);
+  next_.resize(n);
   if (semi) {
     // f_int = (W − I)p + L* n: the linear part goes to the left-hand side.
-    std::vector<Vec3d> rhs(n);
-    for (std::size_t i = 0; i < n; ++i) {
-      const auto& nb = mesh_.neighbors[i];
-      const bool memory = iopt.shape_memory || iopt.regularity == Regularity::shape;
-      const Vec3d w = memory ? reference_.eps[i] : Vec3d::Constant(1.0 / 3.0);
-      const Vec3d Wp = w[0] * mesh_.points[static_cast<std::size_t>(nb[0])] +
-                       w[1] * mesh_.points[static_cast<std::size_t>(nb[1])] +
-                       w[2] * mesh_.points[static_cast<std::size_t>(nb[2])];
-      const Vec3d g_nl = f_int_[i] - (Wp - mesh_.points[i]);
-      rhs[i] = mesh_.points[i] + (1 - c) * (mesh_.points[i] - prev_[i]) +
-               lambda * (opt_.alpha * g_nl + opt_.beta * f_ext_[i]) + (1 - lambda) * f_glob[i];
-    }
-    const std::vector<Vec3d> before = mesh_.points;
-    solve_semi_implicit(rhs, lambda * opt_.alpha);
-    next.swap(mesh_.points);
-    mesh_.points = before;
-  } else {
-    for (std::size_t i = 0; i < n; ++i) {
-      const Vec3d force = lambda * (opt_.alpha * f_int_[i] + opt_.beta * f_ext_[i]) +
-                          (1 - lambda) * f_glob[i];
-      if (opt_.scheme == Scheme::explicit_euler) {
-        next[i] = mesh_.points[i] + (1 - c) * (mesh_.points[i] - prev_[i]) + force;
-      } else {
-        const double gamma = 1 - c;
-        next[i] = ((3 - gamma) * mesh_.points[i] - prev_[i] + force) / (2 - gamma);
+    const bool memory = iopt.shape_memory || iopt.regularity == Regularity::shape;
+    rhs_.resize(n);
+    parallel_for(0, ni, kGrain, [&](std::int64_t b, std::int64_t e) {
+      for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i) {
+        const auto& nb = mesh_.neighbors[i];
+        const Vec3d w = memory ? reference_.eps[i] : Vec3d::Constant(1.0 / 3.0);
+        const Vec3d Wp = w[0] * mesh_.points[static_cast<std::size_t>(nb[0])] +
+                         w[1] * mesh_.points[static_cast<std::size_t>(nb[1])] +
+                         w[2] * mesh_.points[static_cast<std::size_t>(nb[2])];
+        const Vec3d g_nl = f_int_[i] - (Wp - mesh_.points[i]);
+        const Vec3d local = opt_.alpha * g_nl + opt_.beta * f_ext_[i];
+        rhs_[i] = mesh_.points[i] + (1 - c) * (mesh_.points[i] - prev_[i]) +
+                  (global ? Vec3d(lambda * local + (1 - lambda) * f_glob_[i]) : local);
       }
-    }
+    });
+    std::copy(mesh_.points.begin(), mesh_.points.end(), next_.begin()); // warm start
+    solve_semi_implicit(rhs_, lambda * opt_.alpha, next_);
   }
-  // Clamp the displacement, then commit synchronously.
-  double sum = 0, mx = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    Vec3d dp = next[i] - mesh_.points[i];
-    const double len = dp.norm();
-    if (len > opt_.max_step_mm) dp *= opt_.max_step_mm / len;
-    prev_[i] = mesh_.points[i];
-    mesh_.points[i] += dp;
-    const double l = std::min(len, opt_.max_step_mm);
-    sum += l;
-    mx = std::max(mx, l);
-  }
-  rec.mean_displacement_mm = n ? sum / static_cast<double>(n) : 0.0;
+  // Update (explicit schemes), clamp the displacement and commit: every vertex reads only its
+  // own position, previous position and forces, so the in-place commit is synchronous (Jacobi).
+  const bool expl = opt_.scheme == Scheme::explicit_euler;
+  const double gamma = 1 - c;
+  const double mstep = opt_.max_step_mm;
+  const ChunkSums moved = parallel_reduce(
+      0, ni, kGrain, ChunkSums{},
+      [&](std::int64_t b, std::int64_t e) {
+        ChunkSums cs;
+        for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i) {
+          const Vec3d& p = mesh_.points[i];
+          Vec3d nx;
+          if (semi) nx = next_[i];
+          else if (expl) nx = p + (1 - c) * (p - prev_[i]) + force_of(i);
+          else nx = ((3 - gamma) * p - prev_[i] + force_of(i)) / (2 - gamma);
+          Vec3d dp = nx - p;
+          const double len = dp.norm();
+          if (len > mstep) dp *= mstep / len;
+          prev_[i] = p;
+          mesh_.points[i] += dp;
+          const double l = std::min(len, mstep);
+          cs.a += l;
+          cs.b = std::max(cs.b, l);
+        }
+        return cs;
+      },
+      [](ChunkSums x, const ChunkSums& y) {
+        x.a += y.a;
+        x.b = std::max(x.b, y.b);
+        return x;
+      });
+  const double mx = moved.b;
+  rec.mean_displacement_mm = n ? moved.a / static_cast<double>(n) : 0.0;
   rec.max_displacement_mm = mx;
   trace_.push_back(rec);
 
@@ -217,7 +260,9 @@ DeformIteration SimplexDeformer::step() {
       last_residual_ = -1;
     }
   } else {
-    quiet_iters_ = mx < opt_.tolerance_mm ? quiet_iters_ + 1 : 0;
+    const bool quiet = mx < opt_.tolerance_mm ||
+                       (opt_.mean_tolerance_mm > 0 && rec.mean_displacement_mm < opt_.mean_tolerance_mm);
+    quiet_iters_ = quiet ? quiet_iters_ + 1 : 0;
     if (quiet_iters_ >= 3) converged_ = true;
   }
   return rec;

@@ -1,4 +1,5 @@
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/core/parallel.hpp"
 #include "anatomesh/deform/simplex_deformer.hpp"
 #include "anatomesh/deform/simplex_segment.hpp"
 #include "anatomesh/image/filters.hpp"
@@ -265,4 +266,60 @@ TEST(SimplexSegment, CoarseToFineRecoversDistantInitialisation) {
   }
   EXPECT_LT(dsc[0], 0.9) << "single level unexpectedly succeeded";
   EXPECT_GE(dsc[1], 0.97) << "coarse-to-fine failed";
+}
+
+TEST(SimplexDeformer, ResultDoesNotDependOnThreadCount) {
+  // 5120 vertices: several chunks in every parallel pass (geometry, forces, search, update,
+  // reductions), global stages included. Positions and trace must be bit-identical.
+  const auto pc = ellipsoid_phantom(true);
+  const VectorImage grad = gradient(pc.ph.image.cview(), {.sigma_mm = 1.5});
+  GradientSearch search(grad.c[0], grad.c[1], grad.c[2],
+                        {.range_mm = 4.0, .polarity = Polarity::bright, .balloon_mm = 0.3});
+  SimplexDeformOptions opt;
+  opt.schedule = parse_schedule("rigid,affine,local");
+  opt.stage_iterations = 5;
+  opt.iterations = 15;
+  const int before = thread_count();
+  std::vector<SimplexMesh> out;
+  std::vector<std::vector<DeformIteration>> traces;
+  for (int t : {1, 2}) {
+    set_threads(t);
+    SimplexDeformer d(sphere_mesh(fov_centre(pc.grid), 10.0, 4), &search, opt);
+    d.run();
+    out.push_back(d.mesh());
+    traces.push_back(d.trace());
+  }
+  set_threads(before);
+  ASSERT_EQ(out[0].vertex_count(), out[1].vertex_count());
+  for (std::size_t i = 0; i < out[0].vertex_count(); ++i)
+    ASSERT_EQ(out[0].points[i], out[1].points[i]) << "vertex " << i;
+  ASSERT_EQ(traces[0].size(), traces[1].size());
+  for (std::size_t k = 0; k < traces[0].size(); ++k) {
+    EXPECT_EQ(traces[0][k].mean_displacement_mm, traces[1][k].mean_displacement_mm);
+    EXPECT_EQ(traces[0][k].external_energy, traces[1][k].external_energy);
+  }
+}
+
+TEST(SimplexDeformer, MeanToleranceRule) {
+  // Internal forces only from a jittered sphere: with the max rule off (tolerance 0) the model
+  // runs to the iteration limit; the mean rule stops it once the mean displacement is small.
+  SimplexMesh s = sphere_mesh(Vec3d::Zero(), 10.0, 3);
+  std::mt19937 rng(5);
+  std::normal_distribution<double> nd(0.0, 0.2);
+  for (auto& p : s.points) p += Vec3d(nd(rng), nd(rng), nd(rng));
+  SimplexDeformOptions opt;
+  opt.iterations = 300;
+  opt.tolerance_mm = 0;
+  SimplexDeformer strict(s, nullptr, opt);
+  strict.run();
+  opt.mean_tolerance_mm = 1e-3;
+  SimplexDeformer loose(s, nullptr, opt);
+  loose.run();
+  EXPECT_FALSE(strict.converged());
+  EXPECT_EQ(strict.iterations_done(), 300);
+  EXPECT_TRUE(loose.converged());
+  EXPECT_LT(loose.iterations_done(), 300);
+  EXPECT_LT(loose.trace().back().mean_displacement_mm, 1e-3);
+  opt.mean_tolerance_mm = -1;
+  EXPECT_THROW(SimplexDeformer(s, nullptr, opt), ParameterError);
 }

@@ -16,7 +16,17 @@
 /// fit residual changes by less than 0.1% or `stage_iterations` pass.
 /// The per-iteration displacement is clamped to `max_step_mm` (no proof of stability exists for
 /// the nonlinear normal terms). Stops when the largest displacement stays below `tolerance_mm` for
-/// 3 iterations in the final stage.
+/// 3 iterations in the final stage, or — when `mean_tolerance_mm` > 0 — when the mean displacement
+/// does. The second rule is for noisy images: a nearest-first line search on a discrete sample
+/// grid lets a few isolated vertices cycle between two neighbouring samples forever (measured on
+/// the 256³ noisy ellipsoid of bench/deform_bench: mean 0.01 mm, max 0.23 mm per iteration from
+/// iteration 70 to 400, Dice unchanged), so the max rule never fires there.
+///
+/// Cost per iteration: O(V·(1 + |Q_s|)) for geometry and internal forces plus the external force
+/// (a line scan: O(V·range/step) trilinear samples, which dominates); every per-vertex pass runs
+/// in parallel over fixed chunks (parallel_for / parallel_reduce), all buffers are allocated once,
+/// and the sums of the trace are reduced in chunk order, so the result is bit-identical for any
+/// thread count.
 
 #include "anatomesh/core/progress.hpp"
 #include "anatomesh/deform/simplex_forces.hpp"
@@ -48,7 +58,9 @@ struct SimplexDeformOptions {
   int rigidity = 1;     ///< neighbourhood size s ≥ 1 for C2/G2
   int iterations = 300; ///< maximum iterations of the final (local) stage, ≥ 1
   int stage_iterations = 20; ///< maximum iterations of each global stage
-  double tolerance_mm = 1e-3;
+  double tolerance_mm = 1e-3; ///< stop when the max displacement (mm) stays below this, ≥ 0
+  /// Also stop when the mean displacement (mm) stays below this for 3 iterations; 0 = off.
+  double mean_tolerance_mm = 0.0;
   double max_step_mm = 1.0;
   std::vector<DeformStage> schedule{{std::nullopt, 1.0}}; ///< default: local only
 };
@@ -81,7 +93,8 @@ public:
   bool converged() const { return converged_; }
 
 private:
-  void solve_semi_implicit(const std::vector<Vec3d>& rhs, double alpha_eff);
+  /// Solves [(1 + a)I − aW] x = rhs per coordinate, warm-started from and written to `out`.
+  void solve_semi_implicit(const std::vector<Vec3d>& rhs, double alpha_eff, std::vector<Vec3d>& out);
 
   SimplexMesh mesh_;
   const ExternalForce* search_;
@@ -91,6 +104,7 @@ private:
   std::vector<Vec3d> prev_;
   SimplexGeometry geom_;
   std::vector<Vec3d> f_int_, f_ext_;
+  std::vector<Vec3d> f_glob_, next_, rhs_, from_, to_; ///< per-iteration buffers, allocated once
   std::vector<std::uint8_t> found_;
   std::vector<DeformIteration> trace_;
   std::size_t stage_ = 0;
