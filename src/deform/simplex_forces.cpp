@@ -2,13 +2,44 @@
 
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/parallel.hpp"
+#include "anatomesh/image/distance.hpp"
 #include "anatomesh/image/filters.hpp"
+#include "anatomesh/mesh/voxelize.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <limits>
 #include <string>
 
 namespace anatomesh {
+namespace {
+
+/// Trilinear sample of a scalar image at continuous index `x`; false outside the grid.
+bool sample_scalar(const Image<float>& img, const Vec3d& x, double& out) {
+  const auto& s = img.geometry().size;
+  for (int a = 0; a < 3; ++a)
+    if (!(x[a] >= 0 && x[a] <= static_cast<double>(s[static_cast<std::size_t>(a)] - 1))) return false;
+  std::array<std::int64_t, 3> i0{};
+  std::array<double, 3> fr{};
+  std::array<std::int64_t, 3> st{1, s[0], s[0] * s[1]};
+  for (int a = 0; a < 3; ++a) {
+    const auto n = s[static_cast<std::size_t>(a)];
+    const auto ia = std::min<std::int64_t>(static_cast<std::int64_t>(x[a]), std::max<std::int64_t>(n - 2, 0));
+    i0[static_cast<std::size_t>(a)] = ia;
+    fr[static_cast<std::size_t>(a)] = x[a] - static_cast<double>(ia);
+    if (n == 1) st[static_cast<std::size_t>(a)] = 0;
+  }
+  const float* p = img.data() + (i0[2] * s[1] + i0[1]) * s[0] + i0[0];
+  auto L = [](double a, double b, double t) { return a + (b - a) * t; };
+  const double c00 = L(p[0], p[st[0]], fr[0]), c10 = L(p[st[1]], p[st[1] + st[0]], fr[0]);
+  const double c01 = L(p[st[2]], p[st[2] + st[0]], fr[0]);
+  const double c11 = L(p[st[2] + st[1]], p[st[2] + st[1] + st[0]], fr[0]);
+  out = L(L(c00, c10, fr[1]), L(c01, c11, fr[1]), fr[2]);
+  return true;
+}
+
+} // namespace
 
 Regularity parse_regularity(std::string_view n) {
   if (n == "c0") return Regularity::c0;
@@ -114,8 +145,8 @@ void internal_forces(const SimplexMesh& mesh, const SimplexGeometry& g, const Ne
 }
 
 GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz,
-                               GradientSearchOptions opt)
-    : grid_(gx.geometry()), opt_(opt) {
+                               GradientSearchOptions opt, Image<float> intensity)
+    : grid_(gx.geometry()), opt_(opt), intensity_(std::move(intensity)) {
   if (!gx.geometry().same_grid(gy.geometry()) || !gx.geometry().same_grid(gz.geometry()))
     throw ParameterError("gradient components are on different grids");
   if (!(opt_.range_mm > 0) || !std::isfinite(opt_.range_mm))
@@ -123,6 +154,15 @@ GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz
   if (!(opt_.min_cos >= 0 && opt_.min_cos < 1))
     throw ParameterError("gradient search: min_cos must be in [0, 1)");
   if (!std::isfinite(opt_.balloon_mm)) throw ParameterError("--balloon: must be finite");
+  const bool window = std::isfinite(opt_.window_low) || std::isfinite(opt_.window_high);
+  if (std::isnan(opt_.window_low) || std::isnan(opt_.window_high) ||
+      opt_.window_low > opt_.window_high)
+    throw ParameterError("--window: needs low <= high");
+  if (!(opt_.window_offset_mm >= 0) || !std::isfinite(opt_.window_offset_mm))
+    throw ParameterError("--window: the offset must be >= 0 mm");
+  if (window && (intensity_.empty() || !intensity_.geometry().same_grid(gx.geometry())))
+    throw ParameterError("--window: needs the smoothed intensity image on the gradient's grid");
+  if (!window) intensity_ = Image<float>();
   world_to_index_ = grid_.spacing.cwiseInverse().asDiagonal() * grid_.direction.transpose();
   g_.resize(static_cast<std::size_t>(gx.count()));
   double mx = 0;
@@ -165,6 +205,8 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
   found.assign(static_cast<std::size_t>(n), 0);
   const int K = static_cast<int>(std::ceil(opt_.range_mm / opt_.step_mm));
   const double sign = opt_.polarity == Polarity::bright ? -1.0 : 1.0; // expected sgn(g·n)
+  const bool window = !intensity_.empty();
+  const double woff = opt_.window_offset_mm > 0 ? opt_.window_offset_mm : 2.0 * opt_.step_mm;
   parallel_for(0, n, 1024, [&](std::int64_t b, std::int64_t e) {
     std::vector<double> mag(static_cast<std::size_t>(2 * K + 3), -1.0);
     std::vector<std::uint8_t> ok(static_cast<std::size_t>(2 * K + 3), 0);
@@ -187,6 +229,11 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
         const double gn = gr.dot(nrm);
         mag[idx] = m;
         ok[idx] = m > opt_.threshold && sign * gn > 0 && std::abs(gn) > opt_.min_cos * m;
+        if (ok[idx] && window) { // intensity on the inner side of the candidate
+          double v = 0;
+          const Vec3d xin = x0 + static_cast<double>(k) * dxk - world_to_index_ * (woff * nrm);
+          ok[idx] = sample_scalar(intensity_, xin, v) && v >= opt_.window_low && v <= opt_.window_high;
+        }
       }
       for (int step = 0; step <= 2 * K; ++step) {
         const int k = (step % 2 == 1) ? (step + 1) / 2 : -(step / 2); // 0, 1, −1, 2, −2, ...
@@ -206,6 +253,310 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
   });
 }
 
+namespace {
+
+Mat3d world_to_index_matrix(const ImageGeometry& g) {
+  return g.spacing.cwiseInverse().asDiagonal() * g.direction.transpose();
+}
+
+void check_line_options(const GradientSearchOptions& o) {
+  if (!(o.range_mm > 0) || !std::isfinite(o.range_mm))
+    throw ParameterError("--range: must be positive (mm)");
+  if (!(o.step_mm >= 0) || !std::isfinite(o.step_mm))
+    throw ParameterError("search step: must be >= 0 mm (0 = half the smallest spacing)");
+  if (!std::isfinite(o.balloon_mm)) throw ParameterError("--balloon: must be finite");
+}
+
+double log_likelihood_ratio(double v, const IntensityModel& in, const IntensityModel& out) {
+  const double zi = (v - in.mean) / in.sigma, zo = (v - out.mean) / out.sigma;
+  return 0.5 * (zo * zo - zi * zi) + std::log(out.sigma / in.sigma);
+}
+
+class RegionSearch final : public ExternalForce {
+public:
+  RegionSearch(Image<float> smoothed, IntensityModel in, IntensityModel out, GradientSearchOptions o)
+      : img_(std::move(smoothed)), in_(in), out_(out), opt_(o) {
+    w2i_ = world_to_index_matrix(img_.geometry());
+    if (opt_.step_mm <= 0) opt_.step_mm = 0.5 * img_.geometry().spacing.minCoeff();
+  }
+  void compute(const SimplexMesh& mesh, const SimplexGeometry& g, std::vector<Vec3d>& f,
+               std::vector<std::uint8_t>& found) const override {
+    const auto n = static_cast<std::int64_t>(mesh.vertex_count());
+    f.assign(static_cast<std::size_t>(n), Vec3d::Zero());
+    found.assign(static_cast<std::size_t>(n), 0);
+    const int K = static_cast<int>(std::ceil(opt_.range_mm / opt_.step_mm));
+    const auto& grid = img_.geometry();
+    parallel_for(0, n, 1024, [&](std::int64_t b, std::int64_t e) {
+      std::vector<double> lam(static_cast<std::size_t>(2 * K + 1));
+      std::vector<std::uint8_t> ok(static_cast<std::size_t>(2 * K + 1));
+      for (auto ii = b; ii < e; ++ii) {
+        const auto i = static_cast<std::size_t>(ii);
+        const Vec3d& nrm = g.normal[i];
+        if (nrm.squaredNorm() < 0.5) continue;
+        const Vec3d x0 = w2i_ * (mesh.points[i] - grid.origin);
+        const Vec3d dx = w2i_ * (opt_.step_mm * nrm);
+        for (int k = -K; k <= K; ++k) {
+          double v = 0;
+          const auto idx = static_cast<std::size_t>(k + K);
+          ok[idx] = sample_scalar(img_, x0 + static_cast<double>(k) * dx, v);
+          lam[idx] = ok[idx] ? log_likelihood_ratio(v, in_, out_) : 0.0;
+        }
+        // Nearest + → − transition (inside on the inner side) between samples k and k+1.
+        double best = std::numeric_limits<double>::infinity();
+        for (int k = -K; k < K; ++k) {
+          const auto a = static_cast<std::size_t>(k + K);
+          if (!ok[a] || !ok[a + 1] || !(lam[a] > 0) || lam[a + 1] > 0) continue;
+          const double t = (k + lam[a] / (lam[a] - lam[a + 1])) * opt_.step_mm;
+          if (std::abs(t) < std::abs(best)) best = t;
+        }
+        if (std::isfinite(best)) {
+          f[i] = best * nrm;
+          found[i] = 1;
+        } else if (ok[static_cast<std::size_t>(K)]) {
+          f[i] = (lam[static_cast<std::size_t>(K)] > 0 ? opt_.range_mm : -opt_.range_mm) * nrm;
+          found[i] = 1;
+        } else if (opt_.balloon_mm != 0.0) {
+          f[i] = opt_.balloon_mm * nrm;
+        }
+      }
+    });
+  }
+
+private:
+  Image<float> img_;
+  IntensityModel in_, out_;
+  GradientSearchOptions opt_;
+  Mat3d w2i_;
+};
+
+class DistanceSearch final : public ExternalForce {
+public:
+  DistanceSearch(const Image<float>& image, double sigma_mm, const GradientSearchOptions& o,
+                 const Image<std::uint8_t>* given)
+      : grid_(image.geometry()), opt_(o) {
+    w2i_ = world_to_index_matrix(grid_);
+    const auto N = image.count();
+    if (N >= std::numeric_limits<std::int32_t>::max())
+      throw InputError("distance force: the image has too many voxels");
+    std::vector<std::uint8_t> site(static_cast<std::size_t>(N), 0);
+    const Mat3d i2w = grid_.index_to_world_matrix();
+    if (given != nullptr) {
+      if (!given->geometry().same_grid(grid_))
+        throw ParameterError("distance force: the edge mask is not on the image's grid");
+      for (std::int64_t v = 0; v < N; ++v)
+        if ((*given)[v] != 0) {
+          site[static_cast<std::size_t>(v)] = 1;
+          edge_index_.push_back(v);
+          edge_point_.push_back(grid_.index_to_world(index_of(v)));
+          edge_grad_.push_back(Vec3d::Zero());
+        }
+      polarity_check_ = false;
+    } else {
+      const VectorImage grad = gradient(image.cview(), {.sigma_mm = sigma_mm});
+      const Image<float> mag = grad.magnitude();
+      double mx = 0, ilo = image[0], ihi = image[0];
+      for (std::int64_t v = 0; v < N; ++v) {
+        mx = std::max(mx, static_cast<double>(mag[v]));
+        ilo = std::min(ilo, static_cast<double>(image[v]));
+        ihi = std::max(ihi, static_cast<double>(image[v]));
+      }
+      // Rounding noise of the filters on a constant image is no edge.
+      const double thr = std::max(o.threshold > 0 ? o.threshold : 0.1 * mx,
+                                  1e-6 * (ihi - ilo) / grid_.spacing.maxCoeff());
+      const bool constant = !(ihi > ilo);
+      const double h = grid_.spacing.minCoeff();
+      // Non-maximum suppression along the gradient and sub-voxel refinement (sequential scan
+      // in index order, so the edge list is deterministic).
+      for (std::int64_t v = 0; v < N; ++v) {
+        const double m0 = mag[v];
+        if (constant || !(m0 > thr)) continue;
+        const Vec3d gw(grad.c[0][v], grad.c[1][v], grad.c[2][v]);
+        const Vec3d u = gw / gw.norm();
+        const Vec3d xi = index_of(v);
+        const Vec3d du = w2i_ * (h * u);
+        double mm = 0, mp = 0;
+        const bool okm = sample_scalar(mag, xi - du, mm), okp = sample_scalar(mag, xi + du, mp);
+        if ((okm && mm > m0) || (okp && mp >= m0)) continue;
+        double off = 0;
+        const double den = mm - 2 * m0 + mp;
+        if (okm && okp && den < 0) off = std::clamp(0.5 * (mm - mp) / den, -0.5, 0.5);
+        site[static_cast<std::size_t>(v)] = 1;
+        edge_index_.push_back(v);
+        edge_point_.push_back(grid_.origin + i2w * xi + off * h * u);
+        edge_grad_.push_back(gw);
+      }
+      polarity_check_ = true;
+    }
+    if (edge_index_.empty())
+      throw InputError("distance force: no edge voxel (lower --threshold or give an edge mask)");
+    std::vector<std::int64_t> feat;
+    squared_distance_to_sites(grid_, site, &feat);
+    feature_.resize(feat.size());
+    for (std::size_t v = 0; v < feat.size(); ++v) {
+      const auto it = std::lower_bound(edge_index_.begin(), edge_index_.end(), feat[v]);
+      feature_[v] = static_cast<std::int32_t>(it - edge_index_.begin());
+    }
+  }
+
+  void compute(const SimplexMesh& mesh, const SimplexGeometry& g, std::vector<Vec3d>& f,
+               std::vector<std::uint8_t>& found) const override {
+    const auto n = static_cast<std::int64_t>(mesh.vertex_count());
+    f.assign(static_cast<std::size_t>(n), Vec3d::Zero());
+    found.assign(static_cast<std::size_t>(n), 0);
+    const double sign = opt_.polarity == Polarity::bright ? -1.0 : 1.0;
+    const auto& s = grid_.size;
+    parallel_for(0, n, 1024, [&](std::int64_t b, std::int64_t e) {
+      for (auto ii = b; ii < e; ++ii) {
+        const auto i = static_cast<std::size_t>(ii);
+        const Vec3d& nrm = g.normal[i];
+        if (nrm.squaredNorm() < 0.5) continue;
+        const Vec3d& p = mesh.points[i];
+        const Vec3d x = w2i_ * (p - grid_.origin);
+        bool inside = true;
+        std::array<std::int64_t, 3> lo{};
+        for (int a = 0; a < 3; ++a) {
+          const auto na = s[static_cast<std::size_t>(a)];
+          if (!(x[a] >= -0.5 && x[a] <= static_cast<double>(na) - 0.5)) inside = false;
+          lo[static_cast<std::size_t>(a)] =
+              std::clamp<std::int64_t>(static_cast<std::int64_t>(std::floor(x[a])), 0, std::max<std::int64_t>(na - 2, 0));
+        }
+        if (inside) {
+          // Nearest refined edge point among the features of the 8 surrounding voxels.
+          double best = std::numeric_limits<double>::infinity();
+          std::int32_t arg = -1;
+          for (int c = 0; c < 8; ++c) {
+            const std::int64_t ci = std::min(lo[0] + (c & 1), s[0] - 1);
+            const std::int64_t cj = std::min(lo[1] + ((c >> 1) & 1), s[1] - 1);
+            const std::int64_t ck = std::min(lo[2] + ((c >> 2) & 1), s[2] - 1);
+            const auto q = feature_[static_cast<std::size_t>(grid_.offset(ci, cj, ck))];
+            const double d2 = (edge_point_[static_cast<std::size_t>(q)] - p).squaredNorm();
+            if (d2 < best) {
+              best = d2;
+              arg = q;
+            }
+          }
+          const auto q = static_cast<std::size_t>(arg);
+          const bool polar = !polarity_check_ || sign * edge_grad_[q].dot(nrm) > 0;
+          if (std::sqrt(best) <= opt_.range_mm && polar) {
+            f[i] = (edge_point_[q] - p).dot(nrm) * nrm;
+            found[i] = 1;
+            continue;
+          }
+        }
+        if (opt_.balloon_mm != 0.0) f[i] = opt_.balloon_mm * nrm;
+      }
+    });
+  }
+
+private:
+  Vec3d index_of(std::int64_t v) const {
+    const auto sx = grid_.size[0], sy = grid_.size[1];
+    return {static_cast<double>(v % sx), static_cast<double>((v / sx) % sy),
+            static_cast<double>(v / (sx * sy))};
+  }
+  ImageGeometry grid_;
+  GradientSearchOptions opt_;
+  Mat3d w2i_;
+  std::vector<std::int64_t> edge_index_; ///< sorted linear offsets of the edge voxels
+  std::vector<Vec3d> edge_point_;        ///< refined world position of each edge
+  std::vector<Vec3d> edge_grad_;         ///< world gradient at each edge (zero for a given mask)
+  std::vector<std::int32_t> feature_;    ///< per voxel: index of the nearest edge
+  bool polarity_check_ = true;
+};
+
+} // namespace
+
+std::pair<IntensityModel, IntensityModel> estimate_region_models(const Image<float>& image,
+                                                                 const SimplexMesh& mesh,
+                                                                 double band_mm) {
+  if (!(band_mm > 0) || !std::isfinite(band_mm))
+    throw ParameterError("region force: the estimation band must be > 0 mm");
+  const Image<std::uint8_t> in = voxelize(mesh.to_triangles(), image.geometry());
+  const auto N = in.count();
+  std::int64_t nin = 0;
+  for (std::int64_t v = 0; v < N; ++v) nin += in[v] != 0;
+  if (nin == 0 || nin == N)
+    throw InputError("region force: the mesh must have voxels of the image both inside and "
+                     "outside it to estimate the intensity models");
+  std::vector<std::uint8_t> site_in(static_cast<std::size_t>(N)), site_out(static_cast<std::size_t>(N));
+  for (std::int64_t v = 0; v < N; ++v) {
+    site_in[static_cast<std::size_t>(v)] = in[v] != 0;
+    site_out[static_cast<std::size_t>(v)] = in[v] == 0;
+  }
+  const auto d_to_in = squared_distance_to_sites(image.geometry(), site_in);   // for outside voxels
+  const auto d_to_out = squared_distance_to_sites(image.geometry(), site_out); // for inside voxels
+  const double b2 = band_mm * band_mm;
+  std::vector<double> x;
+  std::vector<std::uint8_t> side;
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (std::int64_t v = 0; v < N; ++v) {
+    const auto u = static_cast<std::size_t>(v);
+    const double val = image[v];
+    if (!std::isfinite(val)) continue;
+    lo = std::min(lo, val);
+    hi = std::max(hi, val);
+    const std::uint8_t sd = in[v] != 0 ? 0 : 1;
+    if ((sd == 0 ? d_to_out[u] : d_to_in[u]) > b2) continue;
+    x.push_back(val);
+    side.push_back(sd);
+  }
+  double s[2] = {0, 0}, s2[2] = {0, 0};
+  std::int64_t c[2] = {0, 0};
+  for (std::size_t k = 0; k < x.size(); ++k) {
+    s[side[k]] += x[k];
+    s2[side[k]] += x[k] * x[k];
+    ++c[side[k]];
+  }
+  if (c[0] < 2 || c[1] < 2)
+    throw InputError("region force: too few voxels in the interior/exterior band of the mesh");
+  const double floor_sigma = std::max(1e-6 * (hi - lo), 1e-12);
+  IntensityModel m[2];
+  double w[2] = {0.5, 0.5};
+  for (int k = 0; k < 2; ++k) {
+    const double mean = s[k] / static_cast<double>(c[k]);
+    const double var = std::max(0.0, s2[k] / static_cast<double>(c[k]) - mean * mean);
+    m[k] = {mean, std::max(std::sqrt(var), floor_sigma)};
+  }
+  if (std::abs(m[0].mean - m[1].mean) < 1e-3 * std::max(m[0].sigma, m[1].sigma)) {
+    // Bands alike: start from the lower and upper quartiles of all samples instead.
+    std::vector<double> y = x;
+    std::sort(y.begin(), y.end());
+    const double sd = std::max(0.25 * (y[3 * y.size() / 4] - y[y.size() / 4]), floor_sigma);
+    m[0] = {y[3 * y.size() / 4], sd};
+    m[1] = {y[y.size() / 4], sd};
+  }
+  // EM on the two-Gaussian mixture (deterministic sequential sums).
+  double inner_mass[2] = {0, 0};
+  for (int it = 0; it < 30; ++it) {
+    double R[2] = {0, 0}, S[2] = {0, 0}, S2[2] = {0, 0};
+    inner_mass[0] = inner_mass[1] = 0;
+    for (std::size_t k = 0; k < x.size(); ++k) {
+      double p[2];
+      for (int j = 0; j < 2; ++j) {
+        const double z = (x[k] - m[j].mean) / m[j].sigma;
+        p[j] = w[j] / m[j].sigma * std::exp(-0.5 * z * z);
+      }
+      const double tot = p[0] + p[1];
+      const double r0 = tot > 0 ? p[0] / tot : (std::abs(x[k] - m[0].mean) < std::abs(x[k] - m[1].mean) ? 1.0 : 0.0);
+      const double r[2] = {r0, 1.0 - r0};
+      for (int j = 0; j < 2; ++j) {
+        R[j] += r[j];
+        S[j] += r[j] * x[k];
+        S2[j] += r[j] * x[k] * x[k];
+        if (side[k] == 0) inner_mass[j] += r[j];
+      }
+    }
+    for (int j = 0; j < 2; ++j) {
+      if (R[j] < 1.0) continue; // an emptied component keeps its parameters
+      const double mean = S[j] / R[j];
+      m[j] = {mean, std::max(std::sqrt(std::max(0.0, S2[j] / R[j] - mean * mean)), floor_sigma)};
+      w[j] = R[j] / static_cast<double>(x.size());
+    }
+  }
+  if (inner_mass[1] > inner_mass[0]) std::swap(m[0], m[1]);
+  return {m[0], m[1]};
+}
+
 ExternalForceKind parse_external_force(std::string_view n) {
   if (n == "gradient") return ExternalForceKind::gradient;
   if (n == "region") return ExternalForceKind::region;
@@ -215,19 +566,50 @@ ExternalForceKind parse_external_force(std::string_view n) {
 }
 
 std::unique_ptr<ExternalForce> make_external_force(const Image<float>& image,
-                                                   const SimplexMesh& /*mesh*/,
+                                                   const SimplexMesh& mesh,
                                                    const ExternalForceOptions& opt) {
   if (!(opt.sigma_mm > 0) || !std::isfinite(opt.sigma_mm))
     throw ParameterError("--sigma: must be > 0 mm");
+  if (image.geometry().dimension < 3 || image.size(2) < 2)
+    throw InputError("external force: the image must be 3D");
+  check_line_options(opt.search);
   switch (opt.kind) {
   case ExternalForceKind::gradient: {
     const VectorImage grad = gradient(image.cview(), {.sigma_mm = opt.sigma_mm});
-    return std::make_unique<GradientSearch>(grad.c[0], grad.c[1], grad.c[2], opt.search);
+    const bool window = std::isfinite(opt.search.window_low) || std::isfinite(opt.search.window_high);
+    GradientSearchOptions so = opt.search;
+    if (window && so.window_offset_mm == 0) so.window_offset_mm = 2.0 * opt.sigma_mm;
+    return std::make_unique<GradientSearch>(
+        grad.c[0], grad.c[1], grad.c[2], so,
+        window ? gaussian(image.cview(), {.sigma_mm = opt.sigma_mm}) : Image<float>());
   }
-  case ExternalForceKind::region:
-  case ExternalForceKind::distance: break;
+  case ExternalForceKind::region: {
+    const auto& r = opt.region;
+    if (!(r.band_mm >= 0) || !std::isfinite(r.band_mm))
+      throw ParameterError("region force: the band must be >= 0 mm");
+    for (const auto* m : {&r.inside, &r.outside})
+      if (*m && (!std::isfinite((*m)->mean) || !((*m)->sigma > 0) || !std::isfinite((*m)->sigma)))
+        throw ParameterError("--inside/--outside: need a finite mean and a standard deviation > 0");
+    IntensityModel in{}, out{};
+    if (r.inside && r.outside) {
+      in = *r.inside;
+      out = *r.outside;
+    } else {
+      const auto est = estimate_region_models(image, mesh, r.band_mm > 0 ? r.band_mm : opt.search.range_mm);
+      in = r.inside ? *r.inside : est.first;
+      out = r.outside ? *r.outside : est.second;
+    }
+    if (std::abs(in.mean - out.mean) < 1e-3 * std::min(in.sigma, out.sigma))
+      throw InputError("region force: the inside and outside intensity models are "
+                       "indistinguishable (means " + std::to_string(in.mean) + " and " +
+                       std::to_string(out.mean) + ")");
+    return std::make_unique<RegionSearch>(gaussian(image.cview(), {.sigma_mm = opt.sigma_mm}), in,
+                                          out, opt.search);
   }
-  throw ParameterError("--external-force: only 'gradient' is available in this build");
+  case ExternalForceKind::distance:
+    return std::make_unique<DistanceSearch>(image, opt.sigma_mm, opt.search, opt.distance.edges);
+  }
+  throw ParameterError("--external-force: unknown kind");
 }
 
 } // namespace anatomesh

@@ -20,9 +20,11 @@
 #include "anatomesh/deform/simplex_mesh.hpp"
 #include "anatomesh/image/image.hpp"
 
+#include <limits>
 #include <memory>
 #include <optional>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 namespace anatomesh {
@@ -65,6 +67,12 @@ struct GradientSearchOptions {
   double min_cos = 0.5;     ///< |g·n| / |g| must exceed this
   Polarity polarity = Polarity::bright;
   double balloon_mm = 0.0;  ///< displacement along n where nothing is found (+ inflates)
+  /// Optional intensity window [low, high] (image units; ±inf = open): a candidate is accepted
+  /// only if the smoothed intensity `window_offset_mm` inside it (at q − offset·n) lies in the
+  /// window. Needs the intensity image in the GradientSearch constructor.
+  double window_low = -std::numeric_limits<double>::infinity();
+  double window_high = std::numeric_limits<double>::infinity();
+  double window_offset_mm = 0.0; ///< ≥ 0; 0 = two search steps, or 2σ in make_external_force
 };
 
 /// An external force: for every vertex a displacement f_ext (world mm, usually along the normal:
@@ -83,7 +91,9 @@ public:
 class GradientSearch final : public ExternalForce {
 public:
   /// `gx, gy, gz`: world-frame gradient components on one grid (see image/filters.hpp gradient()).
-  GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz, GradientSearchOptions opt);
+  /// `intensity`: the smoothed image on the same grid, required only for an intensity window.
+  GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz, GradientSearchOptions opt,
+                 Image<float> intensity = {});
   /// f_ext per vertex and whether a boundary point was found.
   void compute(const SimplexMesh& mesh, const SimplexGeometry& g, std::vector<Vec3d>& f_ext,
                std::vector<std::uint8_t>& found) const override;
@@ -96,6 +106,7 @@ private:
   Mat3d world_to_index_; ///< (D·S)⁻¹
   std::vector<Eigen::Vector3f> g_; ///< interleaved gradient, one cache line per voxel corner read
   GradientSearchOptions opt_;
+  Image<float> intensity_; ///< empty unless a window is set
 };
 
 /// Which external force simplex segmentation uses (CLI `--external-force`).
@@ -103,10 +114,41 @@ enum class ExternalForceKind { gradient, region, distance };
 /// "gradient", "region", "distance"; ParameterError naming `--external-force` otherwise.
 ExternalForceKind parse_external_force(std::string_view name);
 
-/// Options of the region and distance forces (the line-scan options are shared with the gradient
-/// search: range, step, polarity, balloon).
-struct RegionForceOptions {};
-struct DistanceForceOptions {};
+/// A Gaussian intensity model N(mean, sigma²) of one region.
+struct IntensityModel {
+  double mean = 0.0;
+  double sigma = 1.0; ///< > 0 (intensity units)
+};
+
+/// Region force (Ronfard 1994; Zhu & Yuille 1996 — the likelihood-ratio form): the image,
+/// smoothed at σ, is classified along each normal line by the log-likelihood ratio
+/// λ(I) = log N(I; inside) − log N(I; outside) (> 0 inside the object); the boundary is the
+/// nearest point where λ changes sign from + (inner side) to − (outer side), linearly
+/// interpolated between samples. Where the line holds no such change within ±range, the vertex
+/// is moved by the whole range outward when λ > 0 at the vertex (it lies inside the object) and
+/// inward otherwise; such vertices count as found (the region information is available
+/// everywhere), so the global fit also sees them. Polarity does not apply.
+/// The models are given or estimated from the current mesh (estimate_region_models): a
+/// two-class Gaussian mixture fitted by EM to the voxels within `band_mm` of the surface on both
+/// sides, started from the statistics of the inner and the outer band, so that a mesh lying
+/// wholly inside (or outside) the object still yields both classes.
+struct RegionForceOptions {
+  std::optional<IntensityModel> inside, outside; ///< given models; estimated when absent
+  double band_mm = 0.0; ///< estimation band, mm; 0 = the search range; > 0 otherwise
+};
+
+/// Distance-map force (Cohen & Cohen 1993): an edge set E — the given mask, or the voxels where
+/// |∇(G_σ * I)| exceeds the threshold and is a local maximum along the gradient direction
+/// (Canny-like non-maximum suppression), each refined to sub-voxel accuracy by a parabola along
+/// the gradient — and its exact Euclidean feature transform (image/distance.hpp). Closest(p) is
+/// the nearest of the refined edge points of the 8 voxels around p; f_ext = ((Closest(p) − p)·n)n.
+/// It is found when |Closest(p) − p| ≤ range and, for detected edges, the edge gradient has the
+/// expected polarity (sgn(g·n)); otherwise the balloon force applies.
+struct DistanceForceOptions {
+  /// Given edge mask (≠ 0 = edge voxel) on the image's grid; null = detect edges. Non-owning:
+  /// must stay alive while the force is built.
+  const Image<std::uint8_t>* edges = nullptr;
+};
 
 /// Everything needed to build one external force on one image (one pyramid level).
 struct ExternalForceOptions {
@@ -116,6 +158,15 @@ struct ExternalForceOptions {
   RegionForceOptions region{};
   DistanceForceOptions distance{};
 };
+
+/// The Gaussian models (inside, outside) from the voxels within `band_mm` of the surface of
+/// `mesh` (voxelised on the image grid): EM on a two-Gaussian mixture, initialised with the inner
+/// and outer band statistics (30 iterations, σ floored at 1e-6 of the intensity range); the
+/// component that dominates the inner band is `inside`. \throw InputError when either band is
+/// (nearly) empty.
+std::pair<IntensityModel, IntensityModel> estimate_region_models(const Image<float>& image,
+                                                                 const SimplexMesh& mesh,
+                                                                 double band_mm);
 
 /// Builds the force of `opt.kind` on `image` (3D, any geometry). `mesh` is the current model,
 /// used where the force estimates something from it (the region force's intensity models).

@@ -1,0 +1,286 @@
+#include "anatomesh/core/error.hpp"
+#include "anatomesh/deform/simplex_forces.hpp"
+#include "anatomesh/deform/simplex_segment.hpp"
+#include "anatomesh/image/phantom.hpp"
+#include "anatomesh/mesh/shapes.hpp"
+#include "anatomesh/mesh/voxelize.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+
+#include <cmath>
+#include <numbers>
+#include <string>
+
+using namespace anatomesh;
+
+namespace {
+
+SimplexMesh sphere_mesh(const Vec3d& c, double R, int level) {
+  SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, level));
+  for (auto& p : s.points) p = c + R * p.normalized();
+  return s;
+}
+
+Vec3d fov_centre(const ImageGeometry& g) {
+  return g.index_to_world(
+      Vec3d((g.size[0] - 1) / 2.0, (g.size[1] - 1) / 2.0, (g.size[2] - 1) / 2.0));
+}
+
+double dice(const Image<std::uint8_t>& a, const Image<std::uint8_t>& b) {
+  std::int64_t na = 0, nb = 0, both = 0;
+  for (std::int64_t i = 0; i < a.count(); ++i) {
+    na += a[i] != 0;
+    nb += b[i] != 0;
+    both += a[i] != 0 && b[i] != 0;
+  }
+  return 2.0 * static_cast<double>(both) / static_cast<double>(na + nb);
+}
+
+PhantomOptions grid_options(bool oblique, std::int64_t size, double noise) {
+  PhantomOptions po;
+  po.size = size;
+  po.noise_sigma = noise;
+  po.seed = 7;
+  if (oblique) {
+    po.spacing = Vec3d(1.0, 1.25, 0.8);
+    // Left-handed oblique direction: a rotation times a reflection of the y axis.
+    po.direction = Eigen::AngleAxisd(0.6, Vec3d(1, -2, 3).normalized()).toRotationMatrix() *
+                   Vec3d(1, -1, 1).asDiagonal();
+    po.origin = Vec3d(-12.0, 30.0, 5.0);
+  }
+  return po;
+}
+
+ImageGeometry test_grid(bool oblique, std::int64_t size) {
+  ImageGeometry g;
+  g.size = {size, size, size, 1};
+  if (oblique) {
+    const PhantomOptions po = grid_options(true, size, 0.0);
+    g.spacing = po.spacing;
+    g.direction = po.direction;
+    g.origin = po.origin;
+  }
+  return g;
+}
+
+/// Concentric balls blurred analytically: I(x) = Σ_k jump_k Φ((R_k − |x − c|)/w), so each edge
+/// lies exactly at R_k whatever the grid (Φ the normal CDF, w in mm).
+Image<float> blurred_balls(const ImageGeometry& G, const Vec3d& c,
+                           const std::vector<std::pair<double, double>>& shells, double w) {
+  Image<float> img(G, 0.0f);
+  for (std::int64_t k = 0; k < G.size[2]; ++k)
+    for (std::int64_t j = 0; j < G.size[1]; ++j)
+      for (std::int64_t i = 0; i < G.size[0]; ++i) {
+        const double r = (G.index_to_world(Vec3d(i, j, k)) - c).norm();
+        double v = 0;
+        for (const auto& [R, jump] : shells) v += jump * 0.5 * std::erfc((r - R) / (w * std::sqrt(2.0)));
+        img(i, j, k) = static_cast<float>(v);
+      }
+  return img;
+}
+
+double sphere_radius(const Phantom& ph) {
+  return std::cbrt(3.0 * ph.objects.at(0).volume_mm3 / (4.0 * std::numbers::pi));
+}
+
+const char* name(ExternalForceKind k) {
+  return k == ExternalForceKind::gradient ? "gradient"
+                                          : (k == ExternalForceKind::region ? "region" : "distance");
+}
+
+} // namespace
+
+TEST(ExternalForces, PointToTheSphereSurfaceFromBothSides) {
+  // A ball of radius R0 = 12 mm (100 inside, 0 outside, edge blurred analytically by 0.5 mm):
+  // for a mesh sphere of radius R1 with the same centre every force must find the true surface
+  // along the normal, f·n = R0 − R1, from inside and from outside, on an axis-aligned and on an
+  // anisotropic, oblique, left-handed grid. Tolerance: the smoothing (σ = 1 mm) moves the
+  // gradient maximum of a curved edge inward by about σ²/R0 (~0.1–0.2 mm), and trilinear sampling
+  // of 0.8–1.25 mm voxels adds more: worst error below 0.4 and mean below 0.2 of the largest
+  // voxel side.
+  for (bool oblique : {false, true}) {
+    const ImageGeometry G = test_grid(oblique, 40);
+    const Vec3d c = fov_centre(G) + Vec3d(0.3, -0.2, 0.1);
+    const double R0 = 12.0;
+    const Image<float> img = blurred_balls(G, c, {{R0, 100.0}}, 0.5);
+    for (auto kind : {ExternalForceKind::gradient, ExternalForceKind::region,
+                      ExternalForceKind::distance}) {
+      for (double dr : {-3.0, 2.5}) {
+        const SimplexMesh m = sphere_mesh(c, R0 + dr, 3);
+        const auto g = compute_geometry(m);
+        ExternalForceOptions eo{.kind = kind, .sigma_mm = 1.0};
+        eo.search.range_mm = 5.0;
+        eo.region.inside = IntensityModel{100.0, 10.0};
+        eo.region.outside = IntensityModel{0.0, 10.0};
+        const auto force = make_external_force(img, m, eo);
+        std::vector<Vec3d> f;
+        std::vector<std::uint8_t> found;
+        force->compute(m, g, f, found);
+        double worst = 0, mean = 0;
+        for (std::size_t i = 0; i < m.vertex_count(); ++i) {
+          ASSERT_TRUE(found[i]) << name(kind) << " vertex " << i;
+          const double fn = f[i].dot(g.normal[i]);
+          EXPECT_LT((f[i] - fn * g.normal[i]).norm(), 1e-9) << "force not along the normal";
+          worst = std::max(worst, std::abs(fn - (-dr)));
+          mean += std::abs(fn - (-dr)) / static_cast<double>(m.vertex_count());
+        }
+        const double h = G.spacing.maxCoeff();
+        EXPECT_LT(worst, 0.4 * h) << name(kind) << (oblique ? " oblique" : " axis") << " dr " << dr;
+        EXPECT_LT(mean, 0.2 * h) << name(kind) << (oblique ? " oblique" : " axis") << " dr " << dr;
+      }
+    }
+  }
+}
+
+TEST(ExternalForces, RegionModelsAreEstimatedFromTheMeshBands) {
+  const Phantom ph = make_phantom(PhantomKind::sphere, grid_options(true, 40, 5.0));
+  const double R0 = sphere_radius(ph);
+  const Vec3d c = fov_centre(ph.image.geometry());
+  // A mesh just inside the surface: the inner band is object, the outer band mostly background.
+  const auto [in, out] = estimate_region_models(ph.image, sphere_mesh(c, R0 - 2.0, 3), 4.0);
+  EXPECT_NEAR(in.mean, 100.0, 1.5);
+  EXPECT_NEAR(in.sigma, 5.0, 1.0);
+  // The outer band mixes a shell of object with background: the mixture fit separates them.
+  EXPECT_NEAR(out.mean, 0.0, 5.0);
+  EXPECT_LT(out.sigma, 10.0);
+  // Exactly on the surface both bands are pure (up to the voxel shell).
+  const auto [in2, out2] = estimate_region_models(ph.image, sphere_mesh(c, R0, 3), 4.0);
+  EXPECT_NEAR(in2.mean, 100.0, 6.0);
+  EXPECT_NEAR(out2.mean, 0.0, 6.0);
+}
+
+TEST(ExternalForces, GradientWindowSelectsTheEdgeOfTheRightRegion) {
+  // Two nested bright edges: 200 inside radius Ra, 100 in the shell Ra..Rb, 0 outside. A mesh
+  // 1.5 mm outside Ra finds Ra (nearest) without a window, and Rb with the window [80, 120] on
+  // the inner side (the shell's intensity).
+  const ImageGeometry G = test_grid(true, 44);
+  const Vec3d c = fov_centre(G);
+  const double Ra = 10.0, Rb = 15.0;
+  const Image<float> img = blurred_balls(G, c, {{Ra, 100.0}, {Rb, 100.0}}, 0.5);
+  const SimplexMesh m = sphere_mesh(c, Ra + 1.5, 3);
+  const auto g = compute_geometry(m);
+  for (bool window : {false, true}) {
+    ExternalForceOptions eo{.kind = ExternalForceKind::gradient, .sigma_mm = 1.0};
+    eo.search.range_mm = 6.0;
+    if (window) {
+      eo.search.window_low = 80.0;
+      eo.search.window_high = 120.0;
+    }
+    const auto force = make_external_force(img, m, eo);
+    std::vector<Vec3d> f;
+    std::vector<std::uint8_t> found;
+    force->compute(m, g, f, found);
+    const double expect = window ? Rb - Ra - 1.5 : -1.5;
+    for (std::size_t i = 0; i < m.vertex_count(); ++i) {
+      ASSERT_TRUE(found[i]);
+      EXPECT_NEAR(f[i].dot(g.normal[i]), expect, 0.4) << (window ? "window" : "no window");
+    }
+  }
+}
+
+TEST(ExternalForces, DistanceForceWithAGivenEdgeMaskAndPolarity) {
+  const Phantom ph = make_phantom(PhantomKind::sphere, grid_options(true, 40, 0.0));
+  const auto& G = ph.image.geometry();
+  const double R0 = sphere_radius(ph);
+  const Vec3d c = fov_centre(G);
+  // Edge mask: object voxels with a background 6-neighbour (the digital surface, ≤ 1 voxel in).
+  Image<std::uint8_t> edges(G, 0);
+  for (std::int64_t k = 1; k + 1 < G.size[2]; ++k)
+    for (std::int64_t j = 1; j + 1 < G.size[1]; ++j)
+      for (std::int64_t i = 1; i + 1 < G.size[0]; ++i)
+        if (ph.labels(i, j, k) &&
+            (!ph.labels(i - 1, j, k) || !ph.labels(i + 1, j, k) || !ph.labels(i, j - 1, k) ||
+             !ph.labels(i, j + 1, k) || !ph.labels(i, j, k - 1) || !ph.labels(i, j, k + 1)))
+          edges(i, j, k) = 1;
+  for (double dr : {-3.0, 3.0}) {
+    const SimplexMesh m = sphere_mesh(c, R0 + dr, 3);
+    const auto g = compute_geometry(m);
+    ExternalForceOptions eo{.kind = ExternalForceKind::distance, .sigma_mm = 1.0};
+    eo.search.range_mm = 5.0;
+    eo.distance.edges = &edges;
+    const auto force = make_external_force(ph.image, m, eo);
+    std::vector<Vec3d> f;
+    std::vector<std::uint8_t> found;
+    force->compute(m, g, f, found);
+    for (std::size_t i = 0; i < m.vertex_count(); ++i) {
+      ASSERT_TRUE(found[i]);
+      // The digital surface lies inside the true one by less than the largest voxel side h
+      // (an object voxel with a background 6-neighbour): signed error in [−h − 0.15, 0.15].
+      const double err = f[i].dot(g.normal[i]) - (-dr);
+      EXPECT_GT(err, -G.spacing.maxCoeff() - 0.15) << "dr " << dr;
+      EXPECT_LT(err, 0.15) << "dr " << dr;
+    }
+  }
+  // Detected edges with reversed polarity (dark object expected): nothing is accepted, and the
+  // out-of-range case (range smaller than the distance) finds nothing either.
+  const SimplexMesh m = sphere_mesh(c, R0 - 3.0, 3);
+  const auto g = compute_geometry(m);
+  for (int variant = 0; variant < 2; ++variant) {
+    ExternalForceOptions eo{.kind = ExternalForceKind::distance, .sigma_mm = 1.0};
+    eo.search.range_mm = variant == 0 ? 5.0 : 1.0;
+    eo.search.polarity = variant == 0 ? Polarity::dark : Polarity::bright;
+    const auto force = make_external_force(ph.image, m, eo);
+    std::vector<Vec3d> f;
+    std::vector<std::uint8_t> found;
+    force->compute(m, g, f, found);
+    for (std::size_t i = 0; i < m.vertex_count(); ++i) {
+      EXPECT_FALSE(found[i]) << "variant " << variant;
+      EXPECT_EQ(f[i], Vec3d::Zero());
+    }
+  }
+}
+
+TEST(ExternalForces, SegmentANoisyEllipsoidWithEachForce) {
+  for (bool oblique : {false, true}) {
+    const Phantom ph = make_phantom(PhantomKind::ellipsoid, grid_options(oblique, 44, 8.0));
+    const auto& G = ph.image.geometry();
+    for (auto kind : {ExternalForceKind::gradient, ExternalForceKind::region,
+                      ExternalForceKind::distance}) {
+      SimplexSegmentOptions so;
+      so.levels = 2;
+      so.sigma_mm = 1.0;
+      so.force = kind;
+      so.search = {.range_mm = 3.0, .polarity = Polarity::bright};
+      so.deform.internal.regularity = Regularity::c2;
+      so.deform.schedule = parse_schedule("rigid,similarity,affine,local");
+      so.deform.iterations = 120;
+      so.target_vertices = 2000;
+      const auto res = simplex_segment(ph.image, sphere_mesh(fov_centre(G), 7.0, 2), so);
+      const double d = dice(voxelize(res.mesh.to_triangles(), G), ph.labels);
+      EXPECT_GE(d, 0.97) << name(kind) << (oblique ? " oblique" : " axis-aligned");
+    }
+  }
+}
+
+TEST(ExternalForces, BadOptionsAreRejected) {
+  EXPECT_THROW(parse_external_force("balloon"), ParameterError);
+  EXPECT_EQ(parse_external_force("region"), ExternalForceKind::region);
+  const Phantom ph = make_phantom(PhantomKind::sphere, grid_options(false, 24, 0.0));
+  const SimplexMesh m = sphere_mesh(fov_centre(ph.image.geometry()), 5.0, 2);
+  ExternalForceOptions eo;
+  eo.sigma_mm = 0.0;
+  EXPECT_THROW(make_external_force(ph.image, m, eo), ParameterError);
+  eo = {};
+  eo.search.window_low = 10;
+  eo.search.window_high = 5;
+  EXPECT_THROW(make_external_force(ph.image, m, eo), ParameterError);
+  eo = {.kind = ExternalForceKind::region};
+  eo.region.inside = IntensityModel{100, 0.0};
+  EXPECT_THROW(make_external_force(ph.image, m, eo), ParameterError);
+  eo.region.inside = IntensityModel{50, 5.0};
+  eo.region.outside = IntensityModel{50, 5.0};
+  EXPECT_THROW(make_external_force(ph.image, m, eo), InputError);
+  // A mesh outside the image has no interior voxels to estimate from.
+  eo.region = {};
+  const SimplexMesh far = sphere_mesh(Vec3d(500, 500, 500), 3.0, 1);
+  EXPECT_THROW(make_external_force(ph.image, far, eo), InputError);
+  // A constant image has no edge for the distance force.
+  eo = {.kind = ExternalForceKind::distance};
+  const Image<float> flat(ph.image.geometry(), 7.0f);
+  EXPECT_THROW(make_external_force(flat, m, eo), InputError);
+  Image<std::uint8_t> wrong_grid(make_phantom(PhantomKind::sphere, grid_options(false, 20, 0)).labels);
+  eo.distance.edges = &wrong_grid;
+  EXPECT_THROW(make_external_force(ph.image, m, eo), ParameterError);
+}
