@@ -37,10 +37,10 @@ TEST(SimplexReal, BrainExtractionOnT1) {
   const double r0 = 60.0;
   SimplexMesh m = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 4));
   for (auto& p : m.points) p = c + r0 * p.normalized();
-  const double sigma = 3.0;
+  const double sigma = 1.5;
   const VectorImage grad = gradient(t1.cview(), {.sigma_mm = sigma});
   GradientSearch search(grad.c[0], grad.c[1], grad.c[2],
-                        {.range_mm = 8.0,
+                        {.range_mm = 10.0,
                          .threshold = 0.0,
                          .polarity = Polarity::bright,
                          .balloon_mm = 0.5});
@@ -63,7 +63,10 @@ TEST(SimplexReal, BrainExtractionOnT1) {
   const double dsc = 2.0 * double(both) / double(a + b);
   std::printf("brain extraction Dice %.4f (%d iterations, ours %lld voxels, mask %lld)\n", dsc,
               d.iterations_done(), static_cast<long long>(a), static_cast<long long>(b));
-  // Issue 5 asks for 0.90; the gradient criterion alone reaches ~0.89 here (it locks onto sulci
-  // and the cerebellum boundary). This guards the current level; see the issue note.
-  EXPECT_GE(dsc, 0.85);
+  // Issue 5 asks for 0.90. With σ = 3 mm and a range of 8 mm the model stopped ~4 mm inside the
+  // mask (Dice 0.8875): the mask reaches the inner skull through the CSF, and a wide Gaussian
+  // moves the brain/CSF edge inwards. σ = 1.5 mm with a 10 mm range reaches 0.925 (the same at
+  // 200 and 400 iterations; 0.91-0.92 for σ 1.5-2, range 8-12). What is left is the brainstem
+  // (the mask cuts it at a plane, the mesh follows it down) and sulcal CSF.
+  EXPECT_GE(dsc, 0.90);
 }
