@@ -15,6 +15,7 @@
 #include <cmath>
 #include <filesystem>
 #include <iostream>
+#include <optional>
 #include <sstream>
 
 namespace fs = std::filesystem;
@@ -75,9 +76,25 @@ void add_simplex_options(CLI::App* s, SimplexArgs& a) {
   s->add_option("--vertices", a.vertices, "vertices of the initial sphere (80..400000)")
       ->check(CLI::Range(80, 400000))->default_val(2000);
   s->add_option("--external-force", a.external,
-                "external force: gradient (line scan along normals; --force is the standard "
-                "overwrite flag, hence this name)")
+                "external force along the normals: gradient (nearest gradient maximum of the "
+                "right polarity), region (where the inside/outside intensity likelihood ratio "
+                "changes sign) or distance (closest edge from a distance map); --force is the "
+                "standard overwrite flag, hence this name")
       ->default_val("gradient");
+  s->add_option("--window", a.window,
+                "gradient force: intensity window LO,HI the smoothed image must meet on the "
+                "inner side of an accepted edge (image units)");
+  s->add_option("--inside", a.inside,
+                "region force: inside intensity model MEAN,SD (default: estimated from the "
+                "initial mesh's bands)");
+  s->add_option("--outside", a.outside, "region force: outside intensity model MEAN,SD");
+  s->add_option("--band", a.band,
+                "region force: width of the bands the models are estimated from, mm "
+                "(0 = the search range)")
+      ->default_val(0.0);
+  s->add_option("--edges", a.edges,
+                "distance force: edge mask (non-zero = edge) on the image's grid (default: "
+                "edges detected from the gradient, --threshold)");
   s->add_option("--polarity", a.polarity, "bright or dark object")->default_val("bright");
   s->add_option("--threshold", a.threshold, "minimum gradient magnitude (0 = 10% of max)")
       ->default_val(0.0);
@@ -109,11 +126,31 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
   ctx.check_output(fs::path(a.out_mesh + ".json"));
   if (!a.labels_out.empty()) ctx.check_output(a.labels_out);
   if (!a.trace.empty()) ctx.check_output(a.trace);
-  if (a.external != "gradient")
-    throw ParameterError("--external-force: '" + a.external +
-                         "' is not available (allowed: gradient)");
+  const ExternalForceKind force = parse_external_force(a.external);
   if (a.polarity != "bright" && a.polarity != "dark")
     throw ParameterError("--polarity: '" + a.polarity + "' (allowed: bright, dark)");
+  if (!a.window.empty() && force != ExternalForceKind::gradient)
+    throw ParameterError("--window: only applies to --external-force gradient");
+  if ((!a.inside.empty() || !a.outside.empty() || a.band != 0) && force != ExternalForceKind::region)
+    throw ParameterError("--inside/--outside/--band: only apply to --external-force region");
+  if (!a.edges.empty() && force != ExternalForceKind::distance)
+    throw ParameterError("--edges: only applies to --external-force distance");
+  std::vector<double> window;
+  if (!a.window.empty()) {
+    window = parse_numbers(a.window, 2, "--window");
+    if (!(window[0] <= window[1]))
+      throw ParameterError("--window: '" + a.window + "' (expected LO,HI with LO <= HI)");
+  }
+  auto model = [](const std::string& text, const char* what) -> std::optional<IntensityModel> {
+    if (text.empty()) return std::nullopt;
+    const auto v = parse_numbers(text, 2, what);
+    if (!(v[1] > 0))
+      throw ParameterError(std::string(what) + ": '" + text + "' (expected MEAN,SD with SD > 0)");
+    return IntensityModel{v[0], v[1]};
+  };
+  const auto inside = model(a.inside, "--inside"), outside = model(a.outside, "--outside");
+  if (!(a.band >= 0) || !std::isfinite(a.band))
+    throw ParameterError("--band: must be >= 0 mm");
   SimplexDeformOptions opt;
   opt.scheme = parse_scheme(a.scheme);
   opt.internal.regularity = parse_regularity(a.regularity);
@@ -133,6 +170,17 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
   }
   if (img.geometry().dimension != 3 || img.size(2) < 2)
     throw InputError("segment simplex: '" + a.image + "' is not a 3D image");
+  Image<std::uint8_t> edges;
+  if (!a.edges.empty()) {
+    auto t = ctx.time(Phase::read);
+    const Image<float> e = to_float(read_image(a.edges));
+    if (!e.geometry().same_grid(img.geometry(), 1e-4))
+      throw InputError("--edges: '" + a.edges + "' is not on the grid of '" + a.image + "'");
+    edges = Image<std::uint8_t>(img.geometry(), 0);
+    std::int64_t n = 0;
+    for (std::int64_t i = 0; i < e.count(); ++i) n += (edges[i] = e[i] != 0 && !std::isnan(e[i]));
+    if (n == 0) throw InputError("--edges: '" + a.edges + "' has no edge voxel");
+  }
   const int fine_level = level_for_vertices(a.vertices);
   const int coarse = std::max(0, fine_level - (a.levels - 1));
   SimplexMesh mesh;
@@ -150,6 +198,13 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
                  .threshold = a.threshold,
                  .polarity = a.polarity == "bright" ? Polarity::bright : Polarity::dark,
                  .balloon_mm = a.balloon};
+    if (!window.empty()) {
+      so.search.window_low = window[0];
+      so.search.window_high = window[1];
+    }
+    so.force = force;
+    so.region = {.inside = inside, .outside = outside, .band_mm = a.band};
+    so.distance.edges = a.edges.empty() ? nullptr : &edges;
     so.deform = opt;
     so.target_vertices = static_cast<std::size_t>(a.vertices);
     res = simplex_segment(img, std::move(mesh), so, ctx.progress());
@@ -190,7 +245,7 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
                              {"damping", a.damping}, {"rigidity", a.rigidity},
                              {"sigma_mm", a.sigma},  {"range_mm", a.range},
                              {"levels", a.levels},   {"iterations", a.iterations},
-                             {"polarity", a.polarity}};
+                             {"polarity", a.polarity}, {"external_force", a.external}};
     ctx.write_sidecar(a.out_mesh, {a.image}, params, metrics);
   }
   nlohmann::json j = ctx.summary();

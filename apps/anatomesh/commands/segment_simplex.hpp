@@ -14,6 +14,9 @@ struct SimplexArgs {
   int vertices = 2000, rigidity = 1, levels = 1, iterations = 200;
   double threshold = 0, range = 10, sigma = 1.0, alpha = 0.3, beta = 0.5, damping = 0.35;
   double locality = -1, balloon = 0;
+  // External-force options (engineer D): --window LO,HI, --inside/--outside MEAN,SD, --edges, --band.
+  std::string window, inside, outside, edges;
+  double band = 0;
 };
 
 void add_simplex_options(CLI::App* sub, SimplexArgs& a);
