@@ -1,6 +1,7 @@
 // Real data: simplex-mesh brain extraction on the ITK examples' T1 (Debian insighttoolkit5-examples)
 // against the shipped skull-strip mask.
 #include "anatomesh/deform/simplex_deformer.hpp"
+#include "anatomesh/deform/simplex_segment.hpp"
 #include "anatomesh/image/filters.hpp"
 #include "anatomesh/io/image_io.hpp"
 #include "anatomesh/mesh/measures.hpp"
@@ -69,4 +70,58 @@ TEST(SimplexReal, BrainExtractionOnT1) {
   // 200 and 400 iterations; 0.91-0.92 for σ 1.5-2, range 8-12). What is left is the brainstem
   // (the mask cuts it at a plane, the mesh follows it down) and sulcal CSF.
   EXPECT_GE(dsc, 0.90);
+}
+
+TEST(SimplexReal, LiverOnTotalSegmentatorCt) {
+  // ../shared/data/totalseg-ct-abdomen: example_ct_sm (122×101×30, 3 mm, HU) with the liver label
+  // 5 of example_seg (TotalSegmentator's output: a peer, not manual truth) as the reference.
+  const auto dir = test::shared_data_dir() / "totalseg-ct-abdomen";
+  const auto ct_path = dir / "example_ct_sm.nii.gz";
+  const auto seg_path = dir / "example_seg.nii.gz";
+  if (!std::filesystem::exists(ct_path) || !std::filesystem::exists(seg_path))
+    GTEST_SKIP() << "../shared/data/totalseg-ct-abdomen is not present";
+  const Image<float> ct = to_float(read_image(ct_path));
+  const Image<float> seg = to_float(read_image(seg_path));
+  const auto& g = seg.geometry();
+  Vec3d c = Vec3d::Zero();
+  std::int64_t n = 0;
+  for (std::int64_t k = 0; k < g.size[2]; ++k)
+    for (std::int64_t j = 0; j < g.size[1]; ++j)
+      for (std::int64_t i = 0; i < g.size[0]; ++i)
+        if (seg(i, j, k) == 5) {
+          c += g.index_to_world(Vec3d(double(i), double(j), double(k)));
+          ++n;
+        }
+  ASSERT_GT(n, 0);
+  c /= double(n);
+  // A 25 mm sphere at the liver's centroid (a user's click), region force with inside/outside
+  // models estimated from the mesh's bands, stiff model (rigidity 5), 1280 vertices (5120 give
+  // 0.55: the finer mesh follows the leaks further).
+  SimplexMesh m = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 3)); // 1280 vertices
+  for (auto& p : m.points) p = c + 25.0 * p.normalized();
+  SimplexSegmentOptions so;
+  so.sigma_mm = 3.0;
+  so.force = ExternalForceKind::region;
+  so.search = {.range_mm = 9.0, .polarity = Polarity::bright, .balloon_mm = 0.5};
+  so.deform.internal.regularity = Regularity::c2;
+  so.deform.alpha = 0.6;
+  so.deform.beta = 0.3;
+  so.deform.rigidity = 5;
+  so.deform.iterations = 200;
+  const auto res = simplex_segment(ct, m, so);
+  const auto labels = voxelize(res.mesh.to_triangles(), ct.geometry());
+  std::int64_t a = 0, b = 0, both = 0;
+  for (std::int64_t i = 0; i < labels.count(); ++i) {
+    a += labels[i] != 0;
+    b += seg[i] == 5;
+    both += labels[i] != 0 && seg[i] == 5;
+  }
+  const double dsc = 2.0 * double(both) / double(a + b);
+  std::printf("liver Dice %.4f (%d iterations, ours %lld voxels, reference %lld)\n", dsc,
+              res.iterations, static_cast<long long>(a), static_cast<long long>(b));
+  // Measured 0.844 (the CLI with the same options: 0.825). What limits it: the liver fills the 30-slice field of view from top to
+  // bottom (the closed mesh presses against both ends and folds there, no self-collision
+  // handling), and it touches stomach, kidney and muscle of similar HU, so the region models
+  // overlap; the result is sensitive to the iteration count (the model leaks slowly).
+  EXPECT_GE(dsc, 0.80);
 }

@@ -1,0 +1,119 @@
+// `anatomesh overlay IMAGE MESH OUT.png`: axial, coronal and sagittal slices with the contour of a
+// surface mesh (its exact intersection with each slice plane) drawn over them.
+#include "command.hpp"
+
+#include "anatomesh/core/error.hpp"
+#include "anatomesh/io/image_io.hpp"
+#include "anatomesh/io/mesh_io.hpp"
+#include "anatomesh/report/slices.hpp"
+
+#include <fmt/format.h>
+
+#include <filesystem>
+#include <iostream>
+
+namespace fs = std::filesystem;
+
+namespace anatomesh::cli {
+namespace {
+
+class Overlay final : public Command {
+public:
+  void add_options(CLI::App& app) override {
+    app.add_option("IMAGE", image_, "input image (frame 0 of a 4D image is drawn)")->required();
+    app.add_option("MESH", mesh_, "surface mesh in world LPS mm (.vtp .vtk .stl .ply .obj .off)")
+        ->required();
+    app.add_option("OUT", out_, "output picture (.png)")->required();
+    app.add_option("--labels", labels_, "label map blended in colour under the contour");
+    app.add_option("--reference", reference_,
+                   "second mesh drawn in another colour (e.g. a reference surface)");
+    app.add_option("--world", world_, "world point X,Y,Z (mm, LPS) the planes pass through "
+                                      "(default: the centre of the mesh's bounding box)");
+    app.add_option("--window", window_, "grey window LO,HI (default: percentiles 1 and 99.5)");
+  }
+
+  void run(Context& ctx) override {
+    std::error_code ec;
+    for (const auto& f : {image_, mesh_, labels_, reference_})
+      if (!f.empty() && !fs::exists(f, ec)) throw IoError("'" + f + "' does not exist");
+    {
+      std::string ext = fs::path(out_).extension().string();
+      for (auto& ch : ext) ch = char(std::tolower(static_cast<unsigned char>(ch)));
+      if (ext != ".png") throw ParameterError("OUT '" + out_ + "' must be a .png file");
+    }
+    ctx.check_output(out_);
+    Image<float> img;
+    Image<std::int32_t> lab;
+    TriMesh mesh, ref;
+    {
+      auto t = ctx.time(Phase::read);
+      img = to_float(read_image(image_));
+      mesh = read_mesh(mesh_);
+      if (!reference_.empty()) ref = read_mesh(reference_);
+      if (!labels_.empty())
+        lab = std::get<Image<std::int32_t>>(cast_image(read_image(labels_), PixelType::i32));
+    }
+    if (mesh.empty()) throw InputError("'" + mesh_ + "' has no triangles");
+    report::SliceViewOptions o;
+    if (!window_.empty()) {
+      auto w = parse_numbers(window_, 2, "--window");
+      if (!(w[1] > w[0])) throw ParameterError("--window LO,HI needs LO < HI, got '" + window_ + "'");
+      o.window = std::array<double, 2>{w[0], w[1]};
+    }
+    if (!world_.empty()) {
+      auto v = parse_numbers(world_, 3, "--world");
+      o.world_point = Vec3d{v[0], v[1], v[2]};
+    } else {
+      Vec3d lo = mesh.points[0], hi = mesh.points[0];
+      for (const auto& p : mesh.points) {
+        lo = lo.cwiseMin(p);
+        hi = hi.cwiseMax(p);
+      }
+      o.world_point = 0.5 * (lo + hi);
+    }
+    report::SliceView view;
+    std::size_t segments = 0;
+    {
+      auto t = ctx.time(Phase::compute);
+      view = report::render_orthogonal_slices(img, labels_.empty() ? nullptr : &lab, o);
+      if (!reference_.empty()) report::draw_mesh_contour(view, ref, {0, 255, 0});
+      report::draw_mesh_contour(view, mesh, {255, 255, 0});
+      for (const auto& p : view.panels) segments += report::mesh_contour(mesh, p.plane).size();
+    }
+    {
+      auto t = ctx.time(Phase::write);
+      report::write_png(view.image, out_, ctx.force());
+    }
+    nlohmann::json j = ctx.summary();
+    j["output"] = out_;
+    j["contour_segments"] = segments;
+    j["world_point"] = {view.world_point[0], view.world_point[1], view.world_point[2]};
+    if (!ctx.json())
+      std::cout << fmt::format("wrote {} ({} contour segments; planes through ({:.1f}, {:.1f}, "
+                               "{:.1f}) mm LPS)\n",
+                               out_, segments, view.world_point[0], view.world_point[1],
+                               view.world_point[2]);
+    ctx.finish(j);
+  }
+
+private:
+  std::string image_, mesh_, out_, labels_, reference_, world_, window_;
+};
+
+const Registrar reg{{
+    .name = "overlay",
+    .synopsis = "draw slices of an image with the contour of a surface mesh over them (PNG)",
+    .description =
+        "Axial | coronal | sagittal panels as in 'anatomesh slices' (world axes, radiological "
+        "orientation, square millimetre pixels), through the centre of the mesh's bounding box by "
+        "default. The mesh's exact intersection with each plane is drawn in yellow, --reference "
+        "in green, over the optional --labels colours: the way to judge a deformable model "
+        "without voxelising it.",
+    .examples = {"anatomesh overlay t1.nii.gz brain.vtp brain.png",
+                 "anatomesh overlay t1.nii.gz brain.vtp brain.png --reference mask_surface.vtp"},
+    .references = {},
+    .make = [] { return std::make_unique<Overlay>(); },
+}};
+
+} // namespace
+} // namespace anatomesh::cli
