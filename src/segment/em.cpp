@@ -21,6 +21,12 @@ struct ClassSums {
   std::vector<double> w, wy, wyy;
 };
 
+/// Log-domain moments of a class for the gain estimate (delta method: σ_log = σ / m).
+void set_log_moments(EmClass& c) {
+  c.mean_log = std::log(c.mean);
+  c.sigma_log = c.sigma / c.mean;
+}
+
 } // namespace
 
 EmSegmenter::EmSegmenter(const Image<float>& image, const Image<std::uint8_t>* mask,
@@ -32,6 +38,9 @@ EmSegmenter::EmSegmenter(const Image<float>& image, const Image<std::uint8_t>* m
   if (o.max_iterations < 1 || o.max_iterations > 1000)
     throw ParameterError("--iterations: " + std::to_string(o.max_iterations) +
                          " is out of range (allowed 1..1000)");
+  if (o.tied_variance_iterations < 0 || o.tied_variance_iterations > 1000)
+    throw ParameterError("tied_variance_iterations: " + std::to_string(o.tied_variance_iterations) +
+                         " is out of range (allowed 0..1000)");
   if (!(o.tolerance > 0) || !std::isfinite(o.tolerance))
     throw ParameterError("--tolerance: must be > 0");
   if (!(o.bias_smoothness_mm > 0) || !(o.bias_smoothness_mm <= 1e4))
@@ -80,8 +89,6 @@ EmSegmenter::EmSegmenter(const Image<float>& image, const Image<std::uint8_t>* m
     throw ParameterError("--classes: " + std::to_string(K) + " classes but the image has only " +
                          std::to_string(distinct.size()) + " distinct values inside the mask");
 
-  const auto [ymin_it, ymax_it] = std::minmax_element(y_.begin(), y_.end());
-  const double yrange = *ymax_it - *ymin_it;
   // Initial hard assignment.
   std::vector<int> cls(y_.size(), 0);
   if (o.init == EmInit::otsu) {
@@ -91,7 +98,9 @@ EmSegmenter::EmSegmenter(const Image<float>& image, const Image<std::uint8_t>* m
     for (std::size_t n = 0; n < y_.size(); ++n)
       cls[n] = static_cast<int>(std::lower_bound(t.begin(), t.end(), double(vals[n])) - t.begin());
   } else {
-    std::vector<double> ys = y_;
+    // 1D k-means on the intensities (linear, where the classes are modelled; in the log domain
+    // a dark noisy class is skewed and would be split).
+    std::vector<double> ys(vals.begin(), vals.end());
     std::sort(ys.begin(), ys.end());
     std::vector<double> c(static_cast<std::size_t>(K));
     // Centres evenly spaced over the 0.5–99.5 % range (quantile centres would split a large
@@ -123,30 +132,40 @@ EmSegmenter::EmSegmenter(const Image<float>& image, const Image<std::uint8_t>* m
     for (std::size_t n = 0; n < y_.size(); ++n) {
       int best = 0;
       for (int j = 1; j < K; ++j)
-        if (std::abs(y_[n] - c[static_cast<std::size_t>(j)]) <
-            std::abs(y_[n] - c[static_cast<std::size_t>(best)]))
+        if (std::abs(vals[n] - c[static_cast<std::size_t>(j)]) <
+            std::abs(vals[n] - c[static_cast<std::size_t>(best)]))
           best = j;
       cls[n] = best;
     }
   }
   classes_.assign(static_cast<std::size_t>(K), {});
-  std::vector<double> sw(static_cast<std::size_t>(K), 0), sy(sw), syy(sw);
+  std::vector<double> sw(static_cast<std::size_t>(K), 0), sx(sw), sxx(sw);
   for (std::size_t n = 0; n < y_.size(); ++n) {
     const auto j = static_cast<std::size_t>(cls[n]);
+    const double x = std::exp(y_[n]);
     sw[j] += 1;
-    sy[j] += y_[n];
-    syy[j] += y_[n] * y_[n];
+    sx[j] += x;
+    sxx[j] += x * x;
   }
-  const double sigma_floor = std::max(1e-3 * yrange, 1e-6);
+  const auto [vmin_it, vmax_it] = std::minmax_element(vals.begin(), vals.end());
+  const double vmin = std::max<double>(*vmin_it, floor_v), vrange = double(*vmax_it) - vmin;
+  sigma_floor_ = std::max(1e-3 * vrange, 1e-9);
   for (std::size_t j = 0; j < classes_.size(); ++j) {
     auto& c = classes_[j];
     const double w = std::max(sw[j], 1.0);
-    c.mean_log = sw[j] > 0 ? sy[j] / w : *ymin_it + (double(j) + 0.5) / K * yrange;
-    c.sigma_log = std::max(std::sqrt(std::max(syy[j] / w - c.mean_log * c.mean_log, 0.0)),
-                           std::max(sigma_floor, 0.05 * yrange / K));
+    c.mean = sw[j] > 0 ? sx[j] / w : vmin + (double(j) + 0.5) / K * vrange;
+    c.sigma = std::max(std::sqrt(std::max(sxx[j] / w - c.mean * c.mean, 0.0)),
+                       std::max(sigma_floor_, 0.05 * vrange / K));
     c.prior = std::max(sw[j] / double(y_.size()), 1e-6);
-    c.mean = std::exp(c.mean_log);
   }
+  if (o.tied_variance_iterations > 0) {
+    double pooled = 0;
+    for (std::size_t j = 0; j < classes_.size(); ++j)
+      pooled += sw[j] * classes_[j].sigma * classes_[j].sigma;
+    const double sp = std::max(std::sqrt(pooled / double(y_.size())), sigma_floor_);
+    for (auto& c : classes_) c.sigma = sp;
+  }
+  for (auto& c : classes_) set_log_moments(c);
   beta_.assign(y_.size(), 0.0);
   beta_full_.assign(static_cast<std::size_t>(image.count()), 0.0f);
   w_.assign(y_.size() * static_cast<std::size_t>(K), 0.0f);
@@ -154,25 +173,29 @@ EmSegmenter::EmSegmenter(const Image<float>& image, const Image<std::uint8_t>* m
 
 void EmSegmenter::e_step() {
   const auto K = static_cast<std::size_t>(options_.classes);
-  std::vector<double> lp(K), inv(K), ls(K);
+  std::vector<double> inv(K), ls(K), mu(K);
   for (std::size_t j = 0; j < K; ++j) {
-    inv[j] = 1.0 / classes_[j].sigma_log;
-    ls[j] = std::log(classes_[j].prior) - std::log(classes_[j].sigma_log);
+    inv[j] = 1.0 / classes_[j].sigma;
+    ls[j] = std::log(classes_[j].prior) - std::log(classes_[j].sigma);
+    mu[j] = classes_[j].mean;
   }
+  x_.resize(y_.size());
   parallel_for(0, static_cast<std::int64_t>(y_.size()), grain,
                [&](std::int64_t a, std::int64_t b) {
                  std::vector<double> l(K);
                  for (std::int64_t n = a; n < b; ++n) {
-                   const double r = y_[static_cast<std::size_t>(n)] - beta_[static_cast<std::size_t>(n)];
+                   const auto u = static_cast<std::size_t>(n);
+                   const double x = std::exp(y_[u] - beta_[u]); // bias-corrected intensity
+                   x_[u] = x;
                    double mx = -1e300;
                    for (std::size_t j = 0; j < K; ++j) {
-                     const double z = (r - classes_[j].mean_log) * inv[j];
+                     const double z = (x - mu[j]) * inv[j];
                      l[j] = ls[j] - 0.5 * z * z;
                      mx = std::max(mx, l[j]);
                    }
                    double s = 0;
                    for (std::size_t j = 0; j < K; ++j) s += (l[j] = std::exp(l[j] - mx));
-                   float* w = &w_[static_cast<std::size_t>(n) * K];
+                   float* w = &w_[u * K];
                    for (std::size_t j = 0; j < K; ++j) w[j] = static_cast<float>(l[j] / s);
                  }
                });
@@ -187,7 +210,7 @@ void EmSegmenter::update_classes() {
       [&](std::int64_t a, std::int64_t b) {
         ClassSums c = zero;
         for (std::int64_t n = a; n < b; ++n) {
-          const double r = y_[static_cast<std::size_t>(n)] - beta_[static_cast<std::size_t>(n)];
+          const double r = x_[static_cast<std::size_t>(n)];
           const float* w = &w_[static_cast<std::size_t>(n) * K];
           for (std::size_t j = 0; j < K; ++j) {
             c.w[j] += w[j];
@@ -205,20 +228,26 @@ void EmSegmenter::update_classes() {
         }
         return acc;
       });
-  const auto [lo, hi] = std::minmax_element(y_.begin(), y_.end());
-  const double sigma_floor = std::max(1e-3 * (*hi - *lo), 1e-6);
+  const bool tied = iterations_ < options_.tied_variance_iterations;
+  double pooled = 0, total = 0;
   for (std::size_t j = 0; j < K; ++j) {
     auto& c = classes_[j];
     if (s.w[j] < 1e-9) {
       c.prior = 1e-6;
       continue;
     }
-    c.mean_log = s.wy[j] / s.w[j];
-    c.sigma_log = std::max(std::sqrt(std::max(s.wyy[j] / s.w[j] - c.mean_log * c.mean_log, 0.0)),
-                           sigma_floor);
+    c.mean = std::max(s.wy[j] / s.w[j], 1e-12);
+    c.sigma = std::max(std::sqrt(std::max(s.wyy[j] / s.w[j] - c.mean * c.mean, 0.0)),
+                       sigma_floor_);
     c.prior = std::max(s.w[j] / double(y_.size()), 1e-6);
-    c.mean = std::exp(c.mean_log);
+    pooled += s.w[j] * c.sigma * c.sigma;
+    total += s.w[j];
   }
+  if (tied && total > 0) {
+    const double sp = std::max(std::sqrt(pooled / total), sigma_floor_);
+    for (auto& c : classes_) c.sigma = sp;
+  }
+  for (auto& c : classes_) set_log_moments(c);
 }
 
 double EmSegmenter::update_bias() {
@@ -269,7 +298,8 @@ double EmSegmenter::step() {
     change = std::max(change, std::abs(classes_[j].mean_log - old_means[j]));
   ++iterations_;
   last_change_ = change;
-  converged_ = iterations_ > 1 && change < options_.tolerance;
+  converged_ = iterations_ > std::max(1, options_.tied_variance_iterations) &&
+               change < options_.tolerance;
   return change;
 }
 

@@ -1,7 +1,9 @@
 // Our EM with a gain field against ITK's usual pipeline for the same job, computed in the same
 // test: N4BiasFieldCorrectionImageFilter (Tustison et al. 2010) followed by a 3-class
 // ScalarImageKmeansImageFilter on the masked voxels. Both are scored by per-class Dice against
-// the exact labels of the brain3 phantom (±25 % bias, noise σ 3, anisotropic oblique grid).
+// the exact labels of the brain3 phantom made realistic (segment_fixtures.hpp: partial volume
+// from a PSF of σ 0.9 mm, ±25 % bias, noise σ 6 — SNR 5 in CSF — on an anisotropic oblique
+// grid), so that neither reaches Dice 1.
 #include "anatomesh/image/phantom.hpp"
 #include "anatomesh/segment/em.hpp"
 #include "segment/segment_fixtures.hpp"
@@ -77,11 +79,8 @@ Image<std::uint8_t> itk_n4_kmeans(const Image<float>& image, const Image<std::ui
 
 } // namespace
 
-TEST(EmVsN4Kmeans, Brain3WithBias) {
-  const Phantom ph = make_phantom(PhantomKind::brain3,
-                                  {.size = 64, .spacing = {1.5, 1.3, 1.8}, .origin = {-40, 10, 3},
-                                   .direction = anatomesh::test::oblique_direction(),
-                                   .noise_sigma = 3.0, .bias = 0.25, .seed = 4});
+TEST(EmVsN4Kmeans, Brain3WithBiasAndPartialVolume) {
+  const Phantom ph = anatomesh::test::em_test_brain3();
   Image<std::uint8_t> mask(ph.labels.geometry(), 0);
   for (std::int64_t i = 0; i < mask.count(); ++i) mask[i] = ph.labels[i] > 0;
 
@@ -101,7 +100,12 @@ TEST(EmVsN4Kmeans, Brain3WithBias) {
     mean_itk += d_itk / 3;
   }
   std::printf("mean Dice: anatomesh EM %.4f, ITK N4+k-means %.4f\n", mean_ours, mean_itk);
-  EXPECT_GE(mean_ours, mean_itk - 0.005);
-  // The reference itself must be a working pipeline, or the comparison means nothing.
-  EXPECT_GE(mean_itk, 0.5);
+  RecordProperty("dice_em_mean", std::to_string(mean_ours));
+  RecordProperty("dice_itk_mean", std::to_string(mean_itk));
+  EXPECT_GE(mean_ours, mean_itk);
+  // The phantom must not be trivial (partial volume and noise leave errors for both) ...
+  EXPECT_LT(mean_ours, 0.995);
+  EXPECT_LT(mean_itk, 0.995);
+  // ... and the reference must be a working pipeline, or the comparison means nothing.
+  EXPECT_GE(mean_itk, 0.8);
 }

@@ -52,8 +52,9 @@ Phantom brain(double bias, double noise, std::uint64_t seed = 4) {
 
 } // namespace
 
-TEST(Em, Brain3WithBiasRecoversClassesAndGain) {
-  const Phantom ph = brain(0.25, 3.0);
+TEST(Em, Brain3WithBiasAndPartialVolumeRecoversClassesAndGain) {
+  // The realistic phantom of em_n4_test (partial volume, ±25 % bias, noise σ 6).
+  const Phantom ph = anatomesh::test::em_test_brain3();
   const auto mask = brain_mask(ph);
   const EmResult r = em_segment(ph.image, &mask,
                                 {.classes = 3, .max_iterations = 40, .bias_smoothness_mm = 6,
@@ -85,7 +86,7 @@ TEST(Em, Brain3WithBiasRecoversClassesAndGain) {
 }
 
 TEST(Em, BiasCorrectionBeatsPlainMixture) {
-  const Phantom ph = brain(0.25, 3.0);
+  const Phantom ph = anatomesh::test::em_test_brain3();
   const auto mask = brain_mask(ph);
   const EmResult plain =
       em_segment(ph.image, &mask, {.classes = 3, .max_iterations = 40, .estimate_bias = false});
@@ -97,6 +98,18 @@ TEST(Em, BiasCorrectionBeatsPlainMixture) {
     db += dice(biased.labels, ph.labels, c, c) / 3;
   }
   EXPECT_GT(db, dp + 0.03) << "plain " << dp << " with gain " << db;
+}
+
+TEST(Em, LowSnrDarkClassIsNotSplit) {
+  // Noise σ 8 (SNR 3.75 in CSF): in the log domain CSF becomes wide and skewed and a log-domain
+  // mixture splits it in two while merging grey and white (Dice ≈ 0.3 / 0.0 / 0.63 before the
+  // classes were modelled on the corrected linear intensity).
+  const Phantom ph = brain(0.25, 8.0);
+  const auto mask = brain_mask(ph);
+  const EmResult r = em_segment(ph.image, &mask,
+                                {.classes = 3, .max_iterations = 40, .bias_smoothness_mm = 6});
+  for (int c = 1; c <= 3; ++c) EXPECT_GE(dice(r.labels, ph.labels, c, c), 0.95) << "class " << c;
+  EXPECT_LT(gain_rms(r.bias_field, ph.bias_field, mask), 0.05);
 }
 
 TEST(Em, NoBiasGivesFlatGainAndOtsuInitWorks) {
@@ -192,6 +205,8 @@ TEST(Em, BadInput) {
   EXPECT_THROW(em_segment(img, &all, {.classes = 2, .max_iterations = 0}), ParameterError);
   EXPECT_THROW(em_segment(img, &all, {.classes = 2, .bias_smoothness_mm = 0}), ParameterError);
   EXPECT_THROW(em_segment(img, &all, {.classes = 2, .bias_smoothness_mm = NAN}), ParameterError);
+  EXPECT_THROW(em_segment(img, &all, {.classes = 2, .tied_variance_iterations = -1}),
+               ParameterError);
   Image<std::uint8_t> small(ImageGeometry{}, 1);
   EXPECT_THROW(em_segment(img, &small, {.classes = 2}), InputError);
 }

@@ -73,7 +73,7 @@ inline Phantom partial_volume_brain3(PhantomOptions options, double psf_mm) {
 
 /// The EM tests' brain3 (64³ on an anisotropic oblique grid): ±25 % bias, noise σ `noise`,
 /// partial volume from a PSF of σ `psf_mm`.
-inline Phantom em_test_brain3(double bias = 0.25, double noise = 6.0, double psf_mm = 1.0,
+inline Phantom em_test_brain3(double bias = 0.25, double noise = 6.0, double psf_mm = 0.9,
                               std::uint64_t seed = 4) {
   return partial_volume_brain3({.size = 64, .spacing = {1.5, 1.3, 1.8}, .origin = {-40, 10, 3},
                                 .direction = oblique_direction(), .noise_sigma = noise,

@@ -5,17 +5,27 @@
 /// parameters re-estimated as in Van Leemput et al. 1999.
 ///
 /// Method. In the log domain Y = log I the bias is additive, Y = X + β, with β smooth. Each class
-/// j is Gaussian, N(μ_j, σ_j²), with prior p_j. One iteration (`step()`):
-///  1. E-step: posteriors W_ij ∝ p_j G_σj(Y_i − β_i − μ_j), normalised over j;
-///  2. classes: μ_j, σ_j², p_j from the W-weighted, bias-corrected samples Y − β;
-///  3. bias: mean residual R_i = Σ_j W_ij (Y_i − μ_j)/σ_j² and inverse mean covariance
-///     Ψ_i = Σ_j W_ij/σ_j²; β = F[R]/F[Ψ], F a Gaussian low-pass of `bias_smoothness_mm` (mm,
-///     honouring anisotropic spacing) applied by normalised convolution inside the mask, so that
-///     the filter never mixes in the background;
+/// j has mean m_j, standard deviation s_j and prior p_j. One iteration (`step()`):
+///  1. E-step: posteriors W_ij ∝ p_j G_sj(x_i − m_j) on the bias-corrected intensity
+///     x_i = exp(Y_i − β_i), normalised over j;
+///  2. classes: m_j, s_j², p_j from the W-weighted corrected samples x; during the first
+///     `tied_variance_iterations` all classes share the pooled σ (a soft k-means warm-up);
+///  3. bias (Wells' estimator, log domain): mean residual R_i = Σ_j W_ij (Y_i − log m_j)/σ_j² and
+///     inverse mean covariance Ψ_i = Σ_j W_ij/σ_j² with the log-domain class σ_j = s_j/m_j (delta
+///     method); β = F[R]/F[Ψ], F a Gaussian low-pass of `bias_smoothness_mm` (mm, honouring
+///     anisotropic spacing) applied by normalised convolution inside the mask, so that the filter
+///     never mixes in the background;
 ///  4. gauge: β is shifted to zero mean over the mask (the gain is known up to a constant factor,
 ///     which the class means absorb).
-/// It stops when max|Δβ| < `tolerance` (and the label change fraction < 1e-4) or after
-/// `max_iterations`. Initialisation: 1D k-means on Y (centres at quantiles) or multi-Otsu.
+/// Departure from Wells: the class likelihoods are Gaussian in the corrected *linear* intensity,
+/// not in log intensity. MR noise is additive in intensity, so in the log domain a dark class
+/// (CSF) becomes wide and left-skewed; at SNR ≲ 5 a log-domain mixture prefers to split CSF in
+/// two and merge grey with white (measured on 64³ brain3, noise σ 6: Dice 0.29 / 0.00 / 0.63,
+/// against 1.00 / 0.995 / 0.995 with linear classes). The bias stays multiplicative and is estimated in the
+/// log domain as in Wells.
+/// It stops when max|Δβ| and max|Δ log m_j| fall below `tolerance` (after the warm-up) or after
+/// `max_iterations`. Initialisation: 1D k-means on the intensities (centres evenly spread over
+/// the 0.5–99.5 % range) or multi-Otsu.
 ///
 /// Complexity: O(N·K) per iteration plus the smoothing, which runs on a grid coarsened by blocks
 /// of about σ/3 mm (the block average changes the filter by a variance of (σ/3)²/12, < 1%), so
@@ -24,7 +34,7 @@
 /// Degenerate cases: an empty mask (InputError), a constant image or K greater than the number of
 /// distinct intensities (ParameterError naming --classes), non-positive intensities inside the
 /// mask (clamped to 1e-3 × the mask's median before the log), a class that loses all its voxels
-/// (its σ is floored at 1e-3 of the log range; it keeps a tiny prior).
+/// (its σ is floored at 1e-3 of the intensity range; it keeps a tiny prior).
 ///
 /// Advice: K = 3 for brain (CSF, grey, white) inside a brain mask; σ_F ≈ 30 mm for real MR
 /// (smaller, ~1/4 of the object size, for small phantoms); 10–30 iterations. Classes are
@@ -47,12 +57,19 @@ struct EmOptions {
   double bias_smoothness_mm = 30;   ///< σ of the low-pass F in mm; > 0 (0 < σ ≤ 1e4)
   bool estimate_bias = true;        ///< false: plain Gaussian-mixture EM
   EmInit init = EmInit::kmeans;
+  /// Warm-up: for the first iterations all classes share one pooled σ (soft k-means with a gain
+  /// field), so that a wide class (CSF in the log domain) cannot swallow a neighbour while the
+  /// gain is still wrong; 0..1000.
+  int tied_variance_iterations = 5;
   bool probabilities = false;       ///< also return per-class posterior maps
 };
 
 struct EmClass {
-  double mean_log = 0, sigma_log = 0, prior = 0;
-  double mean = 0;                  ///< exp(mean_log): the class intensity without bias
+  double mean = 0;                  ///< class intensity without bias (linear)
+  double sigma = 0;                 ///< class standard deviation (linear intensity units)
+  double prior = 0;
+  double mean_log = 0;              ///< log(mean), used by the gain estimate
+  double sigma_log = 0;             ///< sigma / mean: the class σ in the log domain (delta method)
 };
 
 struct EmResult {
@@ -95,6 +112,8 @@ private:
   std::vector<double> beta_;          // log bias per masked voxel
   std::vector<float> beta_full_;      // log bias on the whole grid (0 where undefined)
   std::vector<float> w_;              // posteriors, K per masked voxel
+  std::vector<double> x_;             // bias-corrected intensity exp(y − β) per masked voxel
+  double sigma_floor_ = 0;            // smallest class σ (1e-3 of the intensity range)
   std::vector<EmClass> classes_;
   const Image<float>* image_ = nullptr;
   int iterations_ = 0;
