@@ -6,6 +6,11 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <map>
+#include <random>
+#include <set>
+
 namespace anatomesh {
 namespace {
 
@@ -81,6 +86,139 @@ TEST(FaceMerge, BadInput) {
   EXPECT_THROW(merged_block_surface(img.cview()), InputError);
   img(1, 1, 1) = 1;
   EXPECT_THROW(merged_block_surface(img.cview(), {.connectivity = 3}), ParameterError);
+}
+
+// ---- Multi-label -----------------------------------------------------------------------------
+
+using TriKey = std::array<std::array<std::int64_t, 3>, 3>;
+TriKey tri_key(const TriMesh& m, std::size_t t, bool reversed) {
+  TriKey k;
+  for (std::size_t c = 0; c < 3; ++c)
+    for (std::size_t d = 0; d < 3; ++d)
+      k[c][d] = std::llround(m.points[static_cast<std::size_t>(m.triangles[t][c])][int(d)] * 1e6);
+  if (reversed) std::swap(k[1], k[2]);
+  std::rotate(k.begin(), std::min_element(k.begin(), k.end()), k.end());
+  return k;
+}
+
+/// Checks a merged multi-label result against the label image: each label's surface is a closed
+/// oriented manifold with the label's voxel volume and the block area, made of complex triangles
+/// (oriented out of the label) with the right pair; returns the number of complex triangles.
+template <class T>
+std::size_t check_merged(const Image<T>& img, const MergedMultiLabel& r, const std::string& what) {
+  const ImageGeometry& g = img.geometry();
+  std::map<TriKey, std::pair<int, int>> cx;
+  const auto& cl = r.surfaces.complex.face_attributes.get<std::int32_t>("labels");
+  for (std::size_t t = 0; t < r.surfaces.complex.triangle_count(); ++t)
+    EXPECT_TRUE(cx.emplace(tri_key(r.surfaces.complex, t, false), std::pair{cl[2 * t], cl[2 * t + 1]})
+                    .second)
+        << what;
+  const MultiLabelSurfaces plain = multilabel_surfaces(img.cview());
+  // Quads that cuberille fans (midpoints where a label touches itself along an edge) are the
+  // one place where a label's triangles are not the complex's, merged or not: the merged
+  // surfaces may miss the complex exactly where the plain ones do.
+  std::set<TriKey> plain_cx, plain_miss;
+  for (std::size_t t = 0; t < plain.complex.triangle_count(); ++t)
+    plain_cx.insert(tri_key(plain.complex, t, false));
+  for (std::size_t s = 0; s < plain.surfaces.size(); ++s) {
+    const auto& lab = plain.surfaces[s].face_attributes.get<std::int32_t>("labels");
+    for (std::size_t f = 0; f < plain.surfaces[s].triangle_count(); ++f) {
+      const TriKey k = tri_key(plain.surfaces[s], f, lab[2 * f] < lab[2 * f + 1]);
+      if (!plain_cx.count(k)) plain_miss.insert(k);
+    }
+  }
+  std::size_t miss = 0;
+  double sum = 0;
+  for (std::size_t s = 0; s < r.surfaces.surfaces.size(); ++s) {
+    const TriMesh& m = r.surfaces.surfaces[s];
+    const auto L = static_cast<int>(r.surfaces.labels[s]);
+    const auto t = test::check_topology(m);
+    EXPECT_TRUE(t.manifold()) << what << " label " << L;
+    EXPECT_EQ(t.euler(), test::check_topology(plain.surfaces[s]).euler()) << what << " label " << L;
+    std::int64_t voxels = 0;
+    for (auto v : img.buffer()) voxels += int(v) == L;
+    EXPECT_NEAR(test::signed_volume(m), double(voxels) * g.voxel_volume(), 1e-6) << what;
+    EXPECT_NEAR(test::surface_area(m), test::surface_area(plain.surfaces[s]), 1e-6) << what;
+    sum += test::signed_volume(m);
+    const auto& lab = m.face_attributes.get<std::int32_t>("labels");
+    for (std::size_t f = 0; f < m.triangle_count(); ++f) {
+      const int nb = lab[2 * f + 1];
+      const TriKey k = tri_key(m, f, L < nb);
+      const auto it = cx.find(k);
+      if (it == cx.end() && plain_miss.count(k)) {
+        ++miss;
+        continue;
+      }
+      EXPECT_TRUE(it != cx.end() && it->second == (std::pair{std::max(L, nb), std::min(L, nb)}))
+          << what << " label " << L << " triangle " << f;
+    }
+  }
+  auto fg = test::make_mask(g, [&](auto i, auto j, auto k) { return img(i, j, k) != 0; });
+  EXPECT_NEAR(sum, test::signed_volume(cuberille(fg.cview())), 1e-6) << what;
+  EXPECT_EQ(miss, plain_miss.size()) << what;
+  EXPECT_EQ(r.triangles_before, static_cast<std::int64_t>(plain.complex.triangle_count()));
+  EXPECT_EQ(r.triangles_after, static_cast<std::int64_t>(r.surfaces.complex.triangle_count()));
+  return r.surfaces.complex.triangle_count();
+}
+
+TEST(FaceMergeMultiLabel, BoxesShareMergedInterfacesOnObliqueGeometry) {
+  for (bool oblique : {false, true}) {
+    ImageGeometry g;
+    g.size = {16, 14, 12, 1};
+    if (oblique) g = test::oblique_geometry(16, 14, 12, true);
+    Image<std::uint8_t> img(g, 0);
+    for (std::int64_t k = 2; k < 10; ++k)
+      for (std::int64_t j = 2; j < 12; ++j)
+        for (std::int64_t i = 2; i < 14; ++i) img(i, j, k) = i < 8 ? 1 : 2;
+    for (std::int64_t k = 6; k < 10; ++k)
+      for (std::int64_t j = 7; j < 12; ++j)
+        for (std::int64_t i = 2; i < 14; ++i) img(i, j, k) = 3; // a bar on both boxes
+    const MergedMultiLabel r = merged_multilabel_surfaces(img.cview());
+    check_merged(img, r, oblique ? "oblique" : "axis-aligned");
+    // Every interface of one plane and pair is one rectangle or a few: far fewer triangles.
+    EXPECT_LT(r.triangles_after * 4, r.triangles_before);
+    EXPECT_LT(r.polygons, 40);
+  }
+}
+
+TEST(FaceMergeMultiLabel, RandomLabelMapsStayExactAndConforming) {
+  for (std::uint32_t seed = 0; seed < 60; ++seed) {
+    ImageGeometry g;
+    g.size = {10, 9, 8, 1};
+    g.spacing = Vec3d(1.0, 0.7, 1.3);
+    Image<std::int16_t> img(g, 0);
+    std::mt19937 rng(seed + 100);
+    // 2×2×2 blocks of random labels 0..3 (flat regions to merge), then single-voxel noise
+    // (self-touching edges and corners).
+    std::uniform_int_distribution<int> lab(0, 3), pos(0, 9);
+    for (std::int64_t k = 0; k < 8; k += 2)
+      for (std::int64_t j = 0; j < 9; j += 2)
+        for (std::int64_t i = 0; i < 10; i += 2) {
+          const auto l = static_cast<std::int16_t>(lab(rng));
+          for (std::int64_t c = 0; c < 8; ++c)
+            if (g.contains(i + (c & 1), j + (c >> 1 & 1), k + (c >> 2)))
+              img(i + (c & 1), j + (c >> 1 & 1), k + (c >> 2)) = l;
+        }
+    for (int n = 0; n < 12; ++n)
+      img(pos(rng), pos(rng) % 9, pos(rng) % 8) = static_cast<std::int16_t>(lab(rng));
+    bool any = false;
+    for (auto v : img.buffer()) any = any || v != 0;
+    if (!any) continue;
+    const MergedMultiLabel r = merged_multilabel_surfaces(img.cview());
+    check_merged(img, r, "seed " + std::to_string(seed));
+    EXPECT_LT(r.triangles_after, r.triangles_before) << seed;
+    if (::testing::Test::HasFailure()) break;
+  }
+}
+
+TEST(FaceMergeMultiLabel, BadInput) {
+  ImageGeometry g;
+  g.size = {4, 4, 4, 1};
+  Image<std::uint8_t> img(g, 0);
+  EXPECT_THROW(merged_multilabel_surfaces(img.cview()), InputError);
+  img(1, 1, 1) = 2;
+  EXPECT_THROW(merged_multilabel_surfaces(img.cview(), {.connectivity = 18}), ParameterError);
+  EXPECT_THROW(merged_multilabel_surfaces(img.cview(), {.labels = {1}}), InputError);
 }
 
 } // namespace

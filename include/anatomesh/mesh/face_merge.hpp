@@ -27,8 +27,26 @@
 /// triangles.
 ///
 /// **Complexity.** O(F log F) for F voxel faces.
+///
+/// **Multi-label (`merged_multilabel_surfaces`).** The same three steps on the interface complex
+/// of `multilabel_surfaces` (connectivity 6): a region is a set of edge-adjacent complex quads
+/// with the same plane, orientation and label pair (i, j); a vertex is removed only where exactly
+/// four complex quads meet (so only two labels, and no label touching itself there) and they lie
+/// in one region or in two regions of different axes; rectangle corners are kept everywhere.
+/// Each merged triangle is one triangle of the complex, and the surface of label L takes exactly
+/// the merged triangles with L on one side (oriented out of L), using L's own vertex copies where
+/// L touches itself (from its unmerged cuberille surface). So neighbouring labels still share
+/// identical triangles, each label's surface is a closed oriented 2-manifold with its exact
+/// voxel volume, and the volumes add up to the union's. A region pinched in some label's surface
+/// (two copies of one lattice point) stays unmerged. One exception to identical triangles, the
+/// same as in `multilabel_surfaces`: where cuberille had to put midpoints on a lattice edge along
+/// which a label touches itself (both sheets ending at the same two vertices), that label's quads
+/// at the edge are fans around their centres in its surface while the complex (and the label on
+/// the other side) keeps the two-triangle quad; such quads are never merged. The surfaces still
+/// coincide there geometrically (same squares), without gaps or overlaps.
 
 #include "anatomesh/image/image.hpp"
+#include "anatomesh/mesh/multilabel.hpp"
 #include "anatomesh/mesh/trimesh.hpp"
 
 #include <cstdint>
@@ -53,5 +71,22 @@ struct MergedSurface {
 /// \throw ParameterError / InputError as `cuberille`.
 MergedSurface merged_block_surface(ImageView<const std::uint8_t> mask,
                                    const FaceMergeOptions& options = {});
+
+struct MergedMultiLabel {
+  /// The merged complex (face attributes "labels" (2 × i32, high > low, normal from high into
+  /// low) and "polygon" (1 × i32)) and the per-label surfaces (face attributes "labels"
+  /// (L, neighbour) and "polygon": the complex polygon the triangle belongs to).
+  MultiLabelSurfaces surfaces;
+  std::int64_t faces_before = 0;   ///< interface quads (voxel faces) of the complex
+  std::int64_t polygons = 0;       ///< planar polygons of the merged complex
+  std::int64_t triangles_before = 0, triangles_after = 0; ///< of the complex
+};
+
+/// Interface complex of a label map with coplanar faces of one label pair merged, and the closed
+/// per-label surfaces made of its triangles (see the file comment).
+/// \throw ParameterError connectivity other than 6; otherwise as `multilabel_surfaces`.
+template <class T>
+MergedMultiLabel merged_multilabel_surfaces(ImageView<const T> labels,
+                                            const MultiLabelOptions& options = {});
 
 } // namespace anatomesh

@@ -24,7 +24,10 @@
 ///
 /// **Connectivity.** 6 (default) or 18/26 as in cuberille.hpp; with 18/26 a quad that cuberille
 /// fans around its centre (joined edges) is fanned in that label's surface only, so the shared
-/// triangles are exact only with 6. Use 6 when conformity matters.
+/// triangles are exact only with 6. Use 6 when conformity matters. Even with 6, cuberille adds
+/// midpoints on a lattice edge along which a label touches itself when both sheets end at the
+/// same two vertices; that label's quads at the edge are then fans in its surface while the
+/// complex and the neighbour keep two triangles (same squares: still no gap and no overlap).
 ///
 /// **Complexity.** O(N) per label on the label's bounding box plus cuberille's cost per label,
 /// O(N + F log F) for the complex.
