@@ -89,6 +89,9 @@ void internal_forces(const SimplexMesh& mesh, const SimplexGeometry& g, const Ne
   if (memory && (ref == nullptr || ref->eps.size() != mesh.vertex_count() ||
                  ref->phi.size() != mesh.vertex_count()))
     throw ParameterError("shape memory / shape prior needs a reference with one entry per vertex");
+  if (!(opt.curvature_gain >= 0 && opt.curvature_gain < 1))
+    throw ParameterError("curvature-adaptive metric: the gain must be in [0, 1)");
+  const bool adaptive = !memory && opt.curvature_gain > 0;
   f.resize(static_cast<std::size_t>(n));
   parallel_for(0, n, 4096, [&](std::int64_t b, std::int64_t e) {
     for (auto ii = b; ii < e; ++ii) {
@@ -98,7 +101,18 @@ void internal_forces(const SimplexMesh& mesh, const SimplexGeometry& g, const Ne
       const Vec3d& a = mesh.points[static_cast<std::size_t>(nb[0])];
       const Vec3d& bb = mesh.points[static_cast<std::size_t>(nb[1])];
       const Vec3d& c = mesh.points[static_cast<std::size_t>(nb[2])];
-      const Vec3d eps_ref = memory ? ref->eps[i] : Vec3d::Constant(1.0 / 3.0);
+      Vec3d eps_ref = memory ? ref->eps[i] : Vec3d::Constant(1.0 / 3.0);
+      if (adaptive) {
+        const Vec3d Hn(std::abs(g.H[static_cast<std::size_t>(nb[0])]),
+                       std::abs(g.H[static_cast<std::size_t>(nb[1])]),
+                       std::abs(g.H[static_cast<std::size_t>(nb[2])]));
+        const double Hbar = Hn.mean();
+        if (Hbar * g.r[i] > 1e-3) {
+          for (int k = 0; k < 3; ++k)
+            eps_ref[k] = std::clamp(1.0 / 3.0 + opt.curvature_gain * (Hn[k] - Hbar) / Hbar, 0.05, 0.9);
+          eps_ref /= eps_ref.sum();
+        }
+      }
       const Vec3d Ft = eps_ref[0] * a + eps_ref[1] * bb + eps_ref[2] * c; // reference foot
       if (g.r[i] <= 0.0) { // degenerate neighbours: only pull towards the reference foot
         f[i] = Ft - P;

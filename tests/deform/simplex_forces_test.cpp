@@ -284,3 +284,66 @@ TEST(ExternalForces, BadOptionsAreRejected) {
   eo.distance.edges = &wrong_grid;
   EXPECT_THROW(make_external_force(ph.image, m, eo), ParameterError);
 }
+
+TEST(InternalForces, CurvatureAdaptiveMetricConcentratesVerticesAtHighCurvature) {
+  // Tangential (C0) relaxation of vertices on a prolate ellipsoid (semi-axes 24, 8, 8 mm; |H| at
+  // the tips ~9× that at the equator), projected back onto the surface after every step. The
+  // uniform metric spreads the vertices evenly; the curvature-adaptive metric keeps more of them
+  // near the tips, and the per-vertex spacing correlates negatively with |H|.
+  const Vec3d axes(24.0, 8.0, 8.0);
+  auto project = [&](Vec3d p) {
+    const double q = p.cwiseQuotient(axes).squaredNorm();
+    return Vec3d(p / std::sqrt(q));
+  };
+  SimplexMesh start = sphere_mesh(Vec3d::Zero(), 1.0, 3);
+  for (auto& p : start.points) p = project(p.cwiseProduct(axes));
+  auto relax = [&](double gain) {
+    SimplexMesh m = start;
+    const Neighborhoods nbh = Neighborhoods::build(m, 1);
+    std::vector<Vec3d> f;
+    SimplexGeometry g;
+    for (int it = 0; it < 300; ++it) {
+      compute_geometry(m, g);
+      internal_forces(m, g, nbh, {.regularity = Regularity::c0, .curvature_gain = gain}, nullptr, f);
+      for (std::size_t i = 0; i < m.vertex_count(); ++i) m.points[i] = project(m.points[i] + 0.3 * f[i]);
+    }
+    return m;
+  };
+  auto tip_fraction = [&](const SimplexMesh& m) {
+    int c = 0;
+    for (const auto& p : m.points) c += std::abs(p.x()) > 0.75 * axes.x();
+    return static_cast<double>(c) / static_cast<double>(m.vertex_count());
+  };
+  const SimplexMesh uniform = relax(0.0), adaptive = relax(0.1);
+  const double fu = tip_fraction(uniform), fa = tip_fraction(adaptive);
+  EXPECT_GT(fa, 1.5 * fu) << "tip fraction uniform " << fu << " adaptive " << fa;
+  // Spacing vs curvature: Pearson correlation of the mean neighbour distance with |H|.
+  auto spacing_curvature_correlation = [](const SimplexMesh& m) {
+    const auto g = compute_geometry(m);
+    const double n = static_cast<double>(m.vertex_count());
+    std::vector<double> a, b;
+    double ma = 0, mb = 0;
+    for (std::size_t i = 0; i < m.vertex_count(); ++i) {
+      double d = 0;
+      for (auto j : m.neighbors[i]) d += (m.points[static_cast<std::size_t>(j)] - m.points[i]).norm() / 3.0;
+      a.push_back(d);
+      b.push_back(std::abs(g.H[i]));
+      ma += d / n;
+      mb += std::abs(g.H[i]) / n;
+    }
+    double sab = 0, saa = 0, sbb = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      sab += (a[i] - ma) * (b[i] - mb);
+      saa += (a[i] - ma) * (a[i] - ma);
+      sbb += (b[i] - mb) * (b[i] - mb);
+    }
+    return sab / std::sqrt(saa * sbb);
+  };
+  const double cu = spacing_curvature_correlation(uniform);
+  const double ca = spacing_curvature_correlation(adaptive);
+  EXPECT_LT(ca, -0.3);
+  EXPECT_LT(ca, cu - 0.2) << "uniform " << cu << " adaptive " << ca;
+  EXPECT_THROW(internal_forces(start, compute_geometry(start), Neighborhoods::build(start, 1),
+                               {.curvature_gain = 1.5}, nullptr, std::vector<Vec3d>{} = {}),
+               ParameterError);
+}

@@ -50,6 +50,15 @@ struct InternalForceOptions {
   Regularity regularity = Regularity::c2;
   /// Use ε̃ = ε⁰ of the reference (shape memory) instead of 1/3. Implied by Regularity::shape.
   bool shape_memory = false;
+  /// Curvature-adaptive metric control (ALGORITHMS §5, ITK's UpdateReferenceMetrics without the
+  /// relaxation state): ε̃_j = 1/3 + gain·(|H_Nj| − H̄)/H̄ with H̄ the mean |H| of the three
+  /// neighbours, clamped to [0.05, 0.9] and renormalised to sum 1. The foot is pulled toward the
+  /// more curved neighbours, so vertices concentrate where |H| is large. Off (ε̃ = 1/3) where
+  /// H̄·r < 1e-3 (flat areas) and with shape memory. 0 = uniform; range [0, 1); 0.05 is ITK's
+  /// gain; 0.1–0.2 gives a clear concentration (on a 3:1 prolate ellipsoid the share of vertices
+  /// near the tips goes from 10% to 21–38%); much larger gains crowd vertices into the most
+  /// curved areas, since nothing but the clamp opposes the drift.
+  double curvature_gain = 0.0;
 };
 
 /// f_int for every vertex. `reference` is required for shape memory and the shape prior.
