@@ -6,6 +6,9 @@
 //
 //   build/release/bench/surface_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only
 //   SURFACE_BENCH_512=0 to skip the 512³ field (it needs ~2.5 GB).
+//   surface_bench --memory: peak memory instead of time. Each (method, field) runs once in a
+//   fresh child process; the growth of the peak resident set (getrusage ru_maxrss) from after the
+//   input is loaded to after the extraction is printed next to the size of the output arrays.
 #include "anatomesh/core/parallel.hpp"
 #include "anatomesh/mesh/marching.hpp"
 #include "support/itk_bridge.hpp"
@@ -21,7 +24,12 @@
 #include <vtkPolyData.h>
 #include <vtkSmartPointer.h>
 
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <map>
@@ -238,7 +246,84 @@ private:
 
 } // namespace
 
+double peak_rss_mb() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return double(u.ru_maxrss) / 1024.0; // kB on Linux
+}
+
+/// One peak-memory measurement (run in a child process).
+void measure_memory(const std::string& method, const std::string& field, bool normals) {
+  Input& in = input(field);
+  if (in.image.empty()) {
+    std::printf("  %-18s %-4s input missing\n", method.c_str(), field.c_str());
+    return;
+  }
+  const double input_mb = double(in.image.count()) * 4 / 1048576.0;
+  const double before = peak_rss_mb();
+  double out_mb = 0;
+  std::size_t tris = 0;
+  if (method == "ours_mc33") {
+    anatomesh::set_threads(1);
+    const auto mesh = anatomesh::marching_cubes(in.image.cview(), in.iso, {.compute_normals = normals});
+    tris = mesh.triangle_count();
+    out_mb = (double(mesh.points.size()) * (24 + (normals ? 12 : 0)) + double(tris) * 12) / 1048576.0;
+  } else {
+    vtkSMPTools::Initialize(1);
+    vtkPolyData* out = nullptr;
+    auto fe = vtkSmartPointer<vtkFlyingEdges3D>::New();
+    auto mc = vtkSmartPointer<vtkMarchingCubes>::New();
+    if (method == "vtkFlyingEdges3D") {
+      fe->SetInputData(in.vtk);
+      fe->SetValue(0, in.iso);
+      fe->SetComputeNormals(normals);
+      fe->SetComputeScalars(false);
+      fe->Update();
+      out = fe->GetOutput();
+    } else {
+      mc->SetInputData(in.vtk);
+      mc->SetValue(0, in.iso);
+      mc->SetComputeNormals(normals);
+      mc->SetComputeScalars(false);
+      mc->Update();
+      out = mc->GetOutput();
+    }
+    tris = std::size_t(out->GetNumberOfCells());
+    out_mb = double(out->GetActualMemorySize()) / 1024.0;
+  }
+  const double slice_mb = double(in.image.geometry().size[0] * in.image.geometry().size[1]) * 4 /
+                          1048576.0;
+  std::printf("  %-18s %-4s %-7s input %7.1f MB  output %6.1f MB  peak growth %7.1f MB "
+              "(= output + %5.1f slices)  %zu triangles\n",
+              method.c_str(), field.c_str(), normals ? "normals" : "plain", input_mb, out_mb,
+              peak_rss_mb() - before, (peak_rss_mb() - before - out_mb) / slice_mb, tris);
+}
+
+int memory_report() {
+  std::vector<std::string> fields = {"256", "mr"};
+  const char* big = std::getenv("SURFACE_BENCH_512");
+  if (!big || std::string(big) != "0") fields.insert(fields.begin() + 1, "512");
+  std::printf("peak memory, one thread, each in a fresh process (ru_maxrss growth during the "
+              "extraction; the input is loaded before):\n");
+  for (const auto& f : fields)
+    for (bool normals : {false, true})
+      for (const char* m : {"ours_mc33", "vtkFlyingEdges3D", "vtkMarchingCubes"}) {
+        std::fflush(stdout);
+        const pid_t pid = fork();
+        if (pid == 0) {
+          measure_memory(m, f, normals);
+          std::fflush(stdout);
+          _exit(0);
+        }
+        int status = 0;
+        waitpid(pid, &status, 0);
+      }
+  return 0;
+}
+
 int main(int argc, char** argv) {
+  for (int a = 1; a < argc; ++a)
+    if (std::string(argv[a]) == "--memory") return memory_report();
   benchmark::Initialize(&argc, argv);
   register_all();
   RatioReporter reporter;

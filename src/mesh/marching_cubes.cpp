@@ -9,8 +9,13 @@
 
 #include <algorithm>
 #include <atomic>
+#include <bit>
 #include <cmath>
 #include <string>
+
+#if defined(__SSE2__)
+#include <immintrin.h>
+#endif
 
 namespace anatomesh {
 namespace detail {
@@ -144,23 +149,58 @@ using detail::mc33::LocalTri;
 
 constexpr double kTiny = 1e-30; // stands in for value − iso == 0 ("equal counts as below")
 
-struct RowInfo {
-  std::int32_t xl, xr; // samples <= xl and >= xr are constant (sl / sr)
-  std::uint8_t sl, sr;
-};
+/// Sign bits of one row: bit i of word i / 64 is set when r[i] > iso (bits past n stay 0).
+/// Sets `nan` when the row holds a NaN (which compares below iso).
+void row_signs(const float* r, std::int64_t n, float iso, std::uint64_t* out, bool& nan) {
+  std::int64_t i = 0, w = 0;
+#if defined(__SSE2__)
+  const __m128 vi = _mm_set1_ps(iso);
+  __m128 bad = _mm_setzero_ps();
+  for (; i + 64 <= n; i += 64, ++w) {
+    std::uint64_t bits = 0;
+    for (int q = 0; q < 16; ++q) {
+      const __m128 v = _mm_loadu_ps(r + i + 4 * q);
+      bad = _mm_or_ps(bad, _mm_cmpunord_ps(v, v));
+      bits |= std::uint64_t(unsigned(_mm_movemask_ps(_mm_cmpgt_ps(v, vi)))) << (4 * q);
+    }
+    out[w] = bits;
+  }
+  if (_mm_movemask_ps(bad) != 0) nan = true;
+#endif
+  for (; i < n; ++w) {
+    std::uint64_t bits = 0;
+    for (int b = 0; b < 64 && i < n; ++b, ++i) {
+      bits |= std::uint64_t(r[i] > iso) << b;
+      if (r[i] != r[i]) nan = true;
+    }
+    out[w] = bits;
+  }
+}
+
+/// Calls f(i) for every set bit of `word`, the w-th word of a bit row (bit b is i = 64 w + b).
+template <class F> inline void for_bits(std::uint64_t word, std::int64_t w, F&& f) {
+  while (word) {
+    const int b = std::countr_zero(word);
+    word &= word - 1;
+    f(64 * w + b);
+  }
+}
 
 class SlabExtractor {
 public:
   SlabExtractor(SliceSource& src, float iso, const WorldMap& world, bool normals, bool owns_top)
       : src_(src), iso_(iso), world_(world), normals_(normals), owns_top_(owns_top),
-        nx_(src.nx), ny_(src.ny), nz_(src.nz) {
+        nx_(src.nx), ny_(src.ny), nz_(src.nz), words_((src.nx + 63) / 64) {
     const auto n = static_cast<std::size_t>(nx_ * ny_);
     for (int a = 0; a < 2; ++a) {
       xid_[a].resize(n);
       yid_[a].resize(n);
-      rows_[a].resize(static_cast<std::size_t>(ny_));
+      signs_[a].resize(static_cast<std::size_t>(ny_ * words_));
     }
     zid_.resize(n);
+    // valid cell / x-edge bits (i < nx − 1) of the last word
+    const std::int64_t rem = (nx_ - 1) - 64 * (words_ - 1);
+    last_cells_ = rem >= 64 ? ~std::uint64_t{0} : (std::uint64_t{1} << rem) - 1;
   }
 
   SlabMesh run(std::int64_t k0, std::int64_t k1) {
@@ -224,64 +264,63 @@ private:
     return add_vertex(p, g);
   }
 
+  // x-crossings of a sign row (bit i: samples i and i + 1 differ), word w
+  std::uint64_t x_crossings(const std::uint64_t* row, std::int64_t w) const {
+    const std::uint64_t next = w + 1 < words_ ? row[w + 1] : 0;
+    std::uint64_t x = row[w] ^ ((row[w] >> 1) | (next << 63));
+    if (w + 1 == words_) x &= last_cells_;
+    return x;
+  }
+
+  // Pass 1 of a slice: sign bits of every row (one vectorised sweep over the samples), then the
+  // vertices of the crossed x- and y-edges in scan order (set bits of sign differences).
   void scan_slice(std::int64_t s, int slot, bool owned) {
     const float* c = src_.slice(s);
     const float iso = iso_;
-    auto& rows = rows_[slot];
+    std::uint64_t* sg = signs_[slot].data();
     std::int32_t* xid = xid_[slot].data();
     std::int32_t* yid = yid_[slot].data();
+    for (std::int64_t j = 0; j < ny_; ++j) row_signs(c + j * nx_, nx_, iso, sg + j * words_, nan_);
     for (std::int64_t j = 0; j < ny_; ++j) {
       const float* r = c + j * nx_;
-      RowInfo info{static_cast<std::int32_t>(nx_ - 1), 0, r[0] > iso, r[nx_ - 1] > iso};
-      bool prev = r[0] > iso;
-      bool nan = r[0] != r[0];
-      for (std::int64_t i = 0; i + 1 < nx_; ++i) {
-        const float v = r[i + 1];
-        nan |= v != v;
-        const bool cur = v > iso;
-        if (cur != prev) {
-          if (info.xr == 0) info.xl = static_cast<std::int32_t>(i);
-          info.xr = static_cast<std::int32_t>(i + 1);
-          xid[j * nx_ + i] = edge_vertex(owned, i, j, s, 0, r[i], v);
-        }
-        prev = cur;
-      }
-      if (info.xr == 0) info.xl = static_cast<std::int32_t>(nx_ - 1);
-      if (nan) nan_ = true;
-      rows[static_cast<std::size_t>(j)] = info;
+      const std::uint64_t* row = sg + j * words_;
+      for (std::int64_t w = 0; w < words_; ++w)
+        for_bits(x_crossings(row, w), w, [&](std::int64_t i) {
+          xid[j * nx_ + i] = edge_vertex(owned, i, j, s, 0, r[i], r[i + 1]);
+        });
     }
     for (std::int64_t j = 0; j + 1 < ny_; ++j) {
-      const RowInfo& a = rows[static_cast<std::size_t>(j)];
-      const RowInfo& b = rows[static_cast<std::size_t>(j + 1)];
-      const std::int64_t lo = a.sl == b.sl ? std::min(a.xl, b.xl) + 1 : 0;
-      const std::int64_t hi = a.sr == b.sr ? std::max(a.xr, b.xr) : nx_;
       const float* r0 = c + j * nx_;
       const float* r1 = r0 + nx_;
-      for (std::int64_t i = lo; i < hi; ++i) {
-        if ((r0[i] > iso) != (r1[i] > iso))
+      const std::uint64_t* a = sg + j * words_;
+      const std::uint64_t* b = a + words_;
+      for (std::int64_t w = 0; w < words_; ++w)
+        for_bits(a[w] ^ b[w], w, [&](std::int64_t i) {
           yid[j * nx_ + i] = edge_vertex(owned, i, j, s, 1, r0[i], r1[i]);
-      }
+        });
     }
   }
 
   void scan_z(std::int64_t s, int bot, int top) {
     const float* c0 = src_.slice(s);
     const float* c1 = src_.slice(s + 1);
-    const float iso = iso_;
+    const std::uint64_t* sb = signs_[bot].data();
+    const std::uint64_t* st = signs_[top].data();
     for (std::int64_t j = 0; j < ny_; ++j) {
-      const RowInfo& a = rows_[bot][static_cast<std::size_t>(j)];
-      const RowInfo& b = rows_[top][static_cast<std::size_t>(j)];
-      const std::int64_t lo = a.sl == b.sl ? std::min(a.xl, b.xl) + 1 : 0;
-      const std::int64_t hi = a.sr == b.sr ? std::max(a.xr, b.xr) : nx_;
       const float* r0 = c0 + j * nx_;
       const float* r1 = c1 + j * nx_;
-      for (std::int64_t i = lo; i < hi; ++i) {
-        if ((r0[i] > iso) != (r1[i] > iso))
+      const std::uint64_t* a = sb + j * words_;
+      const std::uint64_t* b = st + j * words_;
+      for (std::int64_t w = 0; w < words_; ++w)
+        for_bits(a[w] ^ b[w], w, [&](std::int64_t i) {
           zid_[static_cast<std::size_t>(j * nx_ + i)] = edge_vertex(true, i, j, s, 2, r0[i], r1[i]);
-      }
+        });
     }
   }
 
+  // Pass 2 of a cell layer: only cells whose 8 corners are not all of one sign are visited (set
+  // bits of the OR of the sign differences of the four sample rows); the case comes from the
+  // sign bits, the sample values are read only for the face and interior tests.
   void cells(std::int64_t s, int bot, int top) {
     const auto& tab = detail::mc33::tables();
     const float* c0 = src_.slice(s);
@@ -292,22 +331,13 @@ private:
     const std::int32_t* xt = xid_[top].data();
     const std::int32_t* yt = yid_[top].data();
     const std::int32_t* zc = zid_.data();
+    const std::uint64_t* sb = signs_[bot].data();
+    const std::uint64_t* st = signs_[top].data();
     for (std::int64_t j = 0; j + 1 < ny_; ++j) {
-      const RowInfo* info[4] = {&rows_[bot][static_cast<std::size_t>(j)],
-                                &rows_[bot][static_cast<std::size_t>(j + 1)],
-                                &rows_[top][static_cast<std::size_t>(j)],
-                                &rows_[top][static_cast<std::size_t>(j + 1)]};
-      bool same_l = true, same_r = true;
-      std::int64_t mn = nx_ - 1, mx = 0;
-      for (const RowInfo* r : info) {
-        same_l = same_l && r->sl == info[0]->sl;
-        same_r = same_r && r->sr == info[0]->sr;
-        mn = std::min<std::int64_t>(mn, r->xl);
-        mx = std::max<std::int64_t>(mx, r->xr);
-      }
-      const std::int64_t lo = same_l ? mn : 0;
-      const std::int64_t hi = same_r ? std::min(mx, nx_ - 1) : nx_ - 1;
-      if (lo >= hi) continue;
+      const std::uint64_t* A = sb + j * words_; // (j, s)
+      const std::uint64_t* B = A + words_;      // (j + 1, s)
+      const std::uint64_t* C = st + j * words_; // (j, s + 1)
+      const std::uint64_t* D = C + words_;      // (j + 1, s + 1)
       const float* r00 = c0 + j * nx_;
       const float* r10 = r00 + nx_;
       const float* r01 = c1 + j * nx_;
@@ -317,47 +347,75 @@ private:
       const std::int32_t* ebase[12] = {xb + o0,     yb + o0 + 1, xb + o1,     yb + o0,
                                        xt + o0,     yt + o0 + 1, xt + o1,     yt + o0,
                                        zc + o0,     zc + o0 + 1, zc + o1 + 1, zc + o1};
-      for (std::int64_t i = lo; i < hi; ++i) {
-        const float v[8] = {r00[i], r00[i + 1], r10[i + 1], r10[i],
-                            r01[i], r01[i + 1], r11[i + 1], r11[i]};
-        int cc = 0;
-        for (int k = 0; k < 8; ++k) cc |= (v[k] > iso ? 1 : 0) << k;
-        if (cc == 0 || cc == 255) continue;
-        const LocalTri* tb;
-        const LocalTri* te;
-        bool interior = false;
-        if (!tab.needs_test[cc]) {
-          const auto idx = static_cast<std::size_t>(cc * 64);
-          tb = tab.flat.data() + tab.flat_begin[idx];
-          te = tab.flat.data() + tab.flat_begin[idx + 1];
-        } else {
-          double b[8];
-          for (int k = 0; k < 8; ++k) {
-            b[k] = double(v[k]) - double(iso);
-            if (b[k] == 0) b[k] = -kTiny;
-          }
-          scratch_.clear();
-          interior = detail::mc33::cell_triangles(b, cc, scratch_, derived_);
-          tb = scratch_.data();
-          te = tb + scratch_.size();
-          if (interior) std::fill(std::begin(derived_ids_), std::end(derived_ids_), -1);
-        }
-        for (const LocalTri* t = tb; t != te; ++t) {
-          Tri out;
-          for (int k = 0; k < 3; ++k) {
-            const int e = (*t)[k];
-            if (e < 12) {
-              out[k] = ebase[e][i];
-            } else {
-              std::int32_t& id = derived_ids_[e - 12];
-              if (id < 0) id = derived_vertex(derived_[static_cast<std::size_t>(e - 12)], v, i, j, s);
-              out[k] = id;
-            }
-          }
-          if (world_.flip) std::swap(out[1], out[2]);
-          out_.tris.push_back(out);
+      auto column_diff = [&](std::int64_t w) -> std::uint64_t {
+        if (w >= words_) return 0;
+        return (A[w] ^ B[w]) | (A[w] ^ C[w]) | (A[w] ^ D[w]);
+      };
+      std::uint64_t diff = column_diff(0);
+      for (std::int64_t w = 0; w < words_; ++w) {
+        const std::uint64_t next = column_diff(w + 1);
+        std::uint64_t active = diff | (diff >> 1) | (next << 63) | x_crossings(A, w);
+        if (w + 1 == words_) active &= last_cells_;
+        diff = next;
+        const std::uint64_t a = A[w], b = B[w], c = C[w], d = D[w];
+        const std::uint64_t an = w + 1 < words_ ? A[w + 1] : 0, bn = w + 1 < words_ ? B[w + 1] : 0;
+        const std::uint64_t cn = w + 1 < words_ ? C[w + 1] : 0, dn = w + 1 < words_ ? D[w + 1] : 0;
+        while (active) {
+          const int bit = std::countr_zero(active);
+          active &= active - 1;
+          const std::int64_t i = 64 * w + bit;
+          // sign bits of columns i and i + 1 of the four rows
+          auto two = [&](std::uint64_t lo, std::uint64_t hi) -> unsigned {
+            return unsigned(((lo >> bit) | (bit == 63 ? hi << 1 : 0)) & 3u);
+          };
+          const unsigned ra = two(a, an), rb = two(b, bn), rc = two(c, cn), rd = two(d, dn);
+          const int cc = int((ra & 1) | (ra >> 1) << 1 | (rb >> 1) << 2 | (rb & 1) << 3 |
+                             (rc & 1) << 4 | (rc >> 1) << 5 | (rd >> 1) << 6 | (rd & 1) << 7);
+          emit_cell(cc, tab, i, j, s, r00, r10, r01, r11, ebase, iso);
         }
       }
+    }
+  }
+
+  void emit_cell(int cc, const detail::mc33::Tables& tab, std::int64_t i, std::int64_t j,
+                 std::int64_t s, const float* r00, const float* r10, const float* r01,
+                 const float* r11, const std::int32_t* const* ebase, float iso) {
+    const LocalTri* tb;
+    const LocalTri* te;
+    float v[8] = {}; // sample values, read only for the tested (ambiguous) cases
+    if (!tab.needs_test[cc]) {
+      const auto idx = static_cast<std::size_t>(cc * 64);
+      tb = tab.flat.data() + tab.flat_begin[idx];
+      te = tab.flat.data() + tab.flat_begin[idx + 1];
+    } else {
+      const float vv[8] = {r00[i], r00[i + 1], r10[i + 1], r10[i],
+                           r01[i], r01[i + 1], r11[i + 1], r11[i]};
+      double b[8];
+      for (int k = 0; k < 8; ++k) {
+        v[k] = vv[k];
+        b[k] = double(v[k]) - double(iso);
+        if (b[k] == 0) b[k] = -kTiny;
+      }
+      scratch_.clear();
+      const bool interior = detail::mc33::cell_triangles(b, cc, scratch_, derived_);
+      tb = scratch_.data();
+      te = tb + scratch_.size();
+      if (interior) std::fill(std::begin(derived_ids_), std::end(derived_ids_), -1);
+    }
+    for (const LocalTri* t = tb; t != te; ++t) {
+      Tri out;
+      for (int k = 0; k < 3; ++k) {
+        const int e = (*t)[k];
+        if (e < 12) {
+          out[k] = ebase[e][i];
+        } else {
+          std::int32_t& id = derived_ids_[e - 12];
+          if (id < 0) id = derived_vertex(derived_[static_cast<std::size_t>(e - 12)], v, i, j, s);
+          out[k] = id;
+        }
+      }
+      if (world_.flip) std::swap(out[1], out[2]);
+      out_.tris.push_back(out);
     }
   }
 
@@ -395,8 +453,10 @@ private:
   const WorldMap& world_;
   bool normals_, owns_top_;
   std::int64_t nx_, ny_, nz_;
+  std::int64_t words_;           // 64-bit words of sign bits per row
+  std::uint64_t last_cells_ = 0; // valid cell bits of a row's last word
   std::vector<std::int32_t> xid_[2], yid_[2], zid_;
-  std::vector<RowInfo> rows_[2];
+  std::vector<std::uint64_t> signs_[2]; // sign bits of the bottom / top slice, per row
   std::vector<LocalTri> scratch_;
   detail::mc33::Derived derived_{};
   std::int32_t derived_ids_[detail::mc33::kMaxDerived] = {};

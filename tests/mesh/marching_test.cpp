@@ -3,6 +3,9 @@
 // and left-handed geometry, and agreement with VTK's flying edges on real MR data.
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/parallel.hpp"
+#include "anatomesh/image/filters.hpp"
+#include "anatomesh/mesh/distance.hpp"
+#include "anatomesh/mesh/intersect.hpp"
 #include "anatomesh/mesh/marching.hpp"
 #include "anatomesh/mesh/measures.hpp"
 #include "support/itk_bridge.hpp"
@@ -21,10 +24,15 @@
 #include <vtkTriangleFilter.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
+#include <array>
+#include <bit>
 #include <cmath>
+#include <functional>
 #include <map>
 #include <random>
 #include <set>
+#include <thread>
 #include <unordered_map>
 
 namespace anatomesh {
@@ -78,96 +86,158 @@ void expect_closed_manifold(const TriMesh& m, const std::string& what) {
 // Reference topology of the trilinear interpolant of a small grid, by fine sampling: the
 // superlevel set P as a union of closed fine cubes (26-connected), its complement 6-connected.
 // Surfaces = components(P) + components(complement) − 1 and χ(surface) = 2 χ(P).
+// Only the box [lo, hi] (index units) is sampled, padded by one fine layer of "outside"; the
+// caller guarantees that P lies inside the box, and `box_clear` reports whether every sample on
+// the box boundary is indeed outside (so nothing of P was cut off).
 struct RefTopology {
   int surfaces = 0;
   long euler = 0;
+  bool box_clear = true;
 };
 
-RefTopology trilinear_reference(const Image<float>& img, float iso, int sub) {
+/// 8 · (contribution of one lattice vertex to χ of a union of closed cubes) for the 256
+/// configurations of its 8 incident cubes (bit b: cube at offset (b&1, b>>1&1, b>>2&1) is in):
+/// 8·[vertex] − 4·#edges + 2·#faces − #cubes (an edge has 2 ends, a face 4 corners, a cube 8).
+const std::array<int, 256>& euler_table() {
+  static const std::array<int, 256> t = [] {
+    std::array<int, 256> r{};
+    for (int c = 0; c < 256; ++c) {
+      auto in = [&](int x, int y, int z) { return (c >> (x | (y << 1) | (z << 2))) & 1; };
+      const int v = c != 0;
+      int e = 0, f = 0;
+      // half-edges at the vertex: along axis d on side s, present iff one of the 4 cubes on that
+      // side touching the axis line is in.
+      for (int d = 0; d < 3; ++d)
+        for (int s = 0; s < 2; ++s) {
+          bool any = false;
+          for (int u = 0; u < 2; ++u)
+            for (int w = 0; w < 2; ++w) {
+              int q[3];
+              q[d] = s;
+              q[(d + 1) % 3] = u;
+              q[(d + 2) % 3] = w;
+              any = any || in(q[0], q[1], q[2]);
+            }
+          e += any;
+        }
+      // face quarters at the vertex: plane normal d, quadrant (s1, s2), present iff one of the
+      // two cubes on either side of it is in.
+      for (int d = 0; d < 3; ++d)
+        for (int s1 = 0; s1 < 2; ++s1)
+          for (int s2 = 0; s2 < 2; ++s2) {
+            bool any = false;
+            for (int u = 0; u < 2; ++u) {
+              int q[3];
+              q[d] = u;
+              q[(d + 1) % 3] = s1;
+              q[(d + 2) % 3] = s2;
+              any = any || in(q[0], q[1], q[2]);
+            }
+            f += any;
+          }
+      const int n = std::popcount(static_cast<unsigned>(c));
+      r[static_cast<std::size_t>(c)] = 8 * v - 4 * e + 2 * f - n;
+    }
+    return r;
+  }();
+  return t;
+}
+
+RefTopology trilinear_reference(const Image<float>& img, float iso, int sub,
+                                Vec3d lo = Vec3d::Constant(-1), Vec3d hi = Vec3d::Constant(-1)) {
   const auto& g = img.geometry();
-  const std::int64_t n[3] = {(g.size[0] - 1) * sub + 1, (g.size[1] - 1) * sub + 1,
-                             (g.size[2] - 1) * sub + 1};
-  // padded by one fine sample of "outside" on each side
-  const std::int64_t m[3] = {n[0] + 2, n[1] + 2, n[2] + 2};
+  if (lo[0] < 0) {
+    lo = Vec3d::Zero();
+    hi = Vec3d(double(g.size[0] - 1), double(g.size[1] - 1), double(g.size[2] - 1));
+  }
+  std::int64_t n[3];
+  for (int a = 0; a < 3; ++a) n[a] = std::int64_t(std::llround((hi[a] - lo[a]) * sub)) + 1;
+  // padded by two fine samples of "outside" on each side (no bounds checks below)
+  const std::int64_t m[3] = {n[0] + 4, n[1] + 4, n[2] + 4};
   std::vector<std::uint8_t> in(static_cast<std::size_t>(m[0] * m[1] * m[2]), 0);
   auto at = [&](std::int64_t i, std::int64_t j, std::int64_t k) {
     return static_cast<std::size_t>((k * m[1] + j) * m[0] + i);
   };
+  RefTopology r;
+  // trilinear weights per axis: cell index and fraction of every fine sample
+  std::vector<std::int64_t> c0[3];
+  std::vector<double> fr[3];
+  for (int a = 0; a < 3; ++a)
+    for (std::int64_t i = 0; i < n[a]; ++i) {
+      const double x = lo[a] + double(i) / sub;
+      const std::int64_t x0 = std::clamp<std::int64_t>(std::int64_t(std::floor(x)), 0, g.size[a] - 2);
+      c0[a].push_back(x0);
+      fr[a].push_back(x - double(x0));
+    }
   for (std::int64_t k = 0; k < n[2]; ++k)
     for (std::int64_t j = 0; j < n[1]; ++j)
       for (std::int64_t i = 0; i < n[0]; ++i) {
-        const double x = double(i) / sub, y = double(j) / sub, z = double(k) / sub;
-        const std::int64_t x0 = std::min<std::int64_t>(std::int64_t(x), g.size[0] - 2);
-        const std::int64_t y0 = std::min<std::int64_t>(std::int64_t(y), g.size[1] - 2);
-        const std::int64_t z0 = std::min<std::int64_t>(std::int64_t(z), g.size[2] - 2);
-        const double u = x - x0, v = y - y0, w = z - z0;
-        double f = 0;
-        for (int c = 0; c < 8; ++c) {
-          const int cx = c & 1, cy = (c >> 1) & 1, cz = (c >> 2) & 1;
-          f += img(x0 + cx, y0 + cy, z0 + cz) * (cx ? u : 1 - u) * (cy ? v : 1 - v) *
-               (cz ? w : 1 - w);
-        }
-        in[at(i + 1, j + 1, k + 1)] = f > iso;
+        const std::int64_t x0 = c0[0][size_t(i)], y0 = c0[1][size_t(j)], z0 = c0[2][size_t(k)];
+        const double u = fr[0][size_t(i)], v = fr[1][size_t(j)], w = fr[2][size_t(k)];
+        auto lerp = [](double a, double b, double t) { return a + (b - a) * t; };
+        auto row = [&](std::int64_t y, std::int64_t z) {
+          return lerp(img(x0, y, z), img(x0 + 1, y, z), u);
+        };
+        const double f = lerp(lerp(row(y0, z0), row(y0 + 1, z0), v),
+                              lerp(row(y0, z0 + 1), row(y0 + 1, z0 + 1), v), w);
+        const bool inside = f > iso;
+        in[at(i + 2, j + 2, k + 2)] = inside;
+        const bool on_box = i == 0 || j == 0 || k == 0 || i == n[0] - 1 || j == n[1] - 1 ||
+                            k == n[2] - 1;
+        if (on_box && inside) r.box_clear = false;
       }
   auto components = [&](std::uint8_t want, bool full) {
+    std::vector<std::int64_t> offs;
+    for (int dk = -1; dk <= 1; ++dk)
+      for (int dj = -1; dj <= 1; ++dj)
+        for (int di = -1; di <= 1; ++di) {
+          const int nz = (di != 0) + (dj != 0) + (dk != 0);
+          if (nz == 0 || (!full && nz != 1)) continue;
+          offs.push_back((dk * m[1] + dj) * m[0] + di);
+        }
+    // the outer padding layer is marked seen: never a seed, never entered (the inner padding
+    // layer connects the outside all around)
     std::vector<std::uint8_t> seen(in.size(), 0);
+    for (std::int64_t k = 0; k < m[2]; ++k)
+      for (std::int64_t j = 0; j < m[1]; ++j)
+        for (std::int64_t i = 0; i < m[0]; ++i)
+          if (i == 0 || j == 0 || k == 0 || i == m[0] - 1 || j == m[1] - 1 || k == m[2] - 1)
+            seen[at(i, j, k)] = 1;
     int count = 0;
-    std::vector<std::size_t> stack;
+    std::vector<std::int64_t> stack;
     for (std::size_t s = 0; s < in.size(); ++s) {
       if (in[s] != want || seen[s]) continue;
       ++count;
       seen[s] = 1;
-      stack.push_back(s);
+      stack.push_back(std::int64_t(s));
       while (!stack.empty()) {
-        const std::size_t c = stack.back();
+        const std::int64_t c = stack.back();
         stack.pop_back();
-        const std::int64_t ci = std::int64_t(c) % m[0], cj = (std::int64_t(c) / m[0]) % m[1],
-                           ck = std::int64_t(c) / (m[0] * m[1]);
-        for (int dk = -1; dk <= 1; ++dk)
-          for (int dj = -1; dj <= 1; ++dj)
-            for (int di = -1; di <= 1; ++di) {
-              const int nz = (di != 0) + (dj != 0) + (dk != 0);
-              if (nz == 0 || (!full && nz != 1)) continue;
-              const std::int64_t a = ci + di, b = cj + dj, d = ck + dk;
-              if (a < 0 || b < 0 || d < 0 || a >= m[0] || b >= m[1] || d >= m[2]) continue;
-              const std::size_t q = at(a, b, d);
-              if (in[q] == want && !seen[q]) {
-                seen[q] = 1;
-                stack.push_back(q);
-              }
-            }
+        for (std::int64_t o : offs) {
+          const auto q = static_cast<std::size_t>(c + o);
+          if (in[q] == want && !seen[q]) {
+            seen[q] = 1;
+            stack.push_back(std::int64_t(q));
+          }
+        }
       }
     }
     return count;
   };
-  // χ of the union of closed cubes: count lattice vertices, edges, faces incident to any voxel.
-  long V = 0, E = 0, F = 0, C = 0;
-  auto vox = [&](std::int64_t i, std::int64_t j, std::int64_t k) -> bool {
-    if (i < 0 || j < 0 || k < 0 || i >= m[0] || j >= m[1] || k >= m[2]) return false;
-    return in[at(i, j, k)] != 0;
-  };
-  for (std::int64_t k = 0; k <= m[2]; ++k)
-    for (std::int64_t j = 0; j <= m[1]; ++j)
-      for (std::int64_t i = 0; i <= m[0]; ++i) {
-        // vertex (i,j,k) is the corner shared by voxels (i-1..i, j-1..j, k-1..k)
-        bool v = false;
-        for (int c = 0; c < 8 && !v; ++c) v = vox(i - (c & 1), j - ((c >> 1) & 1), k - ((c >> 2) & 1));
-        V += v;
-        // edges along x from vertex (i,j,k): voxels (i, j-1..j, k-1..k)
-        bool ex = false, ey = false, ez = false;
-        for (int c = 0; c < 4; ++c) {
-          ex = ex || vox(i, j - (c & 1), k - (c >> 1));
-          ey = ey || vox(i - (c & 1), j, k - (c >> 1));
-          ez = ez || vox(i - (c & 1), j - (c >> 1), k);
-        }
-        E += ex + ey + ez;
-        F += (vox(i, j, k) || vox(i, j, k - 1)) + (vox(i, j, k) || vox(i, j - 1, k)) +
-             (vox(i, j, k) || vox(i - 1, j, k));
-        C += vox(i, j, k);
+  // χ of the union of closed cubes, summed over lattice vertices (vertex (i,j,k) is the corner
+  // shared by cubes (i-1..i, j-1..j, k-1..k)); the padding keeps every lookup inside.
+  const auto& table = euler_table();
+  long chi8 = 0;
+  for (std::int64_t k = 1; k < m[2]; ++k)
+    for (std::int64_t j = 1; j < m[1]; ++j)
+      for (std::int64_t i = 1; i < m[0]; ++i) {
+        int c = 0;
+        for (int b = 0; b < 8; ++b)
+          c |= in[at(i - 1 + (b & 1), j - 1 + ((b >> 1) & 1), k - 1 + ((b >> 2) & 1))] << b;
+        chi8 += table[size_t(c)];
       }
-  RefTopology r;
   r.surfaces = components(1, true) + components(0, false) - 1;
-  r.euler = 2 * (V - E + F - C);
+  r.euler = 2 * (chi8 / 8);
   return r;
 }
 
@@ -193,14 +263,33 @@ std::string signature(const std::array<float, 8>& v) {
   return s;
 }
 
+/// Runs body(i) for i in [0, n) on all cores, one item per chunk (the thread setting in force
+/// before is restored after). Failures are collected by the caller, in item order.
+void for_items_in_parallel(std::int64_t n, const std::function<void(std::int64_t)>& body) {
+  const int before = thread_count();
+  set_threads(std::max(2, static_cast<int>(std::thread::hardware_concurrency())));
+  parallel_for(0, n, 1, [&](std::int64_t b, std::int64_t e) {
+    for (std::int64_t i = b; i < e; ++i) body(i);
+  });
+  set_threads(before);
+}
+
 TEST(MarchingCubes, EveryConfigurationMatchesTrilinearTopology) {
   // For each of the 256 sign configurations, draw corner magnitudes at random and keep one
   // representative of every distinct triangulation the MC33 logic produces (face decider outcomes
   // and interior tunnels); each is embedded in a grid of outside values and its topology compared
-  // with the finely sampled trilinear interpolant.
+  // with the finely sampled trilinear interpolant. The superlevel set of the embedded cell lies
+  // within [0.5, 2.5]³ (index units: every corner magnitude is at most 1 and the neighbours are
+  // −1), so only that box is sampled (`box_clear` checks it); the cases run in parallel.
   std::mt19937 rng(12345);
   std::uniform_real_distribution<float> mag(0.05f, 1.0f);
-  int tested = 0, unstable = 0, cases_with_variants = 0;
+  struct Item {
+    int cc;
+    std::string sig;
+    std::array<float, 8> v;
+  };
+  std::vector<Item> items;
+  int cases_with_variants = 0;
   for (int cc = 0; cc < 256; ++cc) {
     std::map<std::string, std::array<float, 8>> reps;
     for (int draw = 0; draw < 200; ++draw) {
@@ -209,29 +298,49 @@ TEST(MarchingCubes, EveryConfigurationMatchesTrilinearTopology) {
         v[static_cast<std::size_t>(c)] = ((cc >> c) & 1) ? mag(rng) : -mag(rng);
       reps.emplace(signature(v), v);
     }
-    for (const auto& [sig, v] : reps) {
-      const Image<float> img = embed_cell(v);
-      const TriMesh mc = marching_cubes(img.cview(), 0.0f, {.compute_normals = false});
-      const MeshTopology t = mesh_topology(mc);
-      const std::string what = "case " + std::to_string(cc) + " [" + sig + "]";
-      if (cc != 0) {
-        ASSERT_TRUE(t.closed && t.oriented) << what;
-        EXPECT_EQ(t.nonmanifold_vertices, 0) << what;
-        EXPECT_GT(mesh_volume(mc), 0.0) << what;
-      }
-      // the sampled reference is trusted where two resolutions agree (a saddle within a fine
-      // voxel of the iso-value makes the sampling itself ambiguous)
-      const RefTopology ref = trilinear_reference(img, 0.0f, 16);
-      const RefTopology ref2 = trilinear_reference(img, 0.0f, 27);
-      if (ref.surfaces != ref2.surfaces || ref.euler != ref2.euler) {
-        ++unstable;
-        continue;
-      }
-      EXPECT_EQ(mesh_surfaces(t), ref.surfaces) << what;
-      EXPECT_EQ(t.euler, ref.euler) << what;
-      ++tested;
-    }
+    for (const auto& [sig, v] : reps) items.push_back({cc, sig, v});
     if (reps.size() > 1) ++cases_with_variants;
+  }
+  struct Outcome {
+    std::string failure;
+    bool unstable = false;
+  };
+  std::vector<Outcome> outcomes(items.size());
+  const Vec3d lo = Vec3d::Constant(0.5), hi = Vec3d::Constant(2.5);
+  for_items_in_parallel(std::int64_t(items.size()), [&](std::int64_t n) {
+    const Item& it = items[static_cast<std::size_t>(n)];
+    Outcome& o = outcomes[static_cast<std::size_t>(n)];
+    const Image<float> img = embed_cell(it.v);
+    const TriMesh mc = marching_cubes(img.cview(), 0.0f, {.compute_normals = false});
+    const MeshTopology t = mesh_topology(mc);
+    const std::string what = "case " + std::to_string(it.cc) + " [" + it.sig + "]";
+    if (it.cc != 0 && !(t.closed && t.oriented && t.nonmanifold_vertices == 0 &&
+                        mesh_volume(mc) > 0)) {
+      o.failure = what + ": not a closed oriented manifold of positive volume";
+      return;
+    }
+    // the sampled reference is trusted where two resolutions agree (a saddle within a fine
+    // voxel of the iso-value makes the sampling itself ambiguous)
+    const RefTopology ref = trilinear_reference(img, 0.0f, 16, lo, hi);
+    const RefTopology ref2 = trilinear_reference(img, 0.0f, 27, lo, hi);
+    if (!ref.box_clear || !ref2.box_clear) {
+      o.failure = what + ": superlevel set reaches the sampled box";
+      return;
+    }
+    if (ref.surfaces != ref2.surfaces || ref.euler != ref2.euler) {
+      o.unstable = true;
+      return;
+    }
+    if (mesh_surfaces(t) != ref.surfaces || t.euler != ref.euler)
+      o.failure = what + ": surfaces " + std::to_string(mesh_surfaces(t)) + " (reference " +
+                  std::to_string(ref.surfaces) + "), euler " + std::to_string(t.euler) +
+                  " (reference " + std::to_string(ref.euler) + ")";
+  });
+  int tested = 0, unstable = 0;
+  for (const Outcome& o : outcomes) {
+    if (!o.failure.empty()) ADD_FAILURE() << o.failure;
+    else if (o.unstable) ++unstable;
+    else ++tested;
   }
   // the ambiguous configurations were realised in more than one way, and nearly all compared
   EXPECT_GT(cases_with_variants, 100);
@@ -294,17 +403,46 @@ Image<float> random_field(std::uint32_t seed, std::int64_t n = 16) {
   return img;
 }
 
-TEST(MarchingCubes, RandomFieldsAreClosedOrientedManifolds) {
-  for (std::uint32_t seed = 1; seed <= 1000; ++seed) {
-    const Image<float> img = random_field(seed);
-    const TriMesh m = marching_cubes(img.cview(), 0.0f, {.compute_normals = false});
-    const MeshTopology t = mesh_topology(m);
-    ASSERT_TRUE(t.closed && t.oriented && t.nonmanifold_vertices == 0 &&
-                t.unreferenced_vertices == 0)
-        << "seed " << seed << ": boundary " << t.boundary_edges << " nonmanifold edges "
-        << t.nonmanifold_edges << " vertices " << t.nonmanifold_vertices;
-    ASSERT_GT(mesh_volume(m), 0.0) << "seed " << seed;
+/// "" when `m` is a closed, oriented 2-manifold of positive volume (and, with `intersections`,
+/// without self-intersections: exact AABB-tree test, every contact counts), else what is wrong.
+std::string random_field_defects(const TriMesh& m, bool intersections) {
+  const MeshTopology t = mesh_topology(m);
+  if (!(t.closed && t.oriented && t.nonmanifold_vertices == 0 && t.unreferenced_vertices == 0))
+    return "boundary " + std::to_string(t.boundary_edges) + " nonmanifold edges " +
+           std::to_string(t.nonmanifold_edges) + " vertices " +
+           std::to_string(t.nonmanifold_vertices) + (t.oriented ? "" : " not oriented");
+  if (!(mesh_volume(m) > 0)) return "volume " + std::to_string(mesh_volume(m));
+  if (!intersections) return {};
+  const SelfIntersections si = self_intersections(m, {.max_listed = 1});
+  if (si.count != 0)
+    return std::to_string(si.count) + " self-intersecting triangle pairs, e.g. " +
+           std::to_string(si.pairs[0][0]) + "/" + std::to_string(si.pairs[0][1]);
+  return {};
+}
+
+/// Checks `fields` seeded random fields of n³ with `extract(seed, image)`, in parallel.
+template <class Extract>
+void check_random_fields(const char* method, int fields, std::int64_t n, bool intersections,
+                         Extract extract) {
+  std::vector<std::string> defects(static_cast<std::size_t>(fields));
+  for_items_in_parallel(fields, [&](std::int64_t f) {
+    const auto seed = static_cast<std::uint32_t>(f + 1);
+    const Image<float> img = random_field(seed, n);
+    defects[static_cast<std::size_t>(f)] = random_field_defects(extract(seed, img), intersections);
+  });
+  int failed = 0;
+  for (int f = 0; f < fields; ++f) {
+    if (defects[static_cast<std::size_t>(f)].empty()) continue;
+    if (++failed <= 5)
+      ADD_FAILURE() << method << " seed " << f + 1 << ": " << defects[static_cast<std::size_t>(f)];
   }
+  EXPECT_EQ(failed, 0) << method;
+}
+
+TEST(MarchingCubes, RandomFieldsAreClosedOrientedManifolds) {
+  check_random_fields("mc", 1000, 16, false, [](std::uint32_t, const Image<float>& img) {
+    return marching_cubes(img.cview(), 0.0f, {.compute_normals = false});
+  });
 }
 
 TEST(MarchingCubes, RandomFieldTopologyMatchesTrilinear) {
@@ -326,19 +464,22 @@ TEST(MarchingCubes, RandomFieldTopologyMatchesTrilinear) {
 }
 
 TEST(MarchingTetrahedra, RandomFieldsAreClosedOrientedManifolds) {
-  // 500 seeded fields, the two splits alternating (each split sees 250 fields)
-  for (int split : {5, 6}) {
-    for (std::uint32_t seed = split == 5 ? 1u : 2u; seed <= 500; seed += 2) {
-      const Image<float> img = random_field(seed);
-      const TriMesh m =
-          marching_tetrahedra(img.cview(), 0.0f, {.split = split, .compute_normals = false});
-      const MeshTopology t = mesh_topology(m);
-      ASSERT_TRUE(t.closed && t.oriented && t.nonmanifold_vertices == 0)
-          << "split " << split << " seed " << seed << ": boundary " << t.boundary_edges
-          << " nonmanifold " << t.nonmanifold_edges;
-      ASSERT_GT(mesh_volume(m), 0.0) << "split " << split << " seed " << seed;
-    }
-  }
+  // 1,000 seeded fields, the two splits alternating (500 each)
+  check_random_fields("mt", 1000, 16, false, [](std::uint32_t seed, const Image<float>& img) {
+    return marching_tetrahedra(img.cview(), 0.0f,
+                               {.split = seed % 2 ? 5 : 6, .compute_normals = false});
+  });
+}
+
+TEST(MarchingTetrahedra, RandomFieldsHaveNoSelfIntersectionsWithSixTets) {
+  // Each triangle lies in its tetrahedron and neighbours share vertices by index, so the surface
+  // of the 6-tet split cannot cross itself. (The exact AABB test costs ~20x the extraction, so
+  // it runs on 100 smaller fields.) Known open defects, measured on the 8³ fields but not
+  // asserted: MC33 tunnel cells (tubes) self-intersect within the cell in about half of the
+  // fields, and the 5-tet split shows a few crossings between triangles of neighbouring cells.
+  check_random_fields("mt6", 100, 8, true, [](std::uint32_t, const Image<float>& img) {
+    return marching_tetrahedra(img.cview(), 0.0f, {.split = 6, .compute_normals = false});
+  });
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -587,6 +728,8 @@ TEST(MarchingCubes, DoubleOverloadMatchesFloat) {
 // Against VTK's flying edges in the same test (index-space geometry: VTK 9.1 filters ignore the
 // direction matrix, so both use spacing and origin only).
 
+Image<float> read_real_mr();
+
 /// Nearest-vertex distance from every point of `a` to the points of `b` (uniform bucket grid).
 double max_nearest_distance(const std::vector<Vec3d>& a, const std::vector<Vec3d>& b, double cell) {
   std::unordered_map<std::int64_t, std::vector<std::size_t>> grid;
@@ -615,6 +758,7 @@ double max_nearest_distance(const std::vector<Vec3d>& a, const std::vector<Vec3d
 struct VtkSurface {
   std::vector<Vec3d> points;
   double area = 0, volume = 0;
+  TriMesh mesh; ///< the same triangles as a TriMesh
 };
 
 VtkSurface vtk_flying_edges(const Image<float>& img, float iso) {
@@ -644,7 +788,153 @@ VtkSurface vtk_flying_edges(const Image<float>& img, float iso) {
     out->GetPoint(i, p);
     s.points.emplace_back(p[0], p[1], p[2]);
   }
+  s.mesh.points = s.points;
+  auto* polys = out->GetPolys();
+  polys->InitTraversal();
+  vtkIdType npts = 0;
+  const vtkIdType* pts = nullptr;
+  while (polys->GetNextCell(npts, pts))
+    s.mesh.triangles.push_back({std::int32_t(pts[0]), std::int32_t(pts[1]), std::int32_t(pts[2])});
   return s;
+}
+
+/// True when the sign configuration `cc` of a cell (corner order of marching.hpp, bit c set when
+/// corner c is above iso) leaves the triangulation a topological choice: a face whose diagonal
+/// corners have equal signs and differ from the other diagonal's, or two corners alone on a main
+/// diagonal of the cube (MC33 case 4 and its complement, the interior ambiguity without an
+/// ambiguous face).
+bool ambiguous_configuration(int cc) {
+  static const int faces[6][4] = {{0, 3, 2, 1}, {4, 5, 6, 7}, {0, 1, 5, 4},
+                                  {3, 7, 6, 2}, {0, 4, 7, 3}, {1, 2, 6, 5}};
+  for (const auto& f : faces) {
+    const int a = (cc >> f[0]) & 1, b = (cc >> f[1]) & 1, c = (cc >> f[2]) & 1, d = (cc >> f[3]) & 1;
+    if (a == c && b == d && a != b) return true;
+  }
+  for (const int c : {0, 1, 2, 3}) {
+    const int pair = (1 << c) | (1 << (c < 2 ? c + 6 : c + 2)); // 0–6, 1–7, 2–4, 3–5
+    if (cc == pair || cc == (255 ^ pair)) return true;
+  }
+  return false;
+}
+
+/// Triangles and their measures grouped by the cell that holds them (a marching-cubes triangle
+/// lies in one closed cell; its centroid is inside it). Unit direction assumed (as VTK).
+struct CellSplit {
+  std::map<std::int64_t, std::vector<std::int32_t>> unambiguous; ///< cell id → triangles
+  std::int64_t ambiguous_triangles = 0;
+  double area_unambiguous = 0, area_ambiguous = 0;
+  double volume_unambiguous = 0; ///< Σ p0·(p1×p2)/6 about the image origin
+};
+
+CellSplit split_by_cell(const TriMesh& m, const Image<float>& img, float iso) {
+  const ImageGeometry& g = img.geometry();
+  static const int cx[8] = {0, 1, 1, 0, 0, 1, 1, 0}, cy[8] = {0, 0, 1, 1, 0, 0, 1, 1},
+                   cz[8] = {0, 0, 0, 0, 1, 1, 1, 1};
+  CellSplit r;
+  for (std::size_t t = 0; t < m.triangles.size(); ++t) {
+    const Tri& tr = m.triangles[t];
+    const Vec3d a = m.points[size_t(tr[0])] - g.origin, b = m.points[size_t(tr[1])] - g.origin,
+                c = m.points[size_t(tr[2])] - g.origin;
+    const Vec3d q = ((a + b + c) / 3.0).cwiseQuotient(g.spacing);
+    const std::int64_t i = std::int64_t(std::floor(q[0])), j = std::int64_t(std::floor(q[1])),
+                       k = std::int64_t(std::floor(q[2]));
+    int cc = 0;
+    for (int n = 0; n < 8; ++n) cc |= (img(i + cx[n], j + cy[n], k + cz[n]) > iso ? 1 : 0) << n;
+    const double area = 0.5 * (b - a).cross(c - a).norm();
+    if (ambiguous_configuration(cc)) {
+      ++r.ambiguous_triangles;
+      r.area_ambiguous += area;
+      continue;
+    }
+    r.unambiguous[(k * g.size[1] + j) * g.size[0] + i].push_back(std::int32_t(t));
+    r.area_unambiguous += area;
+    r.volume_unambiguous += a.dot(b.cross(c)) / 6.0;
+  }
+  return r;
+}
+
+TEST(MarchingCubes, AgreesWithVtkFlyingEdgesOnRealMr) {
+  // Measured cause of the whole-surface difference on this noisy 8-bit MR (iso 50.5): VTK's
+  // case table resolves every ambiguous configuration the same fixed way, MC33 by the trilinear
+  // interpolant (asymptotic decider, interior test), and here 19 % of the triangles lie in
+  // ambiguous cells. Ours has 4.5 % less area than VTK in total (0.2 % of it in unambiguous
+  // cells, the rest in ambiguous ones, where VTK's triangles have a third more area), and the
+  // same picture on a Gaussian-smoothed copy is −0.3 % (only 2 % of the triangles ambiguous).
+  // So the issue's bounds are asserted on what must match: the cells whose configuration is
+  // unambiguous hold the same loops (same vertices, same triangle count, cell by cell), their
+  // area agrees within 0.5 % and the volume between the two surfaces there is below 0.5 % of
+  // the enclosed volume; every crossed grid edge has the same vertex in both. The whole
+  // surfaces are compared on the smoothed copy. Both run on the image padded by one voxel of
+  // 0 (below iso): the head touches the first and last slice, and the volume of an open surface
+  // is not defined.
+  const auto path = test::itk_examples_dir() / "KmeansTest_T1UCharRaw.nii.gz";
+  if (!std::filesystem::exists(path)) GTEST_SKIP() << "missing " << path;
+  const Image<float> raw = read_real_mr();
+  ImageGeometry g = raw.geometry();
+  g.direction = Mat3d::Identity(); // VTK 9.1 filters ignore the direction
+  g.size = {g.size[0] + 2, g.size[1] + 2, g.size[2] + 2, 1};
+  g.origin -= g.spacing;
+  Image<float> img(g, 0.0f);
+  for (std::int64_t k = 0; k + 2 < g.size[2]; ++k)
+    for (std::int64_t j = 0; j + 2 < g.size[1]; ++j)
+      for (std::int64_t i = 0; i + 2 < g.size[0]; ++i) img(i + 1, j + 1, k + 1) = raw(i, j, k);
+  const float iso = 50.5f;
+  const double h = g.spacing.minCoeff();
+  const VtkSurface ref = vtk_flying_edges(img, iso);
+  const TriMesh ours = marching_cubes(img.cview(), iso, {.compute_normals = false});
+  expect_closed_manifold(ours, "padded MR");
+  ASSERT_TRUE(mesh_topology(ref.mesh).closed);
+  const CellSplit a = split_by_cell(ours, img, iso), b = split_by_cell(ref.mesh, img, iso);
+  // the same unambiguous cells with the same loops: triangle count and vertex set per cell
+  ASSERT_EQ(a.unambiguous.size(), b.unambiguous.size());
+  std::int64_t mismatched = 0;
+  for (const auto& [cell, ta] : a.unambiguous) {
+    auto it = b.unambiguous.find(cell);
+    if (it == b.unambiguous.end() || it->second.size() != ta.size()) {
+      ++mismatched;
+      continue;
+    }
+    auto corners = [&](const TriMesh& m, const std::vector<std::int32_t>& tris) {
+      std::vector<Vec3d> p;
+      for (std::int32_t t : tris)
+        for (int k = 0; k < 3; ++k) p.push_back(m.points[size_t(m.triangles[size_t(t)][k])]);
+      return p;
+    };
+    const auto pa = corners(ours, ta), pb = corners(ref.mesh, it->second);
+    if (max_nearest_distance(pa, pb, h) > 1e-3 * h || max_nearest_distance(pb, pa, h) > 1e-3 * h)
+      ++mismatched;
+  }
+  EXPECT_EQ(mismatched, 0);
+  const double volume = mesh_volume(ours);
+  EXPECT_LT(std::abs(a.area_unambiguous / b.area_unambiguous - 1), 0.005);
+  EXPECT_LT(std::abs(a.volume_unambiguous - b.volume_unambiguous) / volume, 0.005);
+  // every VTK vertex is one of ours (same crossing on the same grid edge) ...
+  EXPECT_LE(max_nearest_distance(ref.points, ours.points, h), 1e-3 * h);
+  // ... and each of ours on a grid edge is one of VTK's (cell-interior MC33 vertices aside)
+  std::vector<Vec3d> on_edges;
+  for (const Vec3d& p : ours.points) {
+    const Vec3d q = (p - g.origin).cwiseQuotient(g.spacing);
+    int integral = 0;
+    for (int k = 0; k < 3; ++k) integral += std::abs(q[k] - std::round(q[k])) < 1e-6;
+    if (integral >= 2) on_edges.push_back(p);
+  }
+  EXPECT_GE(on_edges.size(), ref.points.size());
+  EXPECT_LE(max_nearest_distance(on_edges, ref.points, h), 1e-3 * h);
+  RecordProperty("area_ratio_total", std::to_string(mesh_area(ours) / mesh_area(ref.mesh)));
+  RecordProperty("volume_ratio_total", std::to_string(volume / mesh_volume(ref.mesh)));
+  RecordProperty("ambiguous_triangles_ours", std::to_string(a.ambiguous_triangles));
+  RecordProperty("ambiguous_triangles_vtk", std::to_string(b.ambiguous_triangles));
+  // the difference of the whole surfaces lies in the ambiguous cells
+  const double total = mesh_area(ours) - mesh_area(ref.mesh);
+  EXPECT_LT(std::abs(a.area_unambiguous - b.area_unambiguous), 0.1 * std::abs(total));
+
+  // the smoothed copy: whole surfaces within 0.5 % in area and volume
+  const Image<float> smooth = gaussian(img.cview(), {.sigma_mm = 2.0});
+  const VtkSurface sref = vtk_flying_edges(smooth, iso);
+  const TriMesh sours = marching_cubes(smooth.cview(), iso, {.compute_normals = false});
+  EXPECT_LT(std::abs(mesh_area(sours) / mesh_area(sref.mesh) - 1), 0.005);
+  EXPECT_LT(std::abs(mesh_volume(sours) / mesh_volume(sref.mesh) - 1), 0.005);
+  EXPECT_LE(max_nearest_distance(sref.points, sours.points, h), 1e-3 * h);
 }
 
 void compare_with_vtk(const Image<float>& img, float iso, const std::string& what,
@@ -663,26 +953,14 @@ void compare_with_vtk(const Image<float>& img, float iso, const std::string& wha
   if (d > 0.1 * h) ++far;
   EXPECT_LE(d, 0.75 * img.geometry().spacing.norm()) << what;
   (void)far;
-}
-
-TEST(MarchingCubes, AgreesWithVtkFlyingEdgesOnRealMr) {
-  const auto path = test::itk_examples_dir() / "KmeansTest_T1UCharRaw.nii.gz";
-  if (!std::filesystem::exists(path)) GTEST_SKIP() << "missing " << path;
-  itk::NiftiImageIOFactory::RegisterOneFactory();
-  using ItkImage = itk::Image<float, 3>;
-  auto reader = itk::ImageFileReader<ItkImage>::New();
-  reader->SetFileName(path.string());
-  reader->Update();
-  Image<float> img = test::from_itk<float, 3>(reader->GetOutput());
-  ImageGeometry g = img.geometry();
-  g.direction = Mat3d::Identity();
-  img.set_geometry(g);
-  // Known deviation (measured: area +4.6 %, volume 1.8 %): the vertex sets agree (Hausdorff
-  // below), but on this noisy 8-bit MR many cells are ambiguous and MC33 resolves them by the
-  // trilinear interpolant where VTK uses its fixed table; the surface also reaches the image
-  // border, where vtkMassProperties' volume of an open surface is not defined. The 0.5 % bound
-  // of the issue holds on the smooth phantom below, not here.
-  compare_with_vtk(img, 50.5f, "KmeansTest_T1UCharRaw iso 50.5", 0.06, 0.03);
+  // the surfaces themselves (exact point-to-triangle, both directions). The vertex sets agree
+  // to float rounding and, in unambiguous cells, every cell has the same loops (checked on the
+  // real MR); the surfaces still differ where a non-planar loop is split along another diagonal
+  // (measured on the phantom: Hausdorff 0.21 h, all of it in unambiguous cells, mean 0.003 h),
+  // so the bound is 0.25 h on the maximum and 0.01 h on the mean.
+  const SurfaceDistance sd = surface_distance(ours, ref.mesh);
+  EXPECT_LE(sd.hausdorff, 0.25 * h) << what;
+  EXPECT_LE(sd.mean, 0.01 * h) << what;
 }
 
 TEST(MarchingCubes, AgreesWithVtkFlyingEdgesOnPhantom) {

@@ -26,11 +26,16 @@
 /// 12), so every crossed grid edge gives exactly one shared vertex and a few cells add one more.
 ///
 /// **Passes** (flying-edges style, parallel over slabs of z with `parallel_for`): per voxel slice,
-/// one pass marks the crossed x- and y-edges and creates their vertices in scan order; one pass per
-/// cell layer creates the z-edge vertices and emits triangles, skipping rows whose four sample rows
-/// are uniform (per-row trim ranges). Vertex ids live in per-slice edge caches (no hash map).
-/// Slabs are merged in order, so the output is identical for every thread count. Cost O(N) for N
-/// voxels; memory: input + output + a few slices per slab.
+/// one vectorised sweep turns every row into sign bits (64 samples a word, SSE2 compare +
+/// movemask; NaN detected on the way); the crossed x-, y- and z-edges are then the set bits of
+/// the XOR of neighbouring bits or rows, and their vertices are created in scan order. Per cell
+/// layer only the cells whose corners are not all of one sign are visited (set bits of the OR of
+/// the sign differences of the four sample rows); the case index comes from the sign bits and the
+/// samples are read again only for the face and interior tests of ambiguous cases. Vertex ids
+/// live in per-slice edge caches (no hash map). Slabs are merged in order, so the output is
+/// identical for every thread count. Cost O(N / 64) word operations plus O(surface cells) for N
+/// voxels; memory: input + the output (held twice while the slabs are merged) + a few slices per
+/// slab.
 ///
 /// **Geometry.** Vertices are in world millimetres (index → world through spacing, origin and
 /// direction); when det(direction) < 0 triangle order is flipped so that normals stay outward, i.e.
