@@ -1,6 +1,9 @@
 # Each bench/*_bench.cpp is one Google Benchmark executable that times ours against the peer
 # (ITK / VTK) in the same run. Run them all with `make bench` (bench/run prints the ratios).
 find_package(benchmark REQUIRED)
+# mesh_bench's label peers (vtkDiscreteFlyingEdges3D, vtkDiscreteMarchingCubes) are in
+# FiltersGeneral, which no library target needs.
+find_package(VTK 9 REQUIRED COMPONENTS FiltersGeneral)
 file(GLOB bench_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cpp)
 get_property(bench_libs GLOBAL PROPERTY ANATOMESH_MODULE_TARGETS)
 foreach(src ${bench_srcs})
@@ -11,4 +14,7 @@ foreach(src ${bench_srcs})
   target_link_libraries(${name} PRIVATE ${bench_libs} benchmark::benchmark
                         ${ANATOMESH_ITK_LIBRARIES} ${ANATOMESH_VTK_LIBRARIES} TBB::tbb)
   vtk_module_autoinit(TARGETS ${name} MODULES ${ANATOMESH_VTK_LIBRARIES})
+  if(name STREQUAL "mesh_bench")
+    target_link_libraries(${name} PRIVATE VTK::FiltersGeneral)
+  endif()
 endforeach()
