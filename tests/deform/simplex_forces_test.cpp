@@ -1,4 +1,5 @@
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/deform/simplex_deformer.hpp"
 #include "anatomesh/deform/simplex_forces.hpp"
 #include "anatomesh/deform/simplex_segment.hpp"
 #include "anatomesh/image/phantom.hpp"
@@ -249,6 +250,8 @@ TEST(ExternalForces, SegmentANoisyEllipsoidWithEachForce) {
       so.target_vertices = 2000;
       const auto res = simplex_segment(ph.image, sphere_mesh(fov_centre(G), 7.0, 2), so);
       const double d = dice(voxelize(res.mesh.to_triangles(), G), ph.labels);
+      RecordProperty(std::string("dice_") + name(kind) + (oblique ? "_oblique" : "_axis"),
+                     std::to_string(d));
       EXPECT_GE(d, 0.97) << name(kind) << (oblique ? " oblique" : " axis-aligned");
     }
   }
@@ -346,4 +349,73 @@ TEST(InternalForces, CurvatureAdaptiveMetricConcentratesVerticesAtHighCurvature)
   EXPECT_THROW(internal_forces(start, compute_geometry(start), Neighborhoods::build(start, 1),
                                {.curvature_gain = 1.5}, nullptr, std::vector<Vec3d>{} = {}),
                ParameterError);
+}
+
+TEST(InternalForces, CheckerboardStabilityBoundIsMeasured) {
+  // The C1 force with uniform ε̃ is exactly the linear (W − I)p, whose most negative eigenvalue
+  // −2 belongs to the checkerboard mode of a bipartite mesh. The dual of a regular torus grid is
+  // bipartite (hexagonal). Scan α with the explicit scheme: the high-frequency content decays
+  // below the bound and grows above it; the measured bound must equal 2 − c (ALGORITHMS §4).
+  const SimplexMesh torus = SimplexMesh::dual_of(make_torus(8.0, 3.0, 24, 12));
+  const std::size_t n = torus.vertex_count();
+  std::vector<int> colour(n, -1);
+  colour[0] = 0;
+  std::vector<std::int32_t> stack{0};
+  bool bipartite = true;
+  while (!stack.empty()) {
+    const auto v = static_cast<std::size_t>(stack.back());
+    stack.pop_back();
+    for (auto w : torus.neighbors[v]) {
+      auto& cw = colour[static_cast<std::size_t>(w)];
+      if (cw < 0) {
+        cw = 1 - colour[v];
+        stack.push_back(w);
+      } else if (cw == colour[v]) {
+        bipartite = false;
+      }
+    }
+  }
+  ASSERT_TRUE(bipartite);
+  const auto g0 = compute_geometry(torus);
+  SimplexMesh start = torus;
+  for (std::size_t i = 0; i < n; ++i) start.points[i] += (colour[i] ? 0.05 : -0.05) * g0.normal[i];
+  auto roughness = [&](const SimplexMesh& m) { // RMS of p − mean of the neighbours
+    double s = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      Vec3d avg = Vec3d::Zero();
+      for (auto j : m.neighbors[i]) avg += m.points[static_cast<std::size_t>(j)] / 3.0;
+      s += (m.points[i] - avg).squaredNorm();
+    }
+    return std::sqrt(s / static_cast<double>(n));
+  };
+  const double r0 = roughness(start);
+  for (double c : {0.3, 0.7}) {
+    double last_stable = 0, first_unstable = 0;
+    // α on a 0.04 grid that avoids the marginal values 1.3 and 1.7 themselves.
+    for (double alpha = 1.01; alpha < 1.99; alpha += 0.04) {
+      SimplexDeformOptions opt;
+      opt.scheme = Scheme::explicit_euler;
+      opt.internal.regularity = Regularity::c1;
+      opt.alpha = alpha;
+      opt.damping = c;
+      opt.iterations = 150;
+      opt.tolerance_mm = 0;
+      opt.max_step_mm = 1e9;
+      SimplexDeformer d(start, nullptr, opt);
+      d.run();
+      const double r = roughness(d.mesh());
+      if (std::isfinite(r) && r < r0) {
+        EXPECT_EQ(first_unstable, 0.0) << "decay again above an unstable alpha, c " << c;
+        last_stable = alpha;
+      } else if (first_unstable == 0) {
+        EXPECT_GT(r, 10 * r0) << "neither decaying nor clearly growing at alpha " << alpha;
+        first_unstable = alpha;
+      }
+    }
+    ASSERT_GT(first_unstable, 0.0) << "no instability found for c " << c;
+    const double measured = 0.5 * (last_stable + first_unstable);
+    RecordProperty("measured_bound_damping_" + std::to_string(c), std::to_string(measured));
+    EXPECT_NEAR(measured, 2.0 - c, 0.04) << "damping " << c << ": stable up to " << last_stable
+                                         << ", unstable from " << first_unstable;
+  }
 }
