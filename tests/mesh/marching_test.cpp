@@ -205,6 +205,7 @@ RefTopology trilinear_reference(const Image<float>& img, float iso, int sub,
             seen[at(i, j, k)] = 1;
     int count = 0;
     std::vector<std::int64_t> stack;
+    stack.reserve(in.size()); // no regrowth while flooding
     for (std::size_t s = 0; s < in.size(); ++s) {
       if (in[s] != want || seen[s]) continue;
       ++count;
