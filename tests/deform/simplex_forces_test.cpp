@@ -3,6 +3,7 @@
 #include "anatomesh/deform/simplex_forces.hpp"
 #include "anatomesh/deform/simplex_segment.hpp"
 #include "anatomesh/image/phantom.hpp"
+#include "anatomesh/mesh/measures.hpp"
 #include "anatomesh/mesh/shapes.hpp"
 #include "anatomesh/mesh/voxelize.hpp"
 
@@ -417,5 +418,38 @@ TEST(InternalForces, CheckerboardStabilityBoundIsMeasured) {
     RecordProperty("measured_bound_damping_" + std::to_string(c), std::to_string(measured));
     EXPECT_NEAR(measured, 2.0 - c, 0.04) << "damping " << c << ": stable up to " << last_stable
                                          << ", unstable from " << first_unstable;
+  }
+}
+
+TEST(ExternalForces, TorusInitialisedAsTorusKeepsGenusOne) {
+  // Torus phantom (major radius 0.25 L, minor 0.10 L about world z) on an anisotropic grid; the
+  // model starts as a thinner torus (minor radius 0.6×) and must reach the surface with genus 1.
+  PhantomOptions po;
+  po.size = 52;
+  po.spacing = Vec3d(1.0, 1.1, 0.9);
+  po.noise_sigma = 5.0;
+  const Phantom ph = make_phantom(PhantomKind::torus, po);
+  const auto& G = ph.image.geometry();
+  const double L = 52.0 * 0.9;
+  SimplexMesh init = SimplexMesh::dual_of(make_torus(0.25 * L, 0.06 * L, 40, 14));
+  const Vec3d c = fov_centre(G);
+  for (auto& p : init.points) p += c;
+  ASSERT_EQ(init.genus(), 1);
+  for (auto kind : {ExternalForceKind::gradient, ExternalForceKind::region,
+                    ExternalForceKind::distance}) {
+    SimplexSegmentOptions so;
+    so.sigma_mm = 1.0;
+    so.force = kind;
+    so.search = {.range_mm = 3.0, .polarity = Polarity::bright};
+    so.deform.internal.regularity = Regularity::c2;
+    so.deform.schedule = parse_schedule("local");
+    so.deform.iterations = 150;
+    const auto res = simplex_segment(ph.image, init, so);
+    const TriMesh out = res.mesh.to_triangles();
+    EXPECT_EQ(mesh_topology(out).genus, 1) << name(kind);
+    EXPECT_EQ(res.mesh.genus(), 1) << name(kind);
+    const double d = dice(voxelize(out, G), ph.labels);
+    RecordProperty(std::string("torus_dice_") + name(kind), std::to_string(d));
+    EXPECT_GE(d, 0.93) << name(kind);
   }
 }
