@@ -79,6 +79,15 @@ TEST(SegmentCli, ThresholdGrowAndComponents) {
                                        {.lower = 60, .upper = 1000, .connectivity = 26});
   const Image<std::uint8_t> cli = cast_image<std::uint8_t>(to_float(read_image(grow)));
   EXPECT_EQ(cli.buffer(), lib.buffer());
+  // The same seed given in world LPS mm (--seed-world) grows the same region.
+  const Vec3d w = b.ph.image.geometry().index_to_world(
+      Vec3d(double(seed[0]), double(seed[1]), double(seed[2])));
+  const fs::path grow_w = b.dir / "grow_world.nii.gz";
+  r = run_cli("segment grow " + q(b.image) + " " + q(grow_w) + " --seed " + std::to_string(w.x()) +
+              "," + std::to_string(w.y()) + "," + std::to_string(w.z()) +
+              " --seed-world --lower 60 --upper 1000 --connectivity 26");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(cast_image<std::uint8_t>(to_float(read_image(grow_w))).buffer(), lib.buffer());
   r = run_cli("components " + q(grow) + " " + q(cc) + " --connectivity 6 --json");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto j = nlohmann::json::parse(r.out);
@@ -97,6 +106,12 @@ TEST(SegmentCli, BadInputGivesOneLineErrors) {
   };
   expect_fail(run_cli("segment grow " + q(b.image) + " " + q(out) +
                       " --seed 500,1,1 --lower 1 --upper 2"),
+              "--seed");
+  expect_fail(run_cli("segment grow " + q(b.image) + " " + q(out) +
+                      " --seed 1e4,0,0 --seed-world --lower 1 --upper 2"),
+              "--seed");
+  expect_fail(run_cli("segment confidence " + q(b.image) + " " + q(out) +
+                      " --seed 0,0,999 --multiplier 2 --iterations 2 --radius 1"),
               "--seed");
   expect_fail(run_cli("segment threshold " + q(b.image) + " " + q(out)), "--otsu");
   Image<std::uint8_t> empty(b.ph.labels.geometry(), 0);
