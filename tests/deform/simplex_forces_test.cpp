@@ -1,4 +1,5 @@
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/core/parallel.hpp"
 #include "anatomesh/deform/simplex_deformer.hpp"
 #include "anatomesh/deform/simplex_forces.hpp"
 #include "anatomesh/deform/simplex_segment.hpp"
@@ -452,4 +453,25 @@ TEST(ExternalForces, TorusInitialisedAsTorusKeepsGenusOne) {
     RecordProperty(std::string("torus_dice_") + name(kind), std::to_string(d));
     EXPECT_GE(d, 0.93) << name(kind);
   }
+}
+
+TEST(ExternalForces, ResultsDoNotDependOnTheThreadCount) {
+  const Phantom ph = make_phantom(PhantomKind::ellipsoid, grid_options(true, 40, 6.0));
+  const SimplexMesh m = sphere_mesh(fov_centre(ph.image.geometry()), 9.0, 4); // 5120 vertices
+  const auto g = compute_geometry(m);
+  const int before = thread_count();
+  for (auto kind : {ExternalForceKind::gradient, ExternalForceKind::region,
+                    ExternalForceKind::distance}) {
+    std::vector<Vec3d> f[2];
+    std::vector<std::uint8_t> found[2];
+    for (int t = 0; t < 2; ++t) {
+      set_threads(t == 0 ? 0 : 2);
+      ExternalForceOptions eo{.kind = kind, .sigma_mm = 1.0};
+      eo.search.range_mm = 6.0;
+      make_external_force(ph.image, m, eo)->compute(m, g, f[t], found[t]);
+    }
+    EXPECT_EQ(f[0], f[1]) << name(kind);
+    EXPECT_EQ(found[0], found[1]) << name(kind);
+  }
+  set_threads(before);
 }
