@@ -6,6 +6,7 @@
 #include "anatomesh/io/image_io.hpp"
 #include "anatomesh/io/mesh_io.hpp"
 #include "anatomesh/mesh/shapes.hpp"
+
 #include "support/paths.hpp"
 
 #include <gtest/gtest.h>
@@ -17,7 +18,9 @@ using namespace anatomesh;
 using anatomesh::test::run_cli;
 
 namespace {
-std::string q(const std::filesystem::path& p) { return "'" + p.string() + "'"; }
+std::string q(const std::filesystem::path& p) {
+  return "'" + p.string() + "'";
+}
 } // namespace
 
 TEST(OverlayCli, DrawsTheMeshContourAndRejectsBadInput) {
@@ -27,7 +30,8 @@ TEST(OverlayCli, DrawsTheMeshContourAndRejectsBadInput) {
   g.spacing = {1.0, 1.0, 1.5};
   g.origin = {-20.0, -20.0, -22.0};
   Image<float> img(g, 0.0f);
-  for (std::int64_t i = 0; i < img.count(); ++i) img[i] = float(i % 97);
+  for (std::int64_t i = 0; i < img.count(); ++i)
+    img[i] = float(i % 97);
   write_image(AnyImage(img), dir / "img.nii.gz", {.force = true});
   write_mesh(make_icosphere(Vec3d(0, 0, 0), 12.0, 3), dir / "sphere.vtp", {.force = true});
 
@@ -38,18 +42,21 @@ TEST(OverlayCli, DrawsTheMeshContourAndRejectsBadInput) {
   EXPECT_GT(j["contour_segments"].get<int>(), 3 * 30);
   EXPECT_TRUE(std::filesystem::exists(dir / "out.png"));
   // No overwrite without --force.
-  r = run_cli("overlay " + q(dir / "img.nii.gz") + " " + q(dir / "sphere.vtp") + " " + q(dir / "out.png"));
+  r = run_cli("overlay " + q(dir / "img.nii.gz") + " " + q(dir / "sphere.vtp") + " " +
+              q(dir / "out.png"));
   EXPECT_EQ(r.exit_code, 1);
   // A missing mesh, a wrong output extension, a bad window: exit 1, one line naming it, no output.
-  r = run_cli("overlay " + q(dir / "img.nii.gz") + " " + q(dir / "nope.vtp") + " " + q(dir / "a.png"));
+  r = run_cli("overlay " + q(dir / "img.nii.gz") + " " + q(dir / "nope.vtp") + " " +
+              q(dir / "a.png"));
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("nope.vtp"), std::string::npos) << r.err;
   EXPECT_FALSE(std::filesystem::exists(dir / "a.png"));
-  r = run_cli("overlay " + q(dir / "img.nii.gz") + " " + q(dir / "sphere.vtp") + " " + q(dir / "a.jpg"));
+  r = run_cli("overlay " + q(dir / "img.nii.gz") + " " + q(dir / "sphere.vtp") + " " +
+              q(dir / "a.jpg"));
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("a.jpg"), std::string::npos) << r.err;
-  r = run_cli("overlay " + q(dir / "img.nii.gz") + " " + q(dir / "sphere.vtp") + " " + q(dir / "a.png") +
-              " --window 5,1");
+  r = run_cli("overlay " + q(dir / "img.nii.gz") + " " + q(dir / "sphere.vtp") + " " +
+              q(dir / "a.png") + " --window 5,1");
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("--window"), std::string::npos) << r.err;
   EXPECT_FALSE(std::filesystem::exists(dir / "a.png"));

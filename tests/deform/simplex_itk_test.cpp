@@ -13,10 +13,10 @@
 #include "anatomesh/mesh/measures.hpp"
 #include "anatomesh/mesh/shapes.hpp"
 #include "anatomesh/mesh/voxelize.hpp"
+
 #include "support/itk_bridge.hpp"
 
 #include <gtest/gtest.h>
-
 #include <itkDefaultDynamicMeshTraits.h>
 #include <itkDeformableSimplexMesh3DBalloonForceFilter.h>
 #include <itkGradientMagnitudeRecursiveGaussianImageFilter.h>
@@ -55,13 +55,15 @@ ItkSimplex::Pointer to_itk_simplex(const SimplexMesh& m) {
   auto out = ItkSimplex::New();
   for (std::size_t i = 0; i < m.vertex_count(); ++i) {
     ItkSimplex::PointType p;
-    for (int a = 0; a < 3; ++a) p[static_cast<unsigned>(a)] = m.points[i][a];
+    for (int a = 0; a < 3; ++a)
+      p[static_cast<unsigned>(a)] = m.points[i][a];
     out->SetPoint(i, p);
     auto* g = new itk::SimplexMeshGeometry();
     g->referenceMetrics.Fill(1.0 / 3.0);
     out->SetGeometryData(i, g);
     for (int k = 0; k < 3; ++k)
-      out->AddNeighbor(i, static_cast<ItkSimplex::PointIdentifier>(m.neighbors[i][static_cast<std::size_t>(k)]));
+      out->AddNeighbor(
+          i, static_cast<ItkSimplex::PointIdentifier>(m.neighbors[i][static_cast<std::size_t>(k)]));
   }
   return out;
 }
@@ -79,7 +81,8 @@ TEST(SimplexItk, BalloonSphereToEllipsoidAgainstItk) {
   const Vec3d centre = grid.index_to_world(Vec3d(31.5, 31.5, 31.5));
   // Semi-axes 25.6, 19.2, 14.1 mm: a sphere of 10 mm lies inside and must inflate.
   SimplexMesh init = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 3));
-  for (auto& p : init.points) p = centre + 10.0 * p.normalized();
+  for (auto& p : init.points)
+    p = centre + 10.0 * p.normalized();
   const int iterations = 300;
 
   // --- ITK: edge map (as the peer in ../shared/peers/seg and ITK's own test), balloon filter.
@@ -117,7 +120,8 @@ TEST(SimplexItk, BalloonSphereToEllipsoidAgainstItk) {
     const auto* pts = df->GetOutput()->GetPoints();
     ASSERT_EQ(pts->Size(), init.vertex_count());
     for (std::size_t i = 0; i < init.vertex_count(); ++i)
-      for (int a = 0; a < 3; ++a) itk_result.points[i][a] = pts->ElementAt(i)[static_cast<unsigned>(a)];
+      for (int a = 0; a < 3; ++a)
+        itk_result.points[i][a] = pts->ElementAt(i)[static_cast<unsigned>(a)];
   }
 
   // --- Ours: line-scan gradient search with a balloon where nothing is found, C2, explicit.
@@ -142,8 +146,8 @@ TEST(SimplexItk, BalloonSphereToEllipsoidAgainstItk) {
               "(edge map %.3f s); ours Dice %.4f, %d iterations (%s), deform %.3f s "
               "(gradient %.3f s); per iteration ITK/ours %.1fx\n",
               init.vertex_count(), d_itk, iterations, itk_seconds, itk_prep, d_our,
-              ours.iterations_done(), ours.converged() ? "converged" : "not converged",
-              our_seconds, our_prep,
+              ours.iterations_done(), ours.converged() ? "converged" : "not converged", our_seconds,
+              our_prep,
               (itk_seconds / iterations) / (our_seconds / std::max(1, ours.iterations_done())));
   EXPECT_GT(d_itk, 0.5) << "the ITK peer did not run as configured (sanity of the comparison)";
   EXPECT_GE(d_our, 0.97);

@@ -119,9 +119,10 @@ TEST(SimplexReal, LiverOnTotalSegmentatorCt) {
   const double dsc = 2.0 * double(both) / double(a + b);
   std::printf("liver Dice %.4f (%d iterations, ours %lld voxels, reference %lld)\n", dsc,
               res.iterations, static_cast<long long>(a), static_cast<long long>(b));
-  // Measured 0.844 (the CLI with the same options: 0.825). What limits it: the liver fills the 30-slice field of view from top to
-  // bottom (the closed mesh presses against both ends and folds there, no self-collision
-  // handling), and it touches stomach, kidney and muscle of similar HU, so the region models
-  // overlap; the result is sensitive to the iteration count (the model leaks slowly).
+  // Measured 0.844 (the CLI with the same options: 0.825). What limits it: the liver fills the
+  // 30-slice field of view from top to bottom (the closed mesh presses against both ends and
+  // folds there: no self-collision handling), and it touches stomach, kidney and muscle of
+  // similar HU, so the region models overlap; the result is sensitive to the iteration count
+  // (the model leaks slowly).
   EXPECT_GE(dsc, 0.80);
 }

@@ -50,7 +50,8 @@ TEST(SliceContour, SphereMeshGivesClosedCircleOnEveryPanel) {
         EXPECT_GE(r, 0.99 * rc);
         // Closed: every end point is the end point of exactly one other segment.
         int matches = 0;
-        for (const auto& t : segs) matches += ((t.a - p).norm() < 1e-9) + ((t.b - p).norm() < 1e-9);
+        for (const auto& t : segs)
+          matches += ((t.a - p).norm() < 1e-9) + ((t.b - p).norm() < 1e-9);
         EXPECT_EQ(matches, 2);
       }
       length += (s.b - s.a).norm() * pl.pixel_mm;
@@ -58,8 +59,8 @@ TEST(SliceContour, SphereMeshGivesClosedCircleOnEveryPanel) {
     EXPECT_NEAR(length, 2 * M_PI * rc, 0.01 * 2 * M_PI * rc);
   }
   // A plane 1.5 R away from the centre misses the sphere.
-  const report::SlicePlane off =
-      report::make_slice_plane(g, report::SliceOrientation::axial, kCentre + Vec3d(0, 0, 1.5 * kR), 0.5);
+  const report::SlicePlane off = report::make_slice_plane(g, report::SliceOrientation::axial,
+                                                          kCentre + Vec3d(0, 0, 1.5 * kR), 0.5);
   EXPECT_TRUE(report::mesh_contour(sphere, off).empty());
 }
 

@@ -1,11 +1,11 @@
 // `anatomesh overlay IMAGE MESH OUT.png`: axial, coronal and sagittal slices with the contour of a
 // surface mesh (its exact intersection with each slice plane) drawn over them.
-#include "command.hpp"
-
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/io/image_io.hpp"
 #include "anatomesh/io/mesh_io.hpp"
 #include "anatomesh/report/slices.hpp"
+
+#include "command.hpp"
 
 #include <fmt/format.h>
 
@@ -27,8 +27,9 @@ public:
     app.add_option("--labels", labels_, "label map blended in colour under the contour");
     app.add_option("--reference", reference_,
                    "second mesh drawn in another colour (e.g. a reference surface)");
-    app.add_option("--world", world_, "world point X,Y,Z (mm, LPS) the planes pass through "
-                                      "(default: the centre of the mesh's bounding box)");
+    app.add_option("--world", world_,
+                   "world point X,Y,Z (mm, LPS) the planes pass through "
+                   "(default: the centre of the mesh's bounding box)");
     app.add_option("--window", window_, "grey window LO,HI (default: percentiles 1 and 99.5)");
   }
 
@@ -38,7 +39,8 @@ public:
       if (!f.empty() && !fs::exists(f, ec)) throw IoError("'" + f + "' does not exist");
     {
       std::string ext = fs::path(out_).extension().string();
-      for (auto& ch : ext) ch = char(std::tolower(static_cast<unsigned char>(ch)));
+      for (auto& ch : ext)
+        ch = char(std::tolower(static_cast<unsigned char>(ch)));
       if (ext != ".png") throw ParameterError("OUT '" + out_ + "' must be a .png file");
     }
     ctx.check_output(out_);
@@ -57,7 +59,8 @@ public:
     report::SliceViewOptions o;
     if (!window_.empty()) {
       auto w = parse_numbers(window_, 2, "--window");
-      if (!(w[1] > w[0])) throw ParameterError("--window LO,HI needs LO < HI, got '" + window_ + "'");
+      if (!(w[1] > w[0]))
+        throw ParameterError("--window LO,HI needs LO < HI, got '" + window_ + "'");
       o.window = std::array<double, 2>{w[0], w[1]};
     }
     if (!world_.empty()) {
@@ -78,7 +81,8 @@ public:
       view = report::render_orthogonal_slices(img, labels_.empty() ? nullptr : &lab, o);
       if (!reference_.empty()) report::draw_mesh_contour(view, ref, {0, 255, 0});
       report::draw_mesh_contour(view, mesh, {255, 255, 0});
-      for (const auto& p : view.panels) segments += report::mesh_contour(mesh, p.plane).size();
+      for (const auto& p : view.panels)
+        segments += report::mesh_contour(mesh, p.plane).size();
     }
     {
       auto t = ctx.time(Phase::write);

@@ -1,0 +1,314 @@
+// 2-simplex mesh deformation against ITK's DeformableSimplexMesh3DBalloonForceFilter in the same
+// run, on a 256³ ellipsoid phantom (1 mm voxels, origin 0: ITK's filter accepts nothing else),
+// with about 2k, 10k and 40k vertices and 1 or 2 threads (anatomesh::set_threads; ITK's filter
+// is single-threaded whatever the pool size).
+//
+// Both start from the same mesh: the dual of a geodesic sphere of frequency f (20 f² simplex
+// vertices: f = 10, 22, 45 give 2000, 9680, 40500), copied vertex by vertex into an
+// itk::SimplexMesh with the same neighbour order. Each benchmark iteration runs ours and then
+// ITK's (interleaved, so that load from the other engineers' processes hits both alike); the
+// counters are medians over the iterations:
+//  - PerIteration: 20 deformation iterations of each, from the initial sphere;
+//    ours_ms_it, itk_ms_it = milliseconds per iteration, ratio = itk / ours (> 1: we are faster).
+//  - Convergence: ours runs until its stopping rule holds (mean displacement < 0.02 mm for 3
+//    iterations; at most 400), ITK runs the same number of iterations (it has no stopping rule);
+//    ours_s, itk_s, iterations, ratio, and the Dice of both against the exact labels.
+// Wall seconds and process CPU seconds (ours_cpu_*, itk_cpu_*, cpu_ratio) are both reported: on
+// the shared 2-core machine the wall figures swing by 2-5x with the other engineers' builds,
+// while at one thread the CPU figures are steady (at two threads ours_cpu sums both threads).
+// The image pre-processing (our Gaussian gradient; ITK's edge map and its gradient) is done once,
+// outside the timings.
+#include "anatomesh/core/parallel.hpp"
+#include "anatomesh/deform/simplex_deformer.hpp"
+#include "anatomesh/image/filters.hpp"
+#include "anatomesh/image/phantom.hpp"
+#include "anatomesh/mesh/shapes.hpp"
+#include "anatomesh/mesh/voxelize.hpp"
+
+#include "support/itk_bridge.hpp"
+
+#include <benchmark/benchmark.h>
+#include <itkDefaultDynamicMeshTraits.h>
+#include <itkDeformableSimplexMesh3DBalloonForceFilter.h>
+#include <itkGradientMagnitudeRecursiveGaussianImageFilter.h>
+#include <itkGradientRecursiveGaussianImageFilter.h>
+#include <itkMultiThreaderBase.h>
+#include <itkSigmoidImageFilter.h>
+#include <itkSimplexMesh.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <ctime>
+#include <map>
+#include <memory>
+#include <vector>
+
+using namespace anatomesh;
+
+namespace {
+
+using ItkTraits = itk::DefaultDynamicMeshTraits<double, 3, 3, double, double>;
+using ItkSimplex = itk::SimplexMesh<double, 3, ItkTraits>;
+using ItkBalloon = itk::DeformableSimplexMesh3DBalloonForceFilter<ItkSimplex, ItkSimplex>;
+using clock_type = std::chrono::steady_clock;
+
+double secs(clock_type::time_point a, clock_type::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+/// CPU time of the whole process (s): on a machine shared with other engineers' builds, the
+/// one-thread figures in CPU seconds are steadier than wall seconds.
+double cpu_now() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n == 0 ? 0 : n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+void threads(int t) {
+  set_threads(t);
+  itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads(static_cast<itk::ThreadIdType>(t));
+}
+
+/// Class-I geodesic sphere of frequency f (20 f² triangles, outward), unit radius. Points shared
+/// by faces are merged exactly: each is keyed by its integer barycentric weights on the
+/// icosahedron's corner ids.
+TriMesh geodesic_sphere(int f) {
+  const TriMesh ico = make_icosahedron();
+  TriMesh out;
+  std::map<std::array<int, 6>, std::int32_t> ids;
+  auto vertex = [&](const Tri& t, int i, int j) {
+    const int wa = f - i - j;
+    std::array<std::pair<int, int>, 3> w{
+        {{wa ? t[0] : -1, wa}, {i ? t[1] : -1, i}, {j ? t[2] : -1, j}}};
+    std::sort(w.begin(), w.end());
+    std::array<int, 6> key{};
+    for (std::size_t k = 0; k < 3; ++k) {
+      key[2 * k] = w[k].first;
+      key[2 * k + 1] = w[k].second;
+    }
+    const auto [it, fresh] = ids.emplace(key, static_cast<std::int32_t>(out.points.size()));
+    if (fresh) {
+      const Vec3d p = (double(f - i - j) * ico.points[static_cast<std::size_t>(t[0])] +
+                       double(i) * ico.points[static_cast<std::size_t>(t[1])] +
+                       double(j) * ico.points[static_cast<std::size_t>(t[2])]) /
+                      double(f);
+      out.points.push_back(p.normalized());
+    }
+    return it->second;
+  };
+  for (const Tri& t : ico.triangles)
+    for (int i = 0; i < f; ++i)
+      for (int j = 0; i + j < f; ++j) {
+        out.triangles.push_back({vertex(t, i, j), vertex(t, i + 1, j), vertex(t, i, j + 1)});
+        if (i + j + 1 < f)
+          out.triangles.push_back(
+              {vertex(t, i + 1, j), vertex(t, i + 1, j + 1), vertex(t, i, j + 1)});
+      }
+  return out;
+}
+
+struct Scene {
+  Phantom ph;
+  Vec3d centre;
+  std::unique_ptr<GradientSearch> search;
+  ItkBalloon::GradientImageType::Pointer itk_gradient;
+};
+
+const Scene& scene() {
+  static const Scene s = [] {
+    Scene r;
+    PhantomOptions po;
+    po.size = 256;
+    po.noise_sigma = 5.0;
+    po.seed = 5;
+    r.ph = make_phantom(PhantomKind::ellipsoid, po); // semi-axes 102.4, 76.8, 56.3 mm
+    r.centre = r.ph.image.geometry().index_to_world(Vec3d(127.5, 127.5, 127.5));
+    {
+      const VectorImage g = gradient(r.ph.image.cview(), {.sigma_mm = 1.0});
+      r.search = std::make_unique<GradientSearch>(
+          g.c[0], g.c[1], g.c[2],
+          GradientSearchOptions{.range_mm = 3.0, .polarity = Polarity::bright, .balloon_mm = 1.0});
+    }
+    using F = itk::Image<float, 3>;
+    auto gm = itk::GradientMagnitudeRecursiveGaussianImageFilter<F, F>::New();
+    gm->SetInput(test::to_itk(r.ph.image));
+    gm->SetSigma(1.0);
+    auto sg = itk::SigmoidImageFilter<F, F>::New();
+    sg->SetInput(gm->GetOutput());
+    sg->SetOutputMinimum(0);
+    sg->SetOutputMaximum(1);
+    sg->SetAlpha(3.0);
+    sg->SetBeta(15.0);
+    auto gr = itk::GradientRecursiveGaussianImageFilter<F, ItkBalloon::GradientImageType>::New();
+    gr->SetInput(sg->GetOutput());
+    gr->SetSigma(1.0);
+    gr->Update();
+    r.itk_gradient = gr->GetOutput();
+    r.itk_gradient->DisconnectPipeline();
+    return r;
+  }();
+  return s;
+}
+
+/// The initial model: a sphere of 45 mm inside the ellipsoid (its smallest semi-axis is 56 mm).
+SimplexMesh initial_mesh(int frequency) {
+  SimplexMesh m = SimplexMesh::dual_of(geodesic_sphere(frequency));
+  for (auto& p : m.points)
+    p = scene().centre + 45.0 * p.normalized();
+  return m;
+}
+
+ItkSimplex::Pointer to_itk_simplex(const SimplexMesh& m) {
+  auto out = ItkSimplex::New();
+  for (std::size_t i = 0; i < m.vertex_count(); ++i) {
+    ItkSimplex::PointType p;
+    for (int a = 0; a < 3; ++a)
+      p[static_cast<unsigned>(a)] = m.points[i][a];
+    out->SetPoint(i, p);
+    auto* g = new itk::SimplexMeshGeometry();
+    g->referenceMetrics.Fill(1.0 / 3.0);
+    out->SetGeometryData(i, g);
+    for (int k = 0; k < 3; ++k)
+      out->AddNeighbor(
+          i, static_cast<ItkSimplex::PointIdentifier>(m.neighbors[i][static_cast<std::size_t>(k)]));
+  }
+  return out;
+}
+
+SimplexDeformOptions our_options(int iterations) {
+  SimplexDeformOptions o;
+  o.internal.regularity = Regularity::c2;
+  o.alpha = 0.3;
+  o.beta = 0.5;
+  o.iterations = iterations;
+  o.mean_tolerance_mm = 0.02;
+  return o;
+}
+
+/// ITK with the peer's parameters (../shared/peers/seg): kappa 0.1, alpha 0.1, beta 2, gamma 0.05.
+ItkBalloon::Pointer itk_filter(const SimplexMesh& init, int iterations) {
+  auto df = ItkBalloon::New();
+  df->SetInput(to_itk_simplex(init));
+  df->SetGradient(scene().itk_gradient);
+  df->SetKappa(0.1);
+  df->SetAlpha(0.1);
+  df->SetBeta(2.0);
+  df->SetGamma(0.05);
+  df->SetRigidity(1);
+  df->SetIterations(iterations);
+  return df;
+}
+
+double dice_of(const SimplexMesh& m) {
+  const auto lab = voxelize(m.to_triangles(), scene().ph.labels.geometry());
+  std::int64_t a = 0, b = 0, both = 0;
+  for (std::int64_t i = 0; i < lab.count(); ++i) {
+    a += lab[i] != 0;
+    b += scene().ph.labels[i] != 0;
+    both += lab[i] != 0 && scene().ph.labels[i] != 0;
+  }
+  return 2.0 * double(both) / double(a + b);
+}
+
+void BM_PerIteration(benchmark::State& s) {
+  const int f = static_cast<int>(s.range(0));
+  threads(static_cast<int>(s.range(1)));
+  const SimplexMesh init = initial_mesh(f);
+  constexpr int kIters = 20;
+  std::vector<double> to, tp, co, cp;
+  for (auto _ : s) {
+    SimplexDeformer ours(init, scene().search.get(), our_options(kIters));
+    const double c0 = cpu_now();
+    const auto t0 = clock_type::now();
+    for (int k = 0; k < kIters; ++k)
+      ours.step();
+    const auto t1 = clock_type::now();
+    const double c1 = cpu_now();
+    auto df = itk_filter(init, kIters);
+    const double c2 = cpu_now();
+    const auto t2 = clock_type::now();
+    df->Update();
+    const auto t3 = clock_type::now();
+    const double c3 = cpu_now();
+    to.push_back(secs(t0, t1) / kIters);
+    tp.push_back(secs(t2, t3) / kIters);
+    co.push_back((c1 - c0) / kIters);
+    cp.push_back((c3 - c2) / kIters);
+    s.SetIterationTime(secs(t0, t1) + secs(t2, t3));
+  }
+  s.counters["vertices"] = double(init.vertex_count());
+  s.counters["ours_ms_it"] = 1e3 * median(to);
+  s.counters["itk_ms_it"] = 1e3 * median(tp);
+  s.counters["ratio"] = median(tp) / median(to);
+  s.counters["ours_us_vertex_it"] = 1e6 * median(to) / double(init.vertex_count());
+  s.counters["ours_cpu_ms_it"] = 1e3 * median(co);
+  s.counters["itk_cpu_ms_it"] = 1e3 * median(cp);
+  s.counters["cpu_ratio"] = median(cp) / median(co);
+}
+
+void BM_Convergence(benchmark::State& s) {
+  const int f = static_cast<int>(s.range(0));
+  threads(static_cast<int>(s.range(1)));
+  const SimplexMesh init = initial_mesh(f);
+  std::vector<double> to, tp, co, cp;
+  int iterations = 0;
+  bool converged = false;
+  SimplexMesh ours_mesh, itk_mesh = init;
+  for (auto _ : s) {
+    const double c0 = cpu_now();
+    const auto t0 = clock_type::now();
+    SimplexDeformer ours(init, scene().search.get(), our_options(400));
+    ours.run();
+    const auto t1 = clock_type::now();
+    const double c1 = cpu_now();
+    iterations = ours.iterations_done();
+    converged = ours.converged();
+    auto df = itk_filter(init, iterations);
+    const double c2 = cpu_now();
+    const auto t2 = clock_type::now();
+    df->Update();
+    const auto t3 = clock_type::now();
+    const double c3 = cpu_now();
+    to.push_back(secs(t0, t1));
+    tp.push_back(secs(t2, t3));
+    co.push_back(c1 - c0);
+    cp.push_back(c3 - c2);
+    s.SetIterationTime(secs(t0, t1) + secs(t2, t3));
+    ours_mesh = ours.mesh();
+    const auto* pts = df->GetOutput()->GetPoints();
+    for (std::size_t i = 0; i < init.vertex_count(); ++i)
+      for (int a = 0; a < 3; ++a)
+        itk_mesh.points[i][a] = pts->ElementAt(i)[static_cast<unsigned>(a)];
+  }
+  s.counters["vertices"] = double(init.vertex_count());
+  s.counters["iterations"] = iterations;
+  s.counters["converged"] = converged ? 1 : 0;
+  s.counters["ours_s"] = median(to);
+  s.counters["itk_s"] = median(tp);
+  s.counters["ratio"] = median(tp) / median(to);
+  s.counters["ours_cpu_s"] = median(co);
+  s.counters["itk_cpu_s"] = median(cp);
+  s.counters["dice_ours"] = dice_of(ours_mesh);
+  s.counters["dice_itk"] = dice_of(itk_mesh);
+}
+
+void args(benchmark::internal::Benchmark* b) {
+  for (int f : {10, 22, 45})
+    for (int t : {1, 2})
+      b->Args({f, t});
+  b->ArgNames({"freq", "threads"})->UseManualTime()->Unit(benchmark::kMillisecond);
+}
+
+} // namespace
+
+BENCHMARK(BM_PerIteration)->Apply(args)->Iterations(3);
+BENCHMARK(BM_Convergence)->Apply(args)->Iterations(3);
+
+BENCHMARK_MAIN();
