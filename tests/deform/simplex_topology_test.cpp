@@ -194,3 +194,23 @@ TEST(SimplexTopology, AdaptOptionsAreValidated) {
   EXPECT_THROW(adapt_simplex_mesh(s, {.passes = 0}), ParameterError);
   EXPECT_THROW(adapt_simplex_mesh(s, {.max_area_mm2 = -1.0}), ParameterError);
 }
+
+TEST(SimplexTopology, ElongationDrivenRefinementRoundsFaces) {
+  // A sphere mesh stretched 4× along x: faces near the equator are ~4:1. Splitting them across
+  // their shortest chord must reduce the share of faces above the elongation limit.
+  SimplexMesh s = sphere_mesh(1.0, 2);
+  for (auto& p : s.points) p = Vec3d(40.0 * p.x(), 10.0 * p.y(), 10.0 * p.z());
+  auto share_above = [&](double e) {
+    int c = 0;
+    for (std::size_t f = 0; f < s.face_count(); ++f) c += face_elongation(s, f) > e;
+    return static_cast<double>(c) / static_cast<double>(s.face_count());
+  };
+  const double before = share_above(2.5);
+  ASSERT_GT(before, 0.3);
+  const std::int64_t chi = s.euler();
+  const auto res = adapt_simplex_mesh(s, {.max_elongation = 2.5, .passes = 4});
+  check_invariants(s, chi, "elongation adapt");
+  EXPECT_GT(res.splits, 0);
+  const double after = share_above(2.5);
+  EXPECT_LT(after, 0.5 * before) << before << " -> " << after;
+}
