@@ -85,11 +85,14 @@ vtkSmartPointer<vtkPolyData> sphere_vtk() {
   return pd;
 }
 
+fs::path bench_dir() {
+  return fs::temp_directory_path() / ("anatomesh-mesh-bench-" + std::to_string(::getpid()));
+}
+
 fs::path bench_file(const std::string& ext) {
   static const fs::path dir = [] {
-    auto d = fs::temp_directory_path() / ("anatomesh-mesh-bench-" + std::to_string(::getpid()));
-    fs::create_directories(d);
-    return d;
+    fs::create_directories(bench_dir());
+    return bench_dir();
   }();
   const fs::path p = dir / ("sphere" + ext);
   if (!fs::exists(p)) write_mesh(sphere(), p);
@@ -351,6 +354,6 @@ int main(int argc, char** argv) {
   benchmark::RunSpecifiedBenchmarks(&reporter);
   benchmark::Shutdown();
   std::error_code ec;
-  fs::remove_all(bench_file(".vtp").parent_path(), ec);
+  fs::remove_all(bench_dir(), ec); // (only the file benchmarks create it)
   return 0;
 }

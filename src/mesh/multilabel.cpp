@@ -50,16 +50,21 @@ MultiLabelSurfaces multilabel_surfaces(ImageView<const T> labels,
     std::int64_t lo[3], hi[3];
   };
   std::map<std::int64_t, BoxI> present;
+  std::int64_t last = 0; // labels come in runs: look the box up only when the label changes
+  BoxI* box = nullptr;
   for (std::int64_t k = 0; k < grid.nz; ++k)
     for (std::int64_t j = 0; j < grid.ny; ++j)
       for (std::int64_t i = 0; i < grid.nx; ++i) {
-        const std::int64_t l = at(i, j, k);
+        const auto l = static_cast<std::int64_t>(labels(i, j, k));
         if (l == 0) continue;
-        auto [it, fresh] = present.try_emplace(l, BoxI{{i, j, k}, {i, j, k}});
+        if (!box || l != last) {
+          box = &present.try_emplace(l, BoxI{{i, j, k}, {i, j, k}}).first->second;
+          last = l;
+        }
         const std::int64_t p[3] = {i, j, k};
         for (int c = 0; c < 3; ++c) {
-          it->second.lo[c] = std::min(it->second.lo[c], p[c]);
-          it->second.hi[c] = std::max(it->second.hi[c], p[c]);
+          box->lo[c] = std::min(box->lo[c], p[c]);
+          box->hi[c] = std::max(box->hi[c], p[c]);
         }
       }
   if (present.empty()) throw InputError("multilabel: the label image has no nonzero label");
