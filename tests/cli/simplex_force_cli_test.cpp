@@ -27,11 +27,11 @@ struct Case {
   std::string init;
 };
 
-Case write_case(const std::string& name) {
+Case write_case(const std::string& name, std::int64_t size = 44) {
   Case c;
   c.dir = anatomesh::test::scratch_dir(name);
   PhantomOptions po;
-  po.size = 44;
+  po.size = size;
   po.spacing = Vec3d(1.0, 1.2, 0.9);
   po.direction = Eigen::AngleAxisd(0.4, Vec3d(2, 1, -1).normalized()).toRotationMatrix();
   po.origin = Vec3d(10, -20, 5);
@@ -76,7 +76,7 @@ TEST(SegmentSimplexForceCli, EachForceSegmentsTheEllipsoid) {
 }
 
 TEST(SegmentSimplexForceCli, BadForceOptionsExitOneWithOneLineErrors) {
-  const Case c = write_case("simplex_force_cli_bad");
+  const Case c = write_case("simplex_force_cli_bad", 20);
   const fs::path small = c.dir / "small.nii.gz";
   write_image(AnyImage(make_phantom(PhantomKind::sphere, {.size = 12}).labels), small.string(),
               {.force = true});
