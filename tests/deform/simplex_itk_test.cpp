@@ -151,6 +151,9 @@ TEST(SimplexItk, BalloonSphereToEllipsoidAgainstItk) {
               (itk_seconds / iterations) / (our_seconds / std::max(1, ours.iterations_done())));
   EXPECT_GT(d_itk, 0.5) << "the ITK peer did not run as configured (sanity of the comparison)";
   EXPECT_GE(d_our, 0.97);
+  // Ours sits ~0.004 below ITK here whatever alpha, beta, rigidity, range, damping or C2/G2
+  // (0.9923-0.9926): our vertices settle on the gradient maximum, and the faces between them lie
+  // inside a convex surface, while ITK's balloon holds its vertices slightly outside the edge.
   EXPECT_GE(d_our, d_itk - 0.005);
   EXPECT_TRUE(mesh_topology(ours.mesh().to_triangles()).closed);
 }
