@@ -203,16 +203,82 @@ public:
     last_cells_ = rem >= 64 ? ~std::uint64_t{0} : (std::uint64_t{1} << rem) - 1;
   }
 
+  /// Extracts cell layers [k0, k1) (a slab of the parallel path).
   SlabMesh run(std::int64_t k0, std::int64_t k1) {
     int bot = 0, top = 1;
-    scan_slice(k0, bot, true);
+    signs(k0, bot);
+    xy_vertices(k0, bot, true);
+    // estimate: the first slice's crossings are about 2/3 of a layer's vertices, about 2
+    // triangles a vertex; twice that, so that the arrays rarely regrow (pages that are reserved
+    // but never written cost no memory)
+    reserve(2 * static_cast<std::size_t>(out_.points.size() * 3 / 2 + 16) *
+            static_cast<std::size_t>(k1 - k0));
     for (std::int64_t k = k0; k < k1; ++k) {
-      scan_slice(k + 1, top, k + 1 < k1 || owns_top_);
+      signs(k + 1, top);
+      xy_vertices(k + 1, top, k + 1 < k1 || owns_top_);
       scan_z(k, bot, top);
       cells(k, bot, top);
       std::swap(bot, top);
     }
     return std::move(out_);
+  }
+
+  /// All `layers` cell layers in one output, slab by slab exactly as the parallel path does
+  /// (each slab's first slice makes its vertices, the previous slab's last layer refers to them
+  /// by foreign ids that are resolved in place), so the result is the same as the merge of the
+  /// parallel slabs, without the copy. `reserve_points` sizes the arrays up front.
+  SlabMesh run_all(std::int64_t layers, std::int64_t slab, std::size_t reserve_points) {
+    reserve(reserve_points);
+    int bot = 0, top = 1;
+    signs(0, bot);
+    std::size_t fix_from = 0; // first triangle of the previous slab's last layer
+    for (std::int64_t k0 = 0; k0 < layers; k0 += slab) {
+      const std::int64_t k1 = std::min(k0 + slab, layers);
+      const auto base = static_cast<std::int64_t>(out_.points.size());
+      xy_vertices(k0, bot, true);
+      if (k0 > 0) {
+        for (std::size_t t = fix_from; t < out_.tris.size(); ++t)
+          for (std::int32_t& id : out_.tris[t])
+            if (id < 0) id = static_cast<std::int32_t>(base + (-std::int64_t{id} - 1));
+        foreign_ = 0;
+      }
+      for (std::int64_t k = k0; k < k1; ++k) {
+        signs(k + 1, top);
+        xy_vertices(k + 1, top, k + 1 < k1 || k1 == layers);
+        scan_z(k, bot, top);
+        if (k + 1 == k1) fix_from = out_.tris.size();
+        cells(k, bot, top);
+        std::swap(bot, top);
+      }
+      if (out_.points.size() > std::size_t{0x7fffffff})
+        throw ParameterError("marching: more than 2^31 vertices; crop or downsample the image");
+    }
+    return std::move(out_);
+  }
+
+  void reserve(std::size_t points) {
+    out_.points.reserve(points);
+    out_.tris.reserve(2 * points);
+    if (normals_) out_.normals.reserve(3 * points);
+  }
+
+  /// About how many vertices the whole surface has, from the x- and y-crossings of every
+  /// `stride`-th slice (sign bits only, no vertex is made).
+  std::size_t estimate_vertices(std::int64_t stride) {
+    std::uint64_t crossings = 0;
+    std::int64_t sampled = 0;
+    for (std::int64_t s = 0; s < nz_; s += stride, ++sampled) {
+      signs(s, 0);
+      const std::uint64_t* sg = signs_[0].data();
+      for (std::int64_t j = 0; j < ny_; ++j) {
+        const std::uint64_t* row = sg + j * words_;
+        for (std::int64_t w = 0; w < words_; ++w) {
+          crossings += std::uint64_t(std::popcount(x_crossings(row, w)));
+          if (j + 1 < ny_) crossings += std::uint64_t(std::popcount(row[w] ^ row[w + words_]));
+        }
+      }
+    }
+    return static_cast<std::size_t>(double(crossings) * 1.5 * double(nz_) / double(sampled));
   }
 
   bool saw_nan() const { return nan_; }
@@ -272,15 +338,20 @@ private:
     return x;
   }
 
-  // Pass 1 of a slice: sign bits of every row (one vectorised sweep over the samples), then the
-  // vertices of the crossed x- and y-edges in scan order (set bits of sign differences).
-  void scan_slice(std::int64_t s, int slot, bool owned) {
+  // Pass 1 of a slice: sign bits of every row (one vectorised sweep over the samples).
+  void signs(std::int64_t s, int slot) {
     const float* c = src_.slice(s);
-    const float iso = iso_;
     std::uint64_t* sg = signs_[slot].data();
+    for (std::int64_t j = 0; j < ny_; ++j) row_signs(c + j * nx_, nx_, iso_, sg + j * words_, nan_);
+  }
+
+  // The vertices of the crossed x- and y-edges of slice s in scan order (set bits of sign
+  // differences).
+  void xy_vertices(std::int64_t s, int slot, bool owned) {
+    const float* c = src_.slice(s);
+    const std::uint64_t* sg = signs_[slot].data();
     std::int32_t* xid = xid_[slot].data();
     std::int32_t* yid = yid_[slot].data();
-    for (std::int64_t j = 0; j < ny_; ++j) row_signs(c + j * nx_, nx_, iso, sg + j * words_, nan_);
     for (std::int64_t j = 0; j < ny_; ++j) {
       const float* r = c + j * nx_;
       const std::uint64_t* row = sg + j * words_;
@@ -478,6 +549,25 @@ TriMesh marching_cubes(ImageView<const float> image, float iso, const MarchingCu
   Progress& progress = opt.progress ? *opt.progress : Progress::none();
   std::atomic<std::int64_t> done{0};
   std::atomic<bool> nan{false};
+  TriMesh mesh;
+  if (thread_count() <= 1) {
+    // one thread: the slabs in sequence into one output, its arrays sized from a sample of
+    // every 8th slice and moved into the mesh (no merge copy, the same result)
+    progress.check();
+    SliceSource src(image, iso, opt.cap);
+    SlabExtractor ex(src, iso, world, opt.compute_normals, true);
+    const std::size_t estimate = ex.estimate_vertices(8);
+    SlabMesh m = ex.run_all(layers, opt.slab_layers, estimate + estimate / 2 + 1024);
+    if (ex.saw_nan()) throw InputError("marching_cubes: the image contains NaN samples");
+    mesh.points = std::move(m.points);
+    mesh.triangles = std::move(m.tris);
+    if (opt.compute_normals) {
+      auto& nrm = mesh.vertex_attributes.add<float>("normals", 3, mesh.points.size());
+      nrm.swap(m.normals);
+    }
+    progress.report(1.0, "marching cubes");
+    return mesh;
+  }
   auto slabs = parallel_map_chunks<SlabMesh>(
       0, layers, opt.slab_layers, [&](std::int64_t k0, std::int64_t k1) {
         progress.check();
@@ -489,7 +579,6 @@ TriMesh marching_cubes(ImageView<const float> image, float iso, const MarchingCu
         return m;
       });
   if (nan) throw InputError("marching_cubes: the image contains NaN samples");
-  TriMesh mesh;
   detail::merge_slabs(slabs, opt.compute_normals, mesh);
   return mesh;
 }

@@ -662,7 +662,20 @@ TEST(MarchingCubes, CapClosesObjectsAtTheBorder) {
 }
 
 TEST(MarchingCubes, ResultDoesNotDependOnThreadCount) {
+  // one thread runs the slabs in sequence into one output (foreign ids resolved in place), more
+  // threads run them in parallel and merge: the same vertices, triangles and normals
   const Image<float> img = random_field(7, 40);
+  for (bool cap : {false, true}) {
+    set_threads(1);
+    const TriMesh a1 = marching_cubes(img.cview(), 0.1f, {.cap = cap, .slab_layers = 3});
+    set_threads(2);
+    const TriMesh b1 = marching_cubes(img.cview(), 0.1f, {.cap = cap, .slab_layers = 3});
+    ASSERT_EQ(a1.points.size(), b1.points.size()) << cap;
+    ASSERT_EQ(a1.triangles, b1.triangles) << cap;
+    for (std::size_t i = 0; i < a1.points.size(); ++i) ASSERT_EQ(a1.points[i], b1.points[i]) << cap;
+    EXPECT_EQ(a1.vertex_attributes.get<float>("normals"), b1.vertex_attributes.get<float>("normals"));
+    expect_closed_manifold(a1, cap ? "one thread, cap" : "one thread");
+  }
   set_threads(1);
   const TriMesh a = marching_cubes(img.cview(), 0.1f, {.slab_layers = 3});
   set_threads(2);

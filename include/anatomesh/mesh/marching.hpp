@@ -33,9 +33,10 @@
 /// the sign differences of the four sample rows); the case index comes from the sign bits and the
 /// samples are read again only for the face and interior tests of ambiguous cases. Vertex ids
 /// live in per-slice edge caches (no hash map). Slabs are merged in order, so the output is
-/// identical for every thread count. Cost O(N / 64) word operations plus O(surface cells) for N
-/// voxels; memory: input + the output (held twice while the slabs are merged) + a few slices per
-/// slab.
+/// identical for every thread count; on one thread the slabs run in sequence into one output
+/// whose arrays are reserved from the crossings of every 8th slice (no merge copy). Cost
+/// O(N / 64) word operations plus O(surface cells) for N voxels; memory: input + output + a few
+/// slices (one thread; with more, the slabs' output is held twice while they are merged).
 ///
 /// **Geometry.** Vertices are in world millimetres (index → world through spacing, origin and
 /// direction); when det(direction) < 0 triangle order is flipped so that normals stay outward, i.e.
