@@ -1,7 +1,9 @@
-// Image filters against ITK in the same run: recursive Gaussian (256³), exact distance transform
-// (256³), gradient vector flow (128³, explicit, 10 iterations), each with 1 and 2 threads
-// (anatomesh::set_threads / itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads).
-// Ratio = ITK time / ours (> 1: we are faster).
+// Image filters against ITK in the same run: recursive Gaussian (256³), exact signed distance
+// transform (256³), gradient vector flow (256³, explicit, 10 iterations), each with 1 and 2
+// threads (anatomesh::set_threads / itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads).
+// Each iteration runs ours then ITK's on the same input (interleaved, so that load from other
+// processes hits both alike); counters are medians over the iterations: ours_s, itk_s and
+// ratio = itk_s / ours_s (> 1: we are faster).
 #include "anatomesh/core/parallel.hpp"
 #include "anatomesh/image/distance.hpp"
 #include "anatomesh/image/filters.hpp"
@@ -14,9 +16,13 @@
 #include <itkSignedMaurerDistanceMapImageFilter.h>
 #include <itkSmoothingRecursiveGaussianImageFilter.h>
 
+#include <algorithm>
+#include <chrono>
+#include <ctime>
 #include <cmath>
 #include <map>
 #include <random>
+#include <vector>
 
 using namespace anatomesh;
 
@@ -58,61 +64,92 @@ void threads(int t) {
   itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads(static_cast<itk::ThreadIdType>(t));
 }
 
-void BM_Gaussian_Ours(benchmark::State& s) {
-  threads(static_cast<int>(s.range(0)));
-  const Image<float>& img = image(256);
-  for (auto _ : s) benchmark::DoNotOptimize(gaussian(img.cview(), {.sigma_mm = 2.0}).data());
-}
-void BM_Gaussian_Itk(benchmark::State& s) {
-  threads(static_cast<int>(s.range(0)));
-  auto in = test::to_itk(image(256));
-  for (auto _ : s) {
-    auto f = itk::SmoothingRecursiveGaussianImageFilter<itk::Image<float, 3>,
-                                                        itk::Image<float, 3>>::New();
-    f->SetInput(in);
-    f->SetSigma(2.0);
-    f->Update();
-    benchmark::DoNotOptimize(f->GetOutput()->GetBufferPointer());
-  }
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n == 0 ? 0 : n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
-void BM_Distance_Ours(benchmark::State& s) {
+/// CPU seconds used by the whole process (all threads, kernel time included).
+double process_cpu_s() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
+}
+
+/// Times `ours()` then `peer()` in every iteration; reports medians of the wall times and their
+/// ratio, and medians of the process CPU times (on a loaded machine the CPU ratio of the
+/// one-thread runs is the steadier measure of work).
+template <class Ours, class Peer>
+void paired(benchmark::State& s, Ours&& ours, Peer&& peer) {
+  using clock = std::chrono::steady_clock;
+  std::vector<double> to, tp, co, cp;
+  for (auto _ : s) {
+    const double c0 = process_cpu_s();
+    const auto t0 = clock::now();
+    ours();
+    const auto t1 = clock::now();
+    const double c1 = process_cpu_s();
+    peer();
+    const auto t2 = clock::now();
+    const double c2 = process_cpu_s();
+    to.push_back(std::chrono::duration<double>(t1 - t0).count());
+    tp.push_back(std::chrono::duration<double>(t2 - t1).count());
+    co.push_back(c1 - c0);
+    cp.push_back(c2 - c1);
+    s.SetIterationTime(to.back() + tp.back());
+  }
+  s.counters["ours_s"] = median(to);
+  s.counters["itk_s"] = median(tp);
+  s.counters["ratio"] = median(tp) / median(to);
+  s.counters["ours_cpu_s"] = median(co);
+  s.counters["itk_cpu_s"] = median(cp);
+  s.counters["cpu_ratio"] = median(cp) / median(co);
+}
+
+void BM_Gaussian(benchmark::State& s) {
+  threads(static_cast<int>(s.range(0)));
+  const Image<float>& img = image(256);
+  auto in = test::to_itk(img);
+  paired(
+      s, [&] { benchmark::DoNotOptimize(gaussian(img.cview(), {.sigma_mm = 2.0}).data()); },
+      [&] {
+        auto f = itk::SmoothingRecursiveGaussianImageFilter<itk::Image<float, 3>,
+                                                            itk::Image<float, 3>>::New();
+        f->SetInput(in);
+        f->SetSigma(2.0);
+        f->Update();
+        benchmark::DoNotOptimize(f->GetOutput()->GetBufferPointer());
+      });
+}
+
+void BM_Distance(benchmark::State& s) {
   threads(static_cast<int>(s.range(0)));
   const Image<std::uint8_t> m = mask(256);
-  for (auto _ : s)
-    benchmark::DoNotOptimize(distance_transform(m.cview(), {.signed_distance = true}).distance.data());
-}
-void BM_Distance_Itk(benchmark::State& s) {
-  threads(static_cast<int>(s.range(0)));
-  auto in = test::to_itk(mask(256));
-  for (auto _ : s) {
-    auto f = itk::SignedMaurerDistanceMapImageFilter<itk::Image<std::uint8_t, 3>,
-                                                     itk::Image<float, 3>>::New();
-    f->SetInput(in);
-    f->SetUseImageSpacing(true);
-    f->SetSquaredDistance(false);
-    f->Update();
-    benchmark::DoNotOptimize(f->GetOutput()->GetBufferPointer());
-  }
+  auto in = test::to_itk(m);
+  paired(
+      s,
+      [&] {
+        benchmark::DoNotOptimize(
+            distance_transform(m.cview(), {.signed_distance = true}).distance.data());
+      },
+      [&] {
+        auto f = itk::SignedMaurerDistanceMapImageFilter<itk::Image<std::uint8_t, 3>,
+                                                         itk::Image<float, 3>>::New();
+        f->SetInput(in);
+        f->SetUseImageSpacing(true);
+        f->SetSquaredDistance(false);
+        f->Update();
+        benchmark::DoNotOptimize(f->GetOutput()->GetBufferPointer());
+      });
 }
 
 constexpr int kGvfIterations = 10;
 constexpr double kMu = 0.2;
 
-void BM_Gvf_Ours(benchmark::State& s) {
+void BM_Gvf(benchmark::State& s) {
   threads(static_cast<int>(s.range(0)));
-  const Image<float> edge = gradient_magnitude(image(128).cview(), {.sigma_mm = 1.0});
-  const VectorImage grad = gradient(edge.cview(), {.frame = GradientFrame::axes});
-  for (auto _ : s)
-    benchmark::DoNotOptimize(gradient_vector_flow_from_gradient(
-                                 grad, {.mu = kMu, .iterations = kGvfIterations,
-                                        .time_step = 1.0 / (8 * kMu)})
-                                 .c[0]
-                                 .data());
-}
-void BM_Gvf_Itk(benchmark::State& s) {
-  threads(static_cast<int>(s.range(0)));
-  const Image<float> edge = gradient_magnitude(image(128).cview(), {.sigma_mm = 1.0});
+  const Image<float> edge = gradient_magnitude(image(256).cview(), {.sigma_mm = 1.0});
   const VectorImage grad = gradient(edge.cview(), {.frame = GradientFrame::axes});
   using V = itk::CovariantVector<float, 3>;
   using VI = itk::Image<V, 3>;
@@ -124,23 +161,29 @@ void BM_Gvf_Itk(benchmark::State& s) {
   V* p = in->GetBufferPointer();
   for (std::int64_t n = 0; n < edge.count(); ++n)
     for (int c = 0; c < 3; ++c) p[n][c] = grad.c[static_cast<std::size_t>(c)][n];
-  for (auto _ : s) {
-    auto f = itk::GradientVectorFlowImageFilter<VI, VI, float>::New();
-    f->SetInput(in);
-    f->SetNoiseLevel(kMu);
-    f->SetIterationNum(kGvfIterations);
-    f->Update();
-    benchmark::DoNotOptimize(f->GetOutput()->GetBufferPointer());
-  }
+  paired(
+      s,
+      [&] {
+        benchmark::DoNotOptimize(gradient_vector_flow_from_gradient(
+                                     grad, {.mu = kMu, .iterations = kGvfIterations,
+                                            .time_step = 1.0 / (8 * kMu)})
+                                     .c[0]
+                                     .data());
+      },
+      [&] {
+        auto f = itk::GradientVectorFlowImageFilter<VI, VI, float>::New();
+        f->SetInput(in);
+        f->SetNoiseLevel(kMu);
+        f->SetIterationNum(kGvfIterations);
+        f->Update();
+        benchmark::DoNotOptimize(f->GetOutput()->GetBufferPointer());
+      });
 }
 
 } // namespace
 
-BENCHMARK(BM_Gaussian_Ours)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
-BENCHMARK(BM_Gaussian_Itk)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
-BENCHMARK(BM_Distance_Ours)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
-BENCHMARK(BM_Distance_Itk)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
-BENCHMARK(BM_Gvf_Ours)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(2)->UseRealTime();
-BENCHMARK(BM_Gvf_Itk)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(2)->UseRealTime();
+BENCHMARK(BM_Gaussian)->Arg(1)->Arg(2)->Iterations(5)->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Distance)->Arg(1)->Arg(2)->Iterations(5)->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Gvf)->Arg(1)->Arg(2)->Iterations(3)->UseManualTime()->Unit(benchmark::kMillisecond);
 
 BENCHMARK_MAIN();

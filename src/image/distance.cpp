@@ -3,13 +3,34 @@
 #include "image/detail/filter_util.hpp"
 
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <vector>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 namespace anatomesh {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+
+/// A zeroed vector of n values whose storage asks for transparent huge pages (Linux "madvise"
+/// mode): the 256³ working arrays here are 64–128 MiB, and faulting them in 4 KiB pages costs
+/// more than a distance pass.
+template <class T> std::vector<T> huge_vector(std::size_t n) {
+  std::vector<T> v;
+  v.reserve(n);
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  constexpr std::uintptr_t huge = std::uintptr_t{2} << 20;
+  const auto a = reinterpret_cast<std::uintptr_t>(v.data());
+  const std::uintptr_t a2 = (a + huge - 1) & ~(huge - 1), b2 = (a + n * sizeof(T)) & ~(huge - 1);
+  if (b2 > a2) (void)madvise(reinterpret_cast<void*>(a2), b2 - a2, MADV_HUGEPAGE); // a hint
+#endif
+  v.resize(n);
+  return v;
+}
 
 // One FH pass over a line: f (squared distances in mm², may be inf) → d, with arg the position of
 // the parabola that realises the minimum (−1 when all are inf). Scratch v, z of size n, n+1.
@@ -70,13 +91,15 @@ std::vector<double> squared_distance_to_sites(const ImageGeometry& g,
                                               const std::vector<std::uint8_t>& site,
                                               std::vector<std::int64_t>* feature) {
   const std::int64_t total = g.frame_voxels();
-  std::vector<double> dist(static_cast<std::size_t>(total));
+  std::vector<double> dist = huge_vector<double>(static_cast<std::size_t>(total));
   const bool want_feature = feature != nullptr;
   if (want_feature) feature->assign(static_cast<std::size_t>(total), -1);
-  for (std::int64_t i = 0; i < total; ++i) {
-    dist[static_cast<std::size_t>(i)] = site[static_cast<std::size_t>(i)] ? 0.0 : kInf;
-    if (want_feature && site[static_cast<std::size_t>(i)]) (*feature)[static_cast<std::size_t>(i)] = i;
-  }
+  parallel_for(0, total, 1 << 16, [&](std::int64_t b, std::int64_t e) {
+    for (std::int64_t i = b; i < e; ++i) {
+      dist[static_cast<std::size_t>(i)] = site[static_cast<std::size_t>(i)] ? 0.0 : kInf;
+      if (want_feature && site[static_cast<std::size_t>(i)]) (*feature)[static_cast<std::size_t>(i)] = i;
+    }
+  });
   const int axes = detail::spatial_axes(g);
   for (int a = 0; a < axes; ++a) {
     const detail::AxisLines lines(g, a);
@@ -85,26 +108,52 @@ std::vector<double> squared_distance_to_sites(const ImageGeometry& g,
     const double w2 = g.spacing[a] * g.spacing[a];
     const std::int64_t grain = std::max<std::int64_t>(1, 8192 / n);
     parallel_for(0, lines.count, grain, [&](std::int64_t l0, std::int64_t l1) {
-      std::vector<double> f(static_cast<std::size_t>(n)), d(f.size()), z(f.size() + 1);
-      std::vector<std::int64_t> arg(f.size()), v(f.size()), feat(f.size());
-      for (std::int64_t l = l0; l < l1; ++l) {
+      // Lines are handled in batches of up to kBatch neighbours in memory (consecutive line
+      // numbers of axes 1 and 2 are adjacent voxels), gathered and scattered sample-major so
+      // that each strided access brings in one cache line for the whole batch (one line at a
+      // time, the 2^k strides of the z axis alias in the cache and miss on every sample).
+      constexpr std::int64_t kBatch = 8;
+      const auto len = static_cast<std::size_t>(n);
+      std::vector<double> f(len * kBatch), z(len + 1);
+      std::vector<std::int64_t> arg(len), v(len), feat(want_feature ? len * kBatch : 0);
+      std::vector<double> out(len * kBatch);
+      std::vector<std::int64_t> out_feat(want_feature ? len * kBatch : 0);
+      for (std::int64_t l = l0; l < l1;) {
         const std::int64_t base = lines.line_start(l);
-        bool any = false;
-        for (std::int64_t i = 0; i < n; ++i) {
-          f[static_cast<std::size_t>(i)] = dist[static_cast<std::size_t>(base + i * st)];
-          any = any || f[static_cast<std::size_t>(i)] != kInf;
-        }
-        if (!any) continue;
+        std::int64_t nb = 1;
+        if (a > 0)
+          while (nb < kBatch && l + nb < l1 && lines.line_start(l + nb) == base + nb) ++nb;
+        for (std::int64_t i = 0; i < n; ++i)
+          for (std::int64_t b = 0; b < nb; ++b)
+            f[static_cast<std::size_t>(b * n + i)] = dist[static_cast<std::size_t>(base + b + i * st)];
         if (want_feature)
           for (std::int64_t i = 0; i < n; ++i)
-            feat[static_cast<std::size_t>(i)] = (*feature)[static_cast<std::size_t>(base + i * st)];
-        envelope_1d(f.data(), d.data(), arg.data(), n, w2, v.data(), z.data());
-        for (std::int64_t i = 0; i < n; ++i) {
-          dist[static_cast<std::size_t>(base + i * st)] = d[static_cast<std::size_t>(i)];
+            for (std::int64_t b = 0; b < nb; ++b)
+              feat[static_cast<std::size_t>(b * n + i)] =
+                  (*feature)[static_cast<std::size_t>(base + b + i * st)];
+        std::uint32_t touched = 0; // bit b: line b has a finite sample and is rewritten
+        for (std::int64_t b = 0; b < nb; ++b) {
+          const double* fb = f.data() + b * n;
+          bool any = false;
+          for (std::int64_t i = 0; i < n && !any; ++i) any = fb[i] != kInf;
+          if (!any) continue;
+          touched |= 1u << b;
+          envelope_1d(fb, out.data() + b * n, arg.data(), n, w2, v.data(), z.data());
           if (want_feature)
-            (*feature)[static_cast<std::size_t>(base + i * st)] =
-                feat[static_cast<std::size_t>(arg[static_cast<std::size_t>(i)])];
+            for (std::int64_t i = 0; i < n; ++i)
+              out_feat[static_cast<std::size_t>(b * n + i)] =
+                  feat[static_cast<std::size_t>(b * n + arg[static_cast<std::size_t>(i)])];
         }
+        if (touched)
+          for (std::int64_t i = 0; i < n; ++i)
+            for (std::int64_t b = 0; b < nb; ++b) {
+              if (!(touched >> b & 1u)) continue;
+              dist[static_cast<std::size_t>(base + b + i * st)] = out[static_cast<std::size_t>(b * n + i)];
+              if (want_feature)
+                (*feature)[static_cast<std::size_t>(base + b + i * st)] =
+                    out_feat[static_cast<std::size_t>(b * n + i)];
+            }
+        l += nb;
       }
     });
   }
@@ -117,11 +166,20 @@ DistanceResult distance_transform(ImageView<const std::uint8_t> mask, const Dist
   const std::int64_t total = g.frame_voxels();
   const std::int64_t nx = g.size[0], ny = g.size[1], nz = g.size[2];
   std::int64_t fg = 0;
-  for (std::int64_t i = 0; i < total; ++i) fg += mask[i] != 0;
+  fg = parallel_reduce(
+      std::int64_t{0}, total, std::int64_t{1} << 16, std::int64_t{0},
+      [&](std::int64_t b, std::int64_t e) {
+        std::int64_t c = 0;
+        for (std::int64_t i = b; i < e; ++i) c += mask[i] != 0;
+        return c;
+      },
+      [](std::int64_t x, std::int64_t y) { return x + y; });
   if (fg == 0) throw InputError("distance transform: the mask is empty (no foreground voxel)");
-  std::vector<std::uint8_t> site(static_cast<std::size_t>(total));
+  std::vector<std::uint8_t> site = huge_vector<std::uint8_t>(static_cast<std::size_t>(total));
   if (!opt.signed_distance) {
-    for (std::int64_t i = 0; i < total; ++i) site[static_cast<std::size_t>(i)] = mask[i] != 0;
+    parallel_for(0, total, 1 << 16, [&](std::int64_t b, std::int64_t e) {
+      for (std::int64_t i = b; i < e; ++i) site[static_cast<std::size_t>(i)] = mask[i] != 0;
+    });
   } else {
     if (fg == total)
       throw InputError("signed distance transform: the mask has no background voxel, so no "
@@ -151,7 +209,8 @@ DistanceResult distance_transform(ImageView<const std::uint8_t> mask, const Dist
   DistanceResult res;
   std::vector<double> d2 =
       squared_distance_to_sites(g, site, opt.feature_transform ? &res.feature : nullptr);
-  res.distance = Image<float>(g);
+  res.distance.buffer() = huge_vector<float>(static_cast<std::size_t>(total));
+  res.distance.set_geometry(g);
   float* out = res.distance.data();
   const bool sgn = opt.signed_distance;
   parallel_for(0, total, 1 << 16, [&](std::int64_t b, std::int64_t e) {

@@ -1,11 +1,13 @@
 // Exact EDT against brute force and against ITK's SignedMaurerDistanceMapImageFilter.
 #include "anatomesh/image/distance.hpp"
+#include "anatomesh/core/parallel.hpp"
 #include "image/filter_fixtures.hpp"
 #include "support/itk_bridge.hpp"
 
 #include <gtest/gtest.h>
 #include <itkSignedMaurerDistanceMapImageFilter.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -141,4 +143,41 @@ TEST(Distance, BadInput) {
   g4.size[3] = 2;
   const Image<std::uint8_t> m4(g4, 1);
   EXPECT_THROW(distance_transform(m4.cview()), InputError);
+}
+
+TEST(Distance, IdenticalForAnyThreadCountAndLineBatching) {
+  // 37 × 29 × 23: line counts that are not multiples of the 8-line batches, batches cut at the
+  // slice ends of the y pass; signed, with the feature transform.
+  ImageGeometry g;
+  g.size = {37, 29, 23, 1};
+  g.spacing = {0.7, 1.1, 1.9};
+  Image<std::uint8_t> m(g, 0);
+  std::uint64_t state = 99;
+  for (auto& v : m.buffer()) {
+    state = state * 6364136223846793005ull + 1442695040888963407ull;
+    v = (state >> 60) == 0 ? 1 : 0; // about 1/16 of the voxels
+  }
+  anatomesh::set_threads(1);
+  const DistanceResult a =
+      distance_transform(m.cview(), {.signed_distance = true, .feature_transform = true});
+  anatomesh::set_threads(2);
+  const DistanceResult b =
+      distance_transform(m.cview(), {.signed_distance = true, .feature_transform = true});
+  anatomesh::set_threads(0);
+  EXPECT_EQ(a.distance.buffer(), b.distance.buffer());
+  EXPECT_EQ(a.feature, b.feature);
+  // Spot checks against brute force (outside voxels: distance to the nearest foreground voxel's
+  // contour equals the distance to the nearest foreground voxel).
+  for (std::int64_t o = 0; o < m.count(); o += 211) {
+    if (m[o]) continue;
+    const std::int64_t i = o % 37, j = (o / 37) % 29, k = o / (37 * 29);
+    double best = 1e300;
+    for (std::int64_t q = 0; q < m.count(); ++q)
+      if (m[q]) {
+        const double dx = double(q % 37 - i) * 0.7, dy = double((q / 37) % 29 - j) * 1.1,
+                     dz = double(q / (37 * 29) - k) * 1.9;
+        best = std::min(best, dx * dx + dy * dy + dz * dz);
+      }
+    EXPECT_NEAR(a.distance[o], std::sqrt(best), 1e-4);
+  }
 }
