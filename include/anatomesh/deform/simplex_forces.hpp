@@ -3,19 +3,29 @@
 /// Internal and external forces on 2-simplex meshes (Delingette 1999; ALGORITHMS.md §5–§6).
 ///
 /// Internal force f_int = f_tg + f_nr, decoupled:
-/// - tangential (metric control) f_tg = Σ_j (ε̃_j − ε_j) P_Nj: uniform spacing (ε̃ = 1/3) or shape
-///   memory (ε̃ = ε⁰ of a reference mesh);
+/// - tangential (metric control) f_tg = Σ_j (ε̃_j − ε_j) P_Nj: uniform spacing (ε̃ = 1/3),
+///   curvature-adaptive spacing (ε̃ weighted toward the more curved neighbours) or shape memory
+///   (ε̃ = ε⁰ of a reference mesh);
 /// - normal (shape regularity) f_nr = (L(r, d, φ*) − h) n, where the target angle φ* sets the
 ///   continuity: C0 (no normal force), C1 (φ* = 0, membrane), C2 (φ* = mean φ over the rigidity
 ///   neighbourhood Q_s, thin plate), G2 (φ* = asin(r · mean H over Q_s), branch kept on the side of
 ///   φ), shape prior (φ* = φ⁰, and the exact reference point F̃ + L(r, d̃, φ⁰) n so that the
 ///   reference shape is reproduced up to a similarity).
 ///   Q_s(i) = vertices at topological distance 1..s (rigidity s ≥ 1; larger = stiffer).
-/// External force along the normal: f_ext = ((Closest(p) − p)·n) n with Closest found by scanning
-/// the normal line nearest-first over ±range with the gradient criterion (magnitude threshold,
-/// polarity and direction consistency, non-maximum suppression, parabolic refinement), or a
-/// balloon force where nothing is found. All in world mm; images sampled trilinearly through the
-/// full index→world geometry.
+/// External forces (the `ExternalForce` interface; `make_external_force` builds one per image
+/// level) act along the normal: f_ext = ((Closest(p) − p)·n) n, with Closest from
+/// - gradient: scanning the normal line nearest-first over ±range for a gradient maximum
+///   (magnitude threshold, polarity and direction consistency, non-maximum suppression,
+///   parabolic refinement, optional intensity window on the inner side);
+/// - region: the nearest sign change (inside → outside) of the log-likelihood ratio of two
+///   Gaussian intensity models along the same line;
+/// - distance: the nearest edge point of an exact Euclidean feature transform of an edge set.
+/// A balloon force applies where nothing is found. Cost per vertex and iteration: O(range/step)
+/// trilinear samples for the line scans, O(1) (eight lookups) for the distance map, whose set-up
+/// is O(N) (edge detection + feature transform). All in world mm; images are sampled through the
+/// full index→world geometry, so anisotropic, oblique and left-handed grids are exact.
+/// Degenerate cases: vertices with a zero normal get no force; a constant image has no edge
+/// (InputError for the distance force); identical inside/outside models are refused.
 
 #include "anatomesh/deform/simplex_mesh.hpp"
 #include "anatomesh/image/image.hpp"
