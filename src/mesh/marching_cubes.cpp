@@ -16,6 +16,9 @@
 #if defined(__SSE2__)
 #include <immintrin.h>
 #endif
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 namespace anatomesh {
 namespace detail {
@@ -260,6 +263,21 @@ public:
     out_.points.reserve(points);
     out_.tris.reserve(2 * points);
     if (normals_) out_.normals.reserve(3 * points);
+    advise_huge_pages(out_.points.data(), out_.points.capacity() * sizeof(Vec3d));
+    advise_huge_pages(out_.tris.data(), out_.tris.capacity() * sizeof(Tri));
+    if (normals_) advise_huge_pages(out_.normals.data(), out_.normals.capacity() * sizeof(float));
+  }
+
+  // Large output arrays are first touched page by page; on Linux with transparent huge pages in
+  // "madvise" mode, asking for 2 MiB pages on the whole 2 MiB blocks of the reserved range saves
+  // most of those page faults (at most one partly used huge page of resident memory per array).
+  static void advise_huge_pages([[maybe_unused]] void* p, [[maybe_unused]] std::size_t bytes) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    constexpr std::uintptr_t huge = std::uintptr_t{2} << 20;
+    const auto begin = (reinterpret_cast<std::uintptr_t>(p) + huge - 1) & ~(huge - 1);
+    const auto end = (reinterpret_cast<std::uintptr_t>(p) + bytes) & ~(huge - 1);
+    if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+#endif
   }
 
   /// About how many vertices the whole surface has, from the x- and y-crossings of every
