@@ -74,34 +74,47 @@ MultiLabelSurfaces multilabel_surfaces(ImageView<const T> labels,
   std::vector<std::int64_t> keys;
   std::vector<std::array<std::int64_t, 4>> face_corners;
   std::vector<std::array<std::int32_t, 2>> face_labels;
+  auto emit = [&](std::int64_t i, std::int64_t j, std::int64_t k, int axis, std::int64_t lp,
+                  std::int64_t lq) {
+    // Both voxels outside the image never differ (both 0), so the face lies on the lattice.
+    const int u = (axis + 1) % 3, v = (axis + 2) % 3;
+    static constexpr int du[4] = {0, 1, 1, 0}, dv[4] = {0, 0, 1, 1};
+    const bool plus = lp > lq; // normal +axis points from the larger label into the smaller
+    std::array<std::int64_t, 4> cs{};
+    for (int c = 0; c < 4; ++c) {
+      const int cc = plus ? c : (4 - c) % 4;
+      std::int64_t p[3] = {i, j, k};
+      p[axis] += 1;
+      p[u] += du[cc];
+      p[v] += dv[cc];
+      cs[static_cast<std::size_t>(c)] = grid.corner(p[0], p[1], p[2]);
+    }
+    keys.push_back(grid.padded(i, j, k) * 3 + axis);
+    face_corners.push_back(cs);
+    face_labels.push_back({static_cast<std::int32_t>(std::max(lp, lq)),
+                           static_cast<std::int32_t>(std::min(lp, lq))});
+  };
+  // Rows of the image (nullptr outside): voxel (i, j, k) against its +x, +y and +z neighbours,
+  // in scan order and axis order, so `keys` comes out sorted.
+  auto row = [&](std::int64_t j, std::int64_t k) -> const T* {
+    return j >= 0 && j < grid.ny && k >= 0 && k < grid.nz ? &labels(0, j, k) : nullptr;
+  };
+  auto value = [&](const T* r, std::int64_t i) -> std::int64_t {
+    return r && i >= 0 && i < grid.nx ? static_cast<std::int64_t>(r[i]) : 0;
+  };
   for (std::int64_t k = -1; k < grid.nz; ++k)
-    for (std::int64_t j = -1; j < grid.ny; ++j)
+    for (std::int64_t j = -1; j < grid.ny; ++j) {
+      const T *r0 = row(j, k), *ry = row(j + 1, k), *rz = row(j, k + 1);
+      if (!r0 && !ry && !rz) continue;
       for (std::int64_t i = -1; i < grid.nx; ++i) {
-        const std::int64_t lp = at(i, j, k);
-        for (int axis = 0; axis < 3; ++axis) {
-          std::int64_t q[3] = {i, j, k};
-          q[axis] += 1;
-          const std::int64_t lq = at(q[0], q[1], q[2]);
-          if (lp == lq) continue;
-          // Both voxels outside the image never differ (both 0), so the face lies on the lattice.
-          const int u = (axis + 1) % 3, v = (axis + 2) % 3;
-          static constexpr int du[4] = {0, 1, 1, 0}, dv[4] = {0, 0, 1, 1};
-          const bool plus = lp > lq; // normal +axis points from the larger label into the smaller
-          std::array<std::int64_t, 4> cs{};
-          for (int c = 0; c < 4; ++c) {
-            const int cc = plus ? c : (4 - c) % 4;
-            std::int64_t p[3] = {i, j, k};
-            p[axis] += 1;
-            p[u] += du[cc];
-            p[v] += dv[cc];
-            cs[static_cast<std::size_t>(c)] = grid.corner(p[0], p[1], p[2]);
-          }
-          keys.push_back(grid.padded(i, j, k) * 3 + axis);
-          face_corners.push_back(cs);
-          face_labels.push_back({static_cast<std::int32_t>(std::max(lp, lq)),
-                                 static_cast<std::int32_t>(std::min(lp, lq))});
-        }
+        const std::int64_t lp = value(r0, i), lx = value(r0, i + 1), ly = value(ry, i),
+                           lz = value(rz, i);
+        if (lp == lx && lp == ly && lp == lz) continue;
+        if (lp != lx) emit(i, j, k, 0, lp, lx);
+        if (lp != ly) emit(i, j, k, 1, lp, ly);
+        if (lp != lz) emit(i, j, k, 2, lp, lz);
       }
+    }
   {
     std::vector<std::int64_t> ids;
     ids.reserve(face_corners.size() * 4);
@@ -145,9 +158,12 @@ MultiLabelSurfaces multilabel_surfaces(ImageView<const T> labels,
     cg.origin = g.index_to_world(Vec3d(double(b.lo[0]), double(b.lo[1]), double(b.lo[2])));
     Image<std::uint8_t> crop(cg, 0);
     for (std::int64_t k = 0; k < cg.size[2]; ++k)
-      for (std::int64_t j = 0; j < cg.size[1]; ++j)
+      for (std::int64_t j = 0; j < cg.size[1]; ++j) {
+        const T* src = &labels(b.lo[0], j + b.lo[1], k + b.lo[2]); // the box is inside the image
+        std::uint8_t* dst = &crop(0, j, k);
         for (std::int64_t i = 0; i < cg.size[0]; ++i)
-          crop(i, j, k) = at(i + b.lo[0], j + b.lo[1], k + b.lo[2]) == l ? 1 : 0;
+          dst[i] = static_cast<std::int64_t>(src[i]) == l ? 1 : 0;
+      }
     TriMesh s = cuberille(crop.cview(), {.connectivity = conn});
     // cuberille's face order: fg voxels in scan order, axis 0..2, side −, +.
     std::vector<std::int32_t> nb_label, iface;
