@@ -475,3 +475,32 @@ TEST(ExternalForces, ResultsDoNotDependOnTheThreadCount) {
   }
   set_threads(before);
 }
+
+TEST(ExternalForces, RegionForcePushesTowardTheBoundaryBeyondTheRange) {
+  // No sign change within ±range: a vertex inside the object moves out by the whole range, one
+  // outside moves in; the gradient force finds nothing there (no balloon) and gives zero.
+  const ImageGeometry G = test_grid(true, 40);
+  const Vec3d c = fov_centre(G);
+  const Image<float> img = blurred_balls(G, c, {{12.0, 100.0}}, 0.5);
+  for (double R1 : {4.0, 15.5}) { // both inside the field of view
+    const SimplexMesh m = sphere_mesh(c, R1, 2);
+    const auto g = compute_geometry(m);
+    for (auto kind : {ExternalForceKind::region, ExternalForceKind::gradient}) {
+      ExternalForceOptions eo{.kind = kind, .sigma_mm = 1.0};
+      eo.search.range_mm = 2.5; // the scan reaches ceil(range/step)·step = 2.8 mm < 3.5 mm
+      eo.region.inside = IntensityModel{100.0, 10.0};
+      eo.region.outside = IntensityModel{0.0, 10.0};
+      std::vector<Vec3d> f;
+      std::vector<std::uint8_t> found;
+      make_external_force(img, m, eo)->compute(m, g, f, found);
+      for (std::size_t i = 0; i < m.vertex_count(); ++i) {
+        if (kind == ExternalForceKind::region) {
+          EXPECT_NEAR(f[i].dot(g.normal[i]), R1 < 12.0 ? 2.5 : -2.5, 1e-12);
+        } else {
+          EXPECT_FALSE(found[i]);
+          EXPECT_EQ(f[i], Vec3d::Zero());
+        }
+      }
+    }
+  }
+}

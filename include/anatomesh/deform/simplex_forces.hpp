@@ -146,7 +146,8 @@ struct IntensityModel {
 /// interpolated between samples. Where the line holds no such change within ±range, the vertex
 /// is moved by the whole range outward when λ > 0 at the vertex (it lies inside the object) and
 /// inward otherwise; such vertices count as found (the region information is available
-/// everywhere), so the global fit also sees them. Polarity does not apply.
+/// everywhere), so the global fit also sees them; a vertex outside the image gets the balloon
+/// force only. Polarity does not apply.
 /// The models are given or estimated from the current mesh (estimate_region_models): a
 /// two-class Gaussian mixture fitted by EM to the voxels within `band_mm` of the surface on both
 /// sides, started from the statistics of the inner and the outer band, so that a mesh lying
