@@ -10,6 +10,8 @@
 // counters are medians over the iterations:
 //  - PerIteration: 20 deformation iterations of each, from the initial sphere;
 //    ours_ms_it, itk_ms_it = milliseconds per iteration, ratio = itk / ours (> 1: we are faster).
+//    Our external force is a line search (±3 mm, 15 samples per vertex), ITK's one gradient
+//    lookup; PerIterationShortRange runs ours with ±0.5 mm (5 samples) to compare like with like.
 //  - Convergence: ours runs until its stopping rule holds (mean displacement < 0.02 mm for 3
 //    iterations; at most 400), ITK runs the same number of iterations (it has no stopping rule);
 //    ours_s, itk_s, iterations, ratio, and the Dice of both against the exact labels.
@@ -118,6 +120,7 @@ struct Scene {
   Phantom ph;
   Vec3d centre;
   std::unique_ptr<GradientSearch> search;
+  std::unique_ptr<GradientSearch> local; ///< range 0.5 mm: about ITK's one-sample force cost
   ItkBalloon::GradientImageType::Pointer itk_gradient;
 };
 
@@ -135,6 +138,9 @@ const Scene& scene() {
       r.search = std::make_unique<GradientSearch>(
           g.c[0], g.c[1], g.c[2],
           GradientSearchOptions{.range_mm = 3.0, .polarity = Polarity::bright, .balloon_mm = 1.0});
+      r.local = std::make_unique<GradientSearch>(
+          g.c[0], g.c[1], g.c[2],
+          GradientSearchOptions{.range_mm = 0.5, .polarity = Polarity::bright, .balloon_mm = 1.0});
     }
     using F = itk::Image<float, 3>;
     auto gm = itk::GradientMagnitudeRecursiveGaussianImageFilter<F, F>::New();
@@ -217,14 +223,14 @@ double dice_of(const SimplexMesh& m) {
   return 2.0 * double(both) / double(a + b);
 }
 
-void BM_PerIteration(benchmark::State& s) {
+void per_iteration(benchmark::State& s, const GradientSearch* search) {
   const int f = static_cast<int>(s.range(0));
   threads(static_cast<int>(s.range(1)));
   const SimplexMesh init = initial_mesh(f);
   constexpr int kIters = 20;
   std::vector<double> to, tp, co, cp;
   for (auto _ : s) {
-    SimplexDeformer ours(init, scene().search.get(), our_options(kIters));
+    SimplexDeformer ours(init, search, our_options(kIters));
     const double c0 = cpu_now();
     const auto t0 = clock_type::now();
     for (int k = 0; k < kIters; ++k)
@@ -251,6 +257,16 @@ void BM_PerIteration(benchmark::State& s) {
   s.counters["ours_cpu_ms_it"] = 1e3 * median(co);
   s.counters["itk_cpu_ms_it"] = 1e3 * median(cp);
   s.counters["cpu_ratio"] = median(cp) / median(co);
+}
+
+/// Our line search over ±3 mm (15 samples per vertex and iteration) against ITK's force.
+void BM_PerIteration(benchmark::State& s) {
+  per_iteration(s, scene().search.get());
+}
+/// Our search over ±0.5 mm (5 samples): about the cost of ITK's force (one gradient lookup), so
+/// that the ratio measures the deformer itself (geometry, internal forces, update).
+void BM_PerIterationShortRange(benchmark::State& s) {
+  per_iteration(s, scene().local.get());
 }
 
 void BM_Convergence(benchmark::State& s) {
@@ -309,6 +325,7 @@ void args(benchmark::internal::Benchmark* b) {
 } // namespace
 
 BENCHMARK(BM_PerIteration)->Apply(args)->Iterations(3);
+BENCHMARK(BM_PerIterationShortRange)->Apply(args)->Iterations(3);
 BENCHMARK(BM_Convergence)->Apply(args)->Iterations(3);
 
 BENCHMARK_MAIN();
