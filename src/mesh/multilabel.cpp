@@ -1,6 +1,7 @@
 #include "anatomesh/mesh/multilabel.hpp"
 
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/core/parallel.hpp"
 #include "anatomesh/mesh/cuberille.hpp"
 
 #include <algorithm>
@@ -91,8 +92,8 @@ MultiLabelSurfaces multilabel_surfaces(ImageView<const T> labels,
     }
     keys.push_back(grid.padded(i, j, k) * 3 + axis);
     face_corners.push_back(cs);
-    face_labels.push_back({static_cast<std::int32_t>(std::max(lp, lq)),
-                           static_cast<std::int32_t>(std::min(lp, lq))});
+    face_labels.push_back(
+        {static_cast<std::int32_t>(std::max(lp, lq)), static_cast<std::int32_t>(std::min(lp, lq))});
   };
   // Rows of the image (nullptr outside): voxel (i, j, k) against its +x, +y and +z neighbours,
   // in scan order and axis order, so `keys` comes out sorted.
@@ -118,12 +119,14 @@ MultiLabelSurfaces multilabel_surfaces(ImageView<const T> labels,
   {
     std::vector<std::int64_t> ids;
     ids.reserve(face_corners.size() * 4);
-    for (const auto& cs : face_corners) ids.insert(ids.end(), cs.begin(), cs.end());
+    for (const auto& cs : face_corners)
+      ids.insert(ids.end(), cs.begin(), cs.end());
     std::sort(ids.begin(), ids.end());
     ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
     TriMesh& cx = out.complex;
     cx.points.reserve(ids.size());
-    for (auto c : ids) cx.points.push_back(g.index_to_world(grid.corner_index(c)));
+    for (auto c : ids)
+      cx.points.push_back(g.index_to_world(grid.corner_index(c)));
     auto vid = [&](std::int64_t c) {
       return static_cast<std::int32_t>(std::lower_bound(ids.begin(), ids.end(), c) - ids.begin());
     };
@@ -144,71 +147,80 @@ MultiLabelSurfaces multilabel_surfaces(ImageView<const T> labels,
   // 2. Closed surface of each requested label (cuberille on its bounding box).
   std::vector<std::int64_t> wanted = options.labels;
   if (wanted.empty())
-    for (const auto& [l, b] : present) wanted.push_back(l);
+    for (const auto& [l, b] : present)
+      wanted.push_back(l);
   std::sort(wanted.begin(), wanted.end());
   wanted.erase(std::unique(wanted.begin(), wanted.end()), wanted.end());
-  for (std::int64_t l : wanted) {
-    auto it = present.find(l);
-    if (it == present.end())
+  for (std::int64_t l : wanted)
+    if (!present.count(l))
       throw InputError("multilabel: label " + std::to_string(l) + " is not in the label image");
-    const BoxI& b = it->second;
-    ImageGeometry cg = g;
-    cg.dimension = 3;
-    cg.size = {b.hi[0] - b.lo[0] + 1, b.hi[1] - b.lo[1] + 1, b.hi[2] - b.lo[2] + 1, 1};
-    cg.origin = g.index_to_world(Vec3d(double(b.lo[0]), double(b.lo[1]), double(b.lo[2])));
-    Image<std::uint8_t> crop(cg, 0);
-    for (std::int64_t k = 0; k < cg.size[2]; ++k)
-      for (std::int64_t j = 0; j < cg.size[1]; ++j) {
-        const T* src = &labels(b.lo[0], j + b.lo[1], k + b.lo[2]); // the box is inside the image
-        std::uint8_t* dst = &crop(0, j, k);
-        for (std::int64_t i = 0; i < cg.size[0]; ++i)
-          dst[i] = static_cast<std::int64_t>(src[i]) == l ? 1 : 0;
-      }
-    TriMesh s = cuberille(crop.cview(), {.connectivity = conn});
-    // cuberille's face order: fg voxels in scan order, axis 0..2, side −, +.
-    std::vector<std::int32_t> nb_label, iface;
-    for (std::int64_t k = 0; k < cg.size[2]; ++k)
-      for (std::int64_t j = 0; j < cg.size[1]; ++j)
-        for (std::int64_t i = 0; i < cg.size[0]; ++i) {
-          if (!crop(i, j, k)) continue;
-          for (int axis = 0; axis < 3; ++axis)
-            for (int sd = -1; sd <= 1; sd += 2) {
-              std::int64_t n[3] = {i, j, k};
-              n[axis] += sd;
-              if (cg.contains(n[0], n[1], n[2]) && crop(n[0], n[1], n[2])) continue;
-              const std::int64_t p[3] = {i + b.lo[0], j + b.lo[1], k + b.lo[2]};
-              std::int64_t q[3] = {p[0], p[1], p[2]};
-              q[axis] += sd;
-              nb_label.push_back(static_cast<std::int32_t>(at(q[0], q[1], q[2])));
-              const std::int64_t key =
-                  (sd > 0 ? grid.padded(p[0], p[1], p[2]) : grid.padded(q[0], q[1], q[2])) * 3 +
-                  axis;
-              const auto pos = std::lower_bound(keys.begin(), keys.end(), key) - keys.begin();
-              iface.push_back(static_cast<std::int32_t>(pos));
+  // Labels are independent: one task each (the result does not depend on the thread count).
+  out.labels = wanted;
+  out.surfaces.resize(wanted.size());
+  parallel_for(
+      0, static_cast<std::int64_t>(wanted.size()), 1, [&](std::int64_t w0, std::int64_t w1) {
+        for (std::int64_t w = w0; w < w1; ++w) {
+          const std::int64_t l = wanted[static_cast<std::size_t>(w)];
+          const BoxI& b = present.at(l);
+          ImageGeometry cg = g;
+          cg.dimension = 3;
+          cg.size = {b.hi[0] - b.lo[0] + 1, b.hi[1] - b.lo[1] + 1, b.hi[2] - b.lo[2] + 1, 1};
+          cg.origin = g.index_to_world(Vec3d(double(b.lo[0]), double(b.lo[1]), double(b.lo[2])));
+          Image<std::uint8_t> crop(cg, 0);
+          for (std::int64_t k = 0; k < cg.size[2]; ++k)
+            for (std::int64_t j = 0; j < cg.size[1]; ++j) {
+              const T* src =
+                  &labels(b.lo[0], j + b.lo[1], k + b.lo[2]); // the box is inside the image
+              std::uint8_t* dst = &crop(0, j, k);
+              for (std::int64_t i = 0; i < cg.size[0]; ++i)
+                dst[i] = static_cast<std::int64_t>(src[i]) == l ? 1 : 0;
             }
+          TriMesh s = cuberille(crop.cview(), {.connectivity = conn});
+          // cuberille's face order: fg voxels in scan order, axis 0..2, side −, +.
+          std::vector<std::int32_t> nb_label, iface;
+          for (std::int64_t k = 0; k < cg.size[2]; ++k)
+            for (std::int64_t j = 0; j < cg.size[1]; ++j)
+              for (std::int64_t i = 0; i < cg.size[0]; ++i) {
+                if (!crop(i, j, k)) continue;
+                for (int axis = 0; axis < 3; ++axis)
+                  for (int sd = -1; sd <= 1; sd += 2) {
+                    std::int64_t n[3] = {i, j, k};
+                    n[axis] += sd;
+                    if (cg.contains(n[0], n[1], n[2]) && crop(n[0], n[1], n[2])) continue;
+                    const std::int64_t p[3] = {i + b.lo[0], j + b.lo[1], k + b.lo[2]};
+                    std::int64_t q[3] = {p[0], p[1], p[2]};
+                    q[axis] += sd;
+                    nb_label.push_back(static_cast<std::int32_t>(at(q[0], q[1], q[2])));
+                    const std::int64_t key =
+                        (sd > 0 ? grid.padded(p[0], p[1], p[2]) : grid.padded(q[0], q[1], q[2])) *
+                            3 +
+                        axis;
+                    const auto pos = std::lower_bound(keys.begin(), keys.end(), key) - keys.begin();
+                    iface.push_back(static_cast<std::int32_t>(pos));
+                  }
+              }
+          const auto& quad = s.face_attributes.get<std::int32_t>("quad");
+          auto& lab = s.face_attributes.add<std::int32_t>("labels", 2, 0);
+          auto& ifc = s.face_attributes.add<std::int32_t>("interface", 1, 0);
+          for (std::size_t t = 0; t < s.triangles.size(); ++t) {
+            const auto f = static_cast<std::size_t>(quad[t]);
+            lab.push_back(static_cast<std::int32_t>(l));
+            lab.push_back(nb_label[f]);
+            ifc.push_back(iface[f]);
+          }
+          out.surfaces[static_cast<std::size_t>(w)] = std::move(s);
         }
-    const auto& quad = s.face_attributes.get<std::int32_t>("quad");
-    auto& lab = s.face_attributes.add<std::int32_t>("labels", 2, 0);
-    auto& ifc = s.face_attributes.add<std::int32_t>("interface", 1, 0);
-    for (std::size_t t = 0; t < s.triangles.size(); ++t) {
-      const auto f = static_cast<std::size_t>(quad[t]);
-      lab.push_back(static_cast<std::int32_t>(l));
-      lab.push_back(nb_label[f]);
-      ifc.push_back(iface[f]);
-    }
-    out.labels.push_back(l);
-    out.surfaces.push_back(std::move(s));
-  }
+      });
   return out;
 }
 
 template MultiLabelSurfaces multilabel_surfaces<std::uint8_t>(ImageView<const std::uint8_t>,
-                                                               const MultiLabelOptions&);
+                                                              const MultiLabelOptions&);
 template MultiLabelSurfaces multilabel_surfaces<std::int16_t>(ImageView<const std::int16_t>,
-                                                               const MultiLabelOptions&);
+                                                              const MultiLabelOptions&);
 template MultiLabelSurfaces multilabel_surfaces<std::uint16_t>(ImageView<const std::uint16_t>,
-                                                                const MultiLabelOptions&);
-template MultiLabelSurfaces multilabel_surfaces<std::int32_t>(ImageView<const std::int32_t>,
                                                                const MultiLabelOptions&);
+template MultiLabelSurfaces multilabel_surfaces<std::int32_t>(ImageView<const std::int32_t>,
+                                                              const MultiLabelOptions&);
 
 } // namespace anatomesh

@@ -1,6 +1,7 @@
 #include "anatomesh/mesh/multilabel.hpp"
 
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/core/parallel.hpp"
 #include "anatomesh/mesh/cuberille.hpp"
 #include "e2_mesh_check.hpp"
 
@@ -98,6 +99,24 @@ TEST(MultiLabel, InterfacesAreSharedExactlyAndVolumesAddUp) {
     // Per-label volumes add up to the union's.
     auto fg = test::make_mask(g, [&](auto i, auto j, auto k) { return img(i, j, k) != 0; });
     EXPECT_NEAR(sum, test::signed_volume(cuberille(fg.cview())), 1e-6);
+  }
+}
+
+TEST(MultiLabel, ResultDoesNotDependOnTheThreadCount) {
+  const auto img = three_labels(test::oblique_geometry(17, 16, 15, true));
+  const int before = thread_count();
+  set_threads(0);
+  const MultiLabelSurfaces serial = multilabel_surfaces(img.cview());
+  set_threads(2);
+  const MultiLabelSurfaces two = multilabel_surfaces(img.cview());
+  set_threads(before);
+  ASSERT_EQ(serial.surfaces.size(), two.surfaces.size());
+  EXPECT_EQ(serial.complex.triangles, two.complex.triangles);
+  for (std::size_t s = 0; s < serial.surfaces.size(); ++s) {
+    EXPECT_EQ(serial.surfaces[s].points, two.surfaces[s].points);
+    EXPECT_EQ(serial.surfaces[s].triangles, two.surfaces[s].triangles);
+    EXPECT_EQ(serial.surfaces[s].face_attributes.get<std::int32_t>("interface"),
+              two.surfaces[s].face_attributes.get<std::int32_t>("interface"));
   }
 }
 
