@@ -167,7 +167,6 @@ EmSegmenter::EmSegmenter(const Image<float>& image, const Image<std::uint8_t>* m
   }
   for (auto& c : classes_) set_log_moments(c);
   beta_.assign(y_.size(), 0.0);
-  beta_full_.assign(static_cast<std::size_t>(image.count()), 0.0f);
   w_.assign(y_.size() * static_cast<std::size_t>(K), 0.0f);
 }
 
@@ -252,36 +251,40 @@ void EmSegmenter::update_classes() {
 
 double EmSegmenter::update_bias() {
   const auto K = static_cast<std::size_t>(options_.classes);
-  const std::size_t N = static_cast<std::size_t>(geometry_.frame_voxels());
-  std::vector<double> num(N, 0.0), den(N, 0.0);
+  const std::size_t M = y_.size();
+  std::vector<double> num(M), den(M);
   std::vector<double> inv2(K);
   for (std::size_t j = 0; j < K; ++j) inv2[j] = 1.0 / (classes_[j].sigma_log * classes_[j].sigma_log);
-  parallel_for(0, static_cast<std::int64_t>(y_.size()), grain, [&](std::int64_t a, std::int64_t b) {
+  parallel_for(0, static_cast<std::int64_t>(M), grain, [&](std::int64_t a, std::int64_t b) {
     for (std::int64_t n = a; n < b; ++n) {
-      const float* w = &w_[static_cast<std::size_t>(n) * K];
+      const auto u = static_cast<std::size_t>(n);
+      const float* w = &w_[u * K];
       double r = 0, p = 0;
       for (std::size_t j = 0; j < K; ++j) {
-        r += w[j] * (y_[static_cast<std::size_t>(n)] - classes_[j].mean_log) * inv2[j];
+        r += w[j] * (y_[u] - classes_[j].mean_log) * inv2[j];
         p += w[j] * inv2[j];
       }
-      const auto o = static_cast<std::size_t>(index_[static_cast<std::size_t>(n)]);
-      num[o] = r;
-      den[o] = p;
+      num[u] = r;
+      den[u] = p;
     }
   });
-  std::vector<float> full = detail::normalized_lowpass(geometry_, num, den, options_.bias_smoothness_mm);
+  // Only the masked voxels are filtered and sampled; the whole-grid field is built once, in
+  // result().
+  auto f = std::make_shared<detail::CoarseLowpass>(
+      detail::coarse_lowpass(geometry_, index_, num, den, options_.bias_smoothness_mm));
+  std::vector<double> field;
+  detail::sample_lowpass(*f, geometry_, index_, field);
   double mean = 0;
-  for (std::size_t n = 0; n < y_.size(); ++n) mean += full[static_cast<std::size_t>(index_[n])];
-  mean /= double(y_.size());
+  for (double v : field) mean += v;
+  mean /= double(M);
   double change = 0;
-  for (std::size_t n = 0; n < y_.size(); ++n) {
-    const double b = full[static_cast<std::size_t>(index_[n])] - mean;
+  for (std::size_t n = 0; n < M; ++n) {
+    const double b = field[n] - mean;
     change = std::max(change, std::abs(b - beta_[n]));
     beta_[n] = b;
   }
-  for (auto& v : full) v = static_cast<float>(v - mean);
-  beta_full_ = std::move(full);
-  // Keep the class means consistent with the new gauge.
+  lowpass_ = std::move(f);
+  bias_offset_ = mean;
   return change;
 }
 
@@ -340,13 +343,21 @@ EmResult EmSegmenter::result() const {
     if (options_.probabilities)
       for (std::size_t j = 0; j < K; ++j) r.probabilities[rank[j] - 1u][index_[n]] = w[j];
   }
+  const std::vector<float> beta_full =
+      lowpass_ ? detail::sample_lowpass_full(*lowpass_, geometry_, bias_offset_)
+               : std::vector<float>(static_cast<std::size_t>(geometry_.frame_voxels()), 0.0f);
   r.bias_field = Image<float>(geometry_, 1.0f);
   r.corrected = Image<float>(geometry_, 0.0f);
-  for (std::int64_t i = 0; i < r.bias_field.count(); ++i) {
-    const float g = std::exp(beta_full_[static_cast<std::size_t>(i)]);
-    r.bias_field[i] = g;
-    r.corrected[i] = (*image_)[i] / g;
-  }
+  float* gain = r.bias_field.data();
+  float* corr = r.corrected.data();
+  const float* in = image_->data();
+  parallel_for(0, r.bias_field.count(), 1 << 16, [&](std::int64_t a, std::int64_t b) {
+    for (std::int64_t i = a; i < b; ++i) {
+      const float g = std::exp(beta_full[static_cast<std::size_t>(i)]);
+      gain[i] = g;
+      corr[i] = in[i] / g;
+    }
+  });
   r.iterations = iterations_;
   r.converged = converged_;
   r.last_change = last_change_;

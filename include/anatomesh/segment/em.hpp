@@ -27,9 +27,10 @@
 /// `max_iterations`. Initialisation: 1D k-means on the intensities (centres evenly spread over
 /// the 0.5–99.5 % range) or multi-Otsu.
 ///
-/// Complexity: O(N·K) per iteration plus the smoothing, which runs on a grid coarsened by blocks
-/// of about σ/3 mm (the block average changes the filter by a variance of (σ/3)²/12, < 1%), so
-/// it costs O(N) with a small constant whatever σ.
+/// Complexity: O(M·K) per iteration for M masked voxels (nothing per iteration touches the rest
+/// of the grid) plus the smoothing, which runs on a grid coarsened by blocks of about σ/3 mm
+/// (the block average changes the filter by a variance of (σ/3)²/12, < 1%), so it costs O(M)
+/// with a small constant whatever σ; the whole-grid gain is interpolated once, in `result()`.
 ///
 /// Degenerate cases: an empty mask (InputError), a constant image or K greater than the number of
 /// distinct intensities (ParameterError naming --classes), non-positive intensities inside the
@@ -44,9 +45,14 @@
 #include "anatomesh/image/image.hpp"
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 namespace anatomesh {
+
+namespace detail {
+struct CoarseLowpass;
+}
 
 enum class EmInit { kmeans, otsu };
 
@@ -110,7 +116,8 @@ private:
   std::vector<std::int64_t> index_;   // voxel offsets inside the mask
   std::vector<double> y_;             // log intensity per masked voxel
   std::vector<double> beta_;          // log bias per masked voxel
-  std::vector<float> beta_full_;      // log bias on the whole grid (0 where undefined)
+  std::shared_ptr<const detail::CoarseLowpass> lowpass_; // last filtered residuals (coarse grid)
+  double bias_offset_ = 0;            // gauge: mean of the filtered field over the mask
   std::vector<float> w_;              // posteriors, K per masked voxel
   std::vector<double> x_;             // bias-corrected intensity exp(y − β) per masked voxel
   double sigma_floor_ = 0;            // smallest class σ (1e-3 of the intensity range)
