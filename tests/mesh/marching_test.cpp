@@ -475,9 +475,9 @@ TEST(MarchingTetrahedra, RandomFieldsAreClosedOrientedManifolds) {
 TEST(MarchingTetrahedra, RandomFieldsHaveNoSelfIntersectionsWithSixTets) {
   // Each triangle lies in its tetrahedron and neighbours share vertices by index, so the surface
   // of the 6-tet split cannot cross itself. (The exact AABB test costs ~20x the extraction, so
-  // it runs on 100 smaller fields.) Known open defects, measured on the 8³ fields but not
-  // asserted: MC33 tunnel cells (tubes) self-intersect within the cell in about half of the
-  // fields, and the 5-tet split shows a few crossings between triangles of neighbouring cells.
+  // it runs on 100 smaller fields.) Known open defects, measured on the first 30 of these 8³
+  // fields but not asserted: marching cubes self-intersects in 13 of them (mostly pairs within
+  // one cell: the band of a tunnel case), the 5-tet split in 23 (pairs in neighbouring cells).
   check_random_fields("mt6", 100, 8, true, [](std::uint32_t, const Image<float>& img) {
     return marching_tetrahedra(img.cview(), 0.0f, {.split = 6, .compute_normals = false});
   });
