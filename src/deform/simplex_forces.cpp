@@ -222,22 +222,30 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
   const bool window = !intensity_.empty();
   const double woff = opt_.window_offset_mm > 0 ? opt_.window_offset_mm : 2.0 * opt_.step_mm;
   parallel_for(0, n, 1024, [&](std::int64_t b, std::int64_t e) {
-    std::vector<double> mag(static_cast<std::size_t>(2 * K + 3), -1.0);
-    std::vector<std::uint8_t> ok(static_cast<std::size_t>(2 * K + 3), 0);
+    // Samples k = −K−1 .. K+1 of the current vertex's line, taken lazily in the nearest-first
+    // scan order (a candidate needs its two neighbours for the maximum test), so a mesh that
+    // sits on its boundary samples a handful of points instead of the whole line. `stamp`
+    // marks the samples already taken for vertex `ii`; the result is the same as sampling
+    // the whole line first.
+    const auto L = static_cast<std::size_t>(2 * K + 3);
+    std::vector<double> mag(L, -1.0);
+    std::vector<std::uint8_t> ok(L, 0);
+    std::vector<std::int64_t> stamp(L, -1);
     for (auto ii = b; ii < e; ++ii) {
       const auto i = static_cast<std::size_t>(ii);
       const Vec3d& nrm = g.normal[i];
       if (nrm.squaredNorm() < 0.5) continue;
-      // Sample the whole line once (k = −K−1 .. K+1) in index space, then scan nearest-first.
       const Vec3d x0 = world_to_index_ * (mesh.points[i] - grid_.origin);
       const Vec3d dxk = world_to_index_ * (opt_.step_mm * nrm);
-      for (int k = -K - 1; k <= K + 1; ++k) {
-        Vec3d gr;
+      const auto probe = [&](int k) {
         const auto idx = static_cast<std::size_t>(k + K + 1);
+        if (stamp[idx] == ii) return idx;
+        stamp[idx] = ii;
+        Vec3d gr;
         if (!sample_index(x0 + static_cast<double>(k) * dxk, gr)) {
           mag[idx] = -1.0;
           ok[idx] = 0;
-          continue;
+          return idx;
         }
         const double m = gr.norm();
         const double gn = gr.dot(nrm);
@@ -248,11 +256,14 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
           const Vec3d xin = x0 + static_cast<double>(k) * dxk - world_to_index_ * (woff * nrm);
           ok[idx] = sample_scalar(intensity_, xin, v) && v >= opt_.window_low && v <= opt_.window_high;
         }
-      }
+        return idx;
+      };
       for (int step = 0; step <= 2 * K; ++step) {
         const int k = (step % 2 == 1) ? (step + 1) / 2 : -(step / 2); // 0, 1, −1, 2, −2, ...
-        const auto idx = static_cast<std::size_t>(k + K + 1);
+        const auto idx = probe(k);
         if (!ok[idx]) continue;
+        probe(k - 1);
+        probe(k + 1);
         const double m0 = mag[idx - 1], m1 = mag[idx], m2 = mag[idx + 1];
         if (m1 < m0 || m1 < m2) continue; // not a local maximum of |g| along the line
         double off = 0.0;
