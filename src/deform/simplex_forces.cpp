@@ -186,6 +186,46 @@ GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz
   }
   if (opt_.step_mm <= 0) opt_.step_mm = 0.5 * grid_.spacing.minCoeff();
   if (opt_.threshold <= 0) opt_.threshold = 0.1 * mx;
+
+  // Cell bits: a voxel is hot when |g| exceeds the threshold less a relative margin that covers
+  // the rounding of the float interpolation; a cell is hot when one of its corners is.
+  const auto& s = grid_.size;
+  const double thr = opt_.threshold * (1.0 - 1e-5);
+  const auto N = gx.count();
+  std::vector<std::uint8_t> hot_voxel(static_cast<std::size_t>(N));
+  parallel_for(0, N, 1 << 16, [&](std::int64_t b, std::int64_t e) {
+    for (auto v = b; v < e; ++v)
+      hot_voxel[static_cast<std::size_t>(v)] =
+          static_cast<double>(g_[static_cast<std::size_t>(v)].norm()) > thr;
+  });
+  const std::int64_t cx = std::max<std::int64_t>(s[0] - 1, 1), cy = std::max<std::int64_t>(s[1] - 1, 1),
+                     cz = std::max<std::int64_t>(s[2] - 1, 1);
+  const std::int64_t dx = s[0] > 1 ? 1 : 0, dy = s[1] > 1 ? s[0] : 0, dz = s[2] > 1 ? s[0] * s[1] : 0;
+  hot_words_ = (cx + 63) / 64;
+  hot_.assign(static_cast<std::size_t>(hot_words_ * cy * cz), 0);
+  parallel_for(0, cy * cz, 64, [&](std::int64_t r0, std::int64_t r1) {
+    for (auto row = r0; row < r1; ++row) {
+      const std::int64_t j = row % cy, k = row / cy;
+      const std::uint8_t* p = hot_voxel.data() + (k * s[1] + j) * s[0];
+      std::uint64_t* w = hot_.data() + row * hot_words_;
+      for (std::int64_t i = 0; i < cx; ++i) {
+        const std::uint8_t* q = p + i;
+        const bool h = q[0] | q[dx] | q[dy] | q[dy + dx] | q[dz] | q[dz + dx] | q[dz + dy] |
+                       q[dz + dy + dx];
+        if (h) w[i >> 6] |= std::uint64_t{1} << (i & 63);
+      }
+    }
+  });
+}
+
+bool GradientSearch::may_pass_threshold(const Vec3d& x) const {
+  const auto& s = grid_.size;
+  const auto i0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[0]), std::max<std::int64_t>(s[0] - 2, 0));
+  const auto j0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[1]), std::max<std::int64_t>(s[1] - 2, 0));
+  const auto k0 = s[2] == 1 ? 0 : std::min<std::int64_t>(static_cast<std::int64_t>(x[2]), std::max<std::int64_t>(s[2] - 2, 0));
+  const auto cy = std::max<std::int64_t>(s[1] - 1, 1);
+  const std::uint64_t w = hot_[static_cast<std::size_t>((k0 * cy + j0) * hot_words_ + (i0 >> 6))];
+  return (w >> (i0 & 63)) & 1u;
 }
 
 bool GradientSearch::sample_index(const Vec3d& x, Vec3d& grad) const {
@@ -231,18 +271,31 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
     std::vector<double> mag(L, -1.0);
     std::vector<std::uint8_t> ok(L, 0);
     std::vector<std::int64_t> stamp(L, -1);
+    std::vector<std::uint8_t> exact(L, 0); // mag[] holds the magnitude (not only "below")
     for (auto ii = b; ii < e; ++ii) {
       const auto i = static_cast<std::size_t>(ii);
       const Vec3d& nrm = g.normal[i];
       if (nrm.squaredNorm() < 0.5) continue;
       const Vec3d x0 = world_to_index_ * (mesh.points[i] - grid_.origin);
       const Vec3d dxk = world_to_index_ * (opt_.step_mm * nrm);
-      const auto probe = [&](int k) {
+      // need_mag = false: only ok[] is wanted, so a sample in a cold cell (see hot_) is
+      // rejected without reading the gradient; the neighbours of a candidate need mag[].
+      const auto probe = [&](int k, bool need_mag) {
         const auto idx = static_cast<std::size_t>(k + K + 1);
-        if (stamp[idx] == ii) return idx;
+        if (stamp[idx] == ii && (exact[idx] || !need_mag)) return idx;
         stamp[idx] = ii;
+        const Vec3d xk = x0 + static_cast<double>(k) * dxk;
+        if (!need_mag && xk[0] >= 0 && xk[1] >= 0 && xk[2] >= 0 &&
+            xk[0] <= static_cast<double>(grid_.size[0] - 1) &&
+            xk[1] <= static_cast<double>(grid_.size[1] - 1) &&
+            xk[2] <= static_cast<double>(grid_.size[2] - 1) && !may_pass_threshold(xk)) {
+          ok[idx] = 0;
+          exact[idx] = 0;
+          return idx;
+        }
+        exact[idx] = 1;
         Vec3d gr;
-        if (!sample_index(x0 + static_cast<double>(k) * dxk, gr)) {
+        if (!sample_index(xk, gr)) {
           mag[idx] = -1.0;
           ok[idx] = 0;
           return idx;
@@ -260,10 +313,10 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
       };
       for (int step = 0; step <= 2 * K; ++step) {
         const int k = (step % 2 == 1) ? (step + 1) / 2 : -(step / 2); // 0, 1, −1, 2, −2, ...
-        const auto idx = probe(k);
+        const auto idx = probe(k, false);
         if (!ok[idx]) continue;
-        probe(k - 1);
-        probe(k + 1);
+        probe(k - 1, true);
+        probe(k + 1, true);
         const double m0 = mag[idx - 1], m1 = mag[idx], m2 = mag[idx + 1];
         if (m1 < m0 || m1 < m2) continue; // not a local maximum of |g| along the line
         double off = 0.0;

@@ -121,9 +121,19 @@ public:
 private:
   /// Trilinear gradient at continuous index `x`; false outside the grid.
   bool sample_index(const Vec3d& x, Vec3d& grad) const;
+  /// False only if the interpolation cell of the in-grid index `x` cannot hold a sample with
+  /// |∇I| > threshold (all eight corners are below it; see hot_).
+  bool may_pass_threshold(const Vec3d& x) const;
   ImageGeometry grid_;
   Mat3d world_to_index_; ///< (D·S)⁻¹
   std::vector<Eigen::Vector3f> g_; ///< interleaved gradient, one cache line per voxel corner read
+  /// One bit per interpolation cell (rows of `hot_words_` 64-bit words along x): set where some
+  /// corner has |∇I| above the threshold (less a 1e-5 relative margin for rounding). A trilinear
+  /// sample is a convex combination of its corners, so its magnitude cannot exceed the largest
+  /// corner's: a sample in a clear cell fails the threshold test, and the line search skips its
+  /// eight gradient reads (2 MB of bits for 256³ against 200 MB of gradient, so it stays cached).
+  std::vector<std::uint64_t> hot_;
+  std::int64_t hot_words_ = 0; ///< words per cell row
   GradientSearchOptions opt_;
   Image<float> intensity_; ///< empty unless a window is set
 };
