@@ -7,6 +7,7 @@
 #include <Eigen/Geometry>
 
 #include <algorithm>
+#include <cmath>
 #include <string>
 
 namespace anatomesh {
@@ -14,8 +15,93 @@ namespace {
 
 int sgn(double x) { return (x > 0) - (x < 0); }
 
+// ---- Exact orientation predicates (floating-point filter, then expansion arithmetic) ----------
+// An expansion is a sum of doubles of increasing magnitude whose binary digits do not overlap
+// (Shewchuk 1997, "Adaptive precision floating-point arithmetic and fast robust geometric
+// predicates"); its sign is the sign of its largest non-zero component.
+
+/// x + y = s + e exactly (Knuth's two-sum).
+inline void two_sum(double x, double y, double& s, double& e) {
+  s = x + y;
+  const double bv = s - x;
+  e = (x - (s - bv)) + (y - bv);
+}
+
+/// x · y = p + e exactly (fused multiply-add).
+inline void two_prod(double x, double y, double& p, double& e) {
+  p = x * y;
+  e = std::fma(x, y, -p);
+}
+
+/// Exact running sum of doubles as a zero-free non-overlapping expansion (Grow-Expansion).
+struct Expansion {
+  std::vector<double> h;
+  void add(double b) {
+    if (b == 0) return;
+    std::size_t k = 0;
+    double q = b;
+    for (double hi : h) {
+      double s, e;
+      two_sum(q, hi, s, e);
+      q = s;
+      if (e != 0) h[k++] = e;
+    }
+    h.resize(k);
+    if (q != 0) h.push_back(q);
+  }
+  /// Adds the exact product x · y · z (four doubles).
+  void add_product(double x, double y, double z, int sign) {
+    double p, e, p1, e1, p2, e2;
+    two_prod(x, y, p, e);
+    two_prod(p, z, p1, e1);
+    two_prod(e, z, p2, e2);
+    add(sign * e2);
+    add(sign * e1);
+    add(sign * p2);
+    add(sign * p1);
+  }
+  int sign() const { return h.empty() ? 0 : sgn(h.back()); }
+};
+
+/// Exact sign of det[b − a; c − a; d − a] = ((b − a) × (c − a)) · (d − a), from the exact
+/// differences (two doubles each) expanded into 6 × 8 triple products.
+int orient3_exact(const Vec3d& a, const Vec3d& b, const Vec3d& c, const Vec3d& d) {
+  double u[3][2], v[3][2], w[3][2]; // [axis][hi, lo]
+  for (int k = 0; k < 3; ++k) {
+    two_sum(b[k], -a[k], u[k][0], u[k][1]);
+    two_sum(c[k], -a[k], v[k][0], v[k][1]);
+    two_sum(d[k], -a[k], w[k][0], w[k][1]);
+  }
+  // det = Σ over permutations (i, j, k) of (0, 1, 2): sign · u_i · v_j · w_k
+  static constexpr int perm[6][4] = {{0, 1, 2, 1}, {1, 2, 0, 1}, {2, 0, 1, 1},
+                                     {0, 2, 1, -1}, {1, 0, 2, -1}, {2, 1, 0, -1}};
+  Expansion sum;
+  sum.h.reserve(64);
+  for (const auto& p : perm)
+    for (int x = 0; x < 2; ++x)
+      for (int y = 0; y < 2; ++y)
+        for (int z = 0; z < 2; ++z)
+          sum.add_product(u[p[0]][x], v[p[1]][y], w[p[2]][z], p[3]);
+  return sum.sign();
+}
+
+/// Sign of ((b − a) × (c − a)) · (d − a), exact: the double evaluation is trusted when its
+/// magnitude exceeds a forward error bound (Shewchuk's orient3d bound, with margin), else the
+/// expansion evaluation decides.
 int orient3(const Vec3d& a, const Vec3d& b, const Vec3d& c, const Vec3d& d) {
-  return sgn((b - a).cross(c - a).dot(d - a));
+  const double ux = b[0] - a[0], uy = b[1] - a[1], uz = b[2] - a[2];
+  const double vx = c[0] - a[0], vy = c[1] - a[1], vz = c[2] - a[2];
+  const double wx = d[0] - a[0], wy = d[1] - a[1], wz = d[2] - a[2];
+  const double m1 = vy * wz - vz * wy, m2 = vz * wx - vx * wz, m3 = vx * wy - vy * wx;
+  const double det = ux * m1 + uy * m2 + uz * m3;
+  const double perm = std::abs(ux) * (std::abs(vy * wz) + std::abs(vz * wy)) +
+                      std::abs(uy) * (std::abs(vz * wx) + std::abs(vx * wz)) +
+                      std::abs(uz) * (std::abs(vx * wy) + std::abs(vy * wx));
+  const double bound = 1e-15 * perm; // Shewchuk: (7 + 56ε)ε ≈ 7.8e-16
+  if (det > bound) return 1;
+  if (det < -bound) return -1;
+  if (perm == 0) return 0;
+  return orient3_exact(a, b, c, d);
 }
 
 /// Projection to 2D dropping the dominant axis of `n`.
@@ -32,8 +118,28 @@ struct Plane2 {
   Vec2d operator()(const Vec3d& p) const { return {p[u], p[v]}; }
 };
 
-double cross2(const Vec2d& a, const Vec2d& b) { return a.x() * b.y() - a.y() * b.x(); }
-int orient2(const Vec2d& a, const Vec2d& b, const Vec2d& c) { return sgn(cross2(b - a, c - a)); }
+/// Exact sign of (b − a) × (c − a) (filter, then the exact differences' 2 × 8 products).
+int orient2(const Vec2d& a, const Vec2d& b, const Vec2d& c) {
+  const double ux = b.x() - a.x(), uy = b.y() - a.y(), vx = c.x() - a.x(), vy = c.y() - a.y();
+  const double l = ux * vy, r = uy * vx, det = l - r;
+  const double bound = 4e-16 * (std::abs(l) + std::abs(r)); // Shewchuk: (3 + 16ε)ε ≈ 3.3e-16
+  if (det > bound) return 1;
+  if (det < -bound) return -1;
+  if (l == 0 && r == 0) return 0;
+  double u[2][2], v[2][2];
+  two_sum(b.x(), -a.x(), u[0][0], u[0][1]);
+  two_sum(b.y(), -a.y(), u[1][0], u[1][1]);
+  two_sum(c.x(), -a.x(), v[0][0], v[0][1]);
+  two_sum(c.y(), -a.y(), v[1][0], v[1][1]);
+  Expansion sum;
+  for (int x = 0; x < 2; ++x)
+    for (int y = 0; y < 2; ++y) {
+      sum.add_product(u[0][x], v[1][y], 1.0, 1);
+      sum.add_product(u[1][x], v[0][y], 1.0, -1);
+    }
+  return sum.sign();
+}
+
 
 bool on_segment2(const Vec2d& p, const Vec2d& a, const Vec2d& b) {
   return std::min(a.x(), b.x()) <= p.x() && p.x() <= std::max(a.x(), b.x()) &&
@@ -128,9 +234,9 @@ bool edge_into_wedge(const Vec3d& v, const Vec3d& a, const Vec3d& c, const Vec3d
   const Vec3d n = (c - v).cross(d - v);
   if (n.squaredNorm() == 0) return false;
   const Plane2 pr(n);
-  const Vec2d V = pr(v), A = pr(a) - V, C = pr(c) - V, D = pr(d) - V;
-  const int s = sgn(cross2(C, D));
-  const int o1 = s * sgn(cross2(C, A)), o2 = s * sgn(cross2(A, D));
+  const Vec2d V = pr(v), A = pr(a), C = pr(c), D = pr(d);
+  const int s = orient2(V, C, D);
+  const int o1 = s * orient2(V, C, A), o2 = s * orient2(V, A, D);
   return strict ? (o1 > 0 && o2 > 0) : (o1 >= 0 && o2 >= 0);
 }
 
@@ -186,7 +292,7 @@ bool pair_intersects(const TriMesh& m, const Tri& t1, const Tri& t2, bool strict
     const Plane2 pr(n);
     auto par = [&](const Vec3d& x, const Vec3d& y) {
       const Vec2d X = pr(x) - pr(v), Y = pr(y) - pr(v);
-      return cross2(X, Y) == 0 && X.dot(Y) > 0;
+      return orient2(pr(v), pr(x), pr(y)) == 0 && X.dot(Y) > 0;
     };
     return (par(a, c) && par(b, d)) || (par(a, d) && par(b, c));
   }

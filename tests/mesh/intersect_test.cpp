@@ -7,6 +7,8 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
+
 #include <limits>
 #include <random>
 
@@ -61,6 +63,42 @@ TEST(Intersect, NeighboursSharingVerticesAreJudgedBeyondTheSharedPart) {
   m.points.push_back({-1, -1, 1});
   m.triangles = {{0, 1, 2}, {0, 6, 7}};
   EXPECT_EQ(self_intersections(m).count, 0);
+}
+
+TEST(Intersect, FlatFanInRoundedObliqueGeometryHasNone) {
+  // A flat fan of 8 triangles around one vertex in the plane x = x0 of index space (as marching
+  // tetrahedra makes next to a constant border), mapped to world mm by an anisotropic oblique
+  // transform: the world points are rounded off the plane, so near-coplanar neighbours that share
+  // one vertex or one edge must be told apart by exact orientation signs, not by a double
+  // evaluation of the determinants (which reported such pairs as crossing).
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0), r(0.02, 0.6);
+  int meshes = 0;
+  for (int trial = 0; trial < 500; ++trial) {
+    const Mat3d rot = (Eigen::AngleAxisd(3 * u(rng), Vec3d::UnitZ()) *
+                       Eigen::AngleAxisd(3 * u(rng), Vec3d::UnitY()) *
+                       Eigen::AngleAxisd(3 * u(rng), Vec3d::UnitX()))
+                          .toRotationMatrix();
+    const Vec3d spacing(0.7 + 0.3 * u(rng), 1.1 + 0.3 * u(rng), 1.9 + 0.3 * u(rng));
+    const Vec3d origin(10 * u(rng), 10 * u(rng), 10 * u(rng));
+    const Vec3d v(0.5 + 0.5 * u(rng), 8, 6);
+    TriMesh m;
+    auto world = [&](const Vec3d& p) { return Vec3d(origin + rot * p.cwiseProduct(spacing)); };
+    m.points.push_back(world(v));
+    // 8 spokes at the axis directions and diagonals of the plane, random lengths
+    const double dir[8][2] = {{1, 0}, {1, 1}, {0, 1}, {-1, 1}, {-1, 0}, {-1, -1}, {0, -1}, {1, -1}};
+    for (const auto& d : dir) m.points.push_back(world(v + Vec3d(0, d[0] * r(rng), d[1] * r(rng))));
+    for (std::int32_t k = 0; k < 8; ++k) m.triangles.push_back({0, 1 + k, 1 + (k + 1) % 8});
+    EXPECT_EQ(self_intersections(m).count, 0) << "trial " << trial;
+    EXPECT_EQ(self_intersections(m, {.ignore_touching = true}).count, 0) << "trial " << trial;
+    ++meshes;
+  }
+  EXPECT_EQ(meshes, 500);
+  // The same fan folded: one spoke pushed through the plane far enough to cross a neighbour.
+  TriMesh m;
+  m.points = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {-1, 0, 0}, {0.2, 0.2, 1e-9}, {0.3, 0.1, -1e-9}};
+  m.triangles = {{0, 1, 2}, {0, 2, 3}, {0, 4, 5}};
+  EXPECT_GE(self_intersections(m).count, 1);
 }
 
 TEST(Intersect, ClosedShapesHaveNone) {

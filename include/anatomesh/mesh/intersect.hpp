@@ -5,8 +5,12 @@
 /// **Method.** Candidate pairs come from the AABB tree of distance.hpp (pairs whose bounding
 /// boxes overlap); each candidate gets an exact-predicate triangle–triangle test: two triangles
 /// meet iff an edge of one meets the other (segment–triangle test from the signs of orientation
-/// determinants; coplanar pairs are resolved in the plane). No tolerance is used: for lattice
-/// geometry (cuberille, dual) the determinants are exact.
+/// determinants; coplanar pairs are resolved in the plane). No tolerance is used and the signs are
+/// exact for any double input: each 3D/2D orientation determinant is evaluated in doubles and
+/// trusted when it exceeds Shewchuk's forward error bound, otherwise it is recomputed exactly with
+/// expansion arithmetic (two-sum / FMA two-product). This matters for meshes in oblique world
+/// geometry, where rounding moves coplanar neighbours (a flat fan around a vertex) a few ulps
+/// apart and a plain double evaluation reports them as crossing.
 ///
 /// **Neighbours.** Pairs that share vertices (by index) are judged only on what goes beyond the
 /// shared part: sharing an edge, they intersect only when they are coplanar and fold onto each
