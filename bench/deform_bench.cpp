@@ -15,6 +15,8 @@
 //  - Convergence: ours runs until its stopping rule holds (mean displacement < 0.02 mm for 3
 //    iterations; at most 400), ITK runs the same number of iterations (it has no stopping rule);
 //    ours_s, itk_s, iterations, ratio, and the Dice of both against the exact labels.
+//  - Phases: ours only, the CPU ms of each phase of a step (geometry, internal, external force)
+//    and of a whole step, to see where an iteration's time goes.
 // Wall seconds and process CPU seconds (ours_cpu_*, itk_cpu_*, cpu_ratio) are both reported: on
 // the shared 2-core machine the wall figures swing by 2-5x with the other engineers' builds,
 // while at one thread the CPU figures are steady (at two threads ours_cpu sums both threads).
@@ -269,6 +271,45 @@ void BM_PerIterationShortRange(benchmark::State& s) {
   per_iteration(s, scene().local.get());
 }
 
+/// The phases of one step, each timed alone (CPU ms per call, medians) on the mesh after 10
+/// iterations from the initial sphere: geometry (compute_geometry), internal (C2 forces),
+/// external (the ±3 mm gradient line search) and step (a whole SimplexDeformer::step()).
+void BM_Phases(benchmark::State& s) {
+  const int f = static_cast<int>(s.range(0));
+  threads(static_cast<int>(s.range(1)));
+  SimplexDeformer warm(initial_mesh(f), scene().search.get(), our_options(100));
+  for (int k = 0; k < 10; ++k)
+    warm.step();
+  const SimplexMesh& m = warm.mesh();
+  const SimplexDeformOptions opt = our_options(100);
+  const Neighborhoods nbh = Neighborhoods::build(m, opt.rigidity);
+  SimplexGeometry g;
+  std::vector<Vec3d> fi, fe;
+  std::vector<std::uint8_t> found;
+  constexpr int kReps = 20;
+  std::vector<double> tg, ti, te, ts;
+  auto time = [&](auto&& fn) {
+    const double c0 = cpu_now();
+    for (int k = 0; k < kReps; ++k)
+      fn();
+    return (cpu_now() - c0) / kReps;
+  };
+  for (auto _ : s) {
+    const auto w0 = clock_type::now();
+    tg.push_back(time([&] { compute_geometry(m, g); }));
+    ti.push_back(time([&] { internal_forces(m, g, nbh, opt.internal, nullptr, fi); }));
+    te.push_back(time([&] { scene().search->compute(m, g, fe, found); }));
+    SimplexDeformer d(m, scene().search.get(), opt);
+    ts.push_back(time([&] { d.step(); }));
+    s.SetIterationTime(secs(w0, clock_type::now()));
+  }
+  s.counters["vertices"] = double(m.vertex_count());
+  s.counters["geometry_ms"] = 1e3 * median(tg);
+  s.counters["internal_ms"] = 1e3 * median(ti);
+  s.counters["external_ms"] = 1e3 * median(te);
+  s.counters["step_ms"] = 1e3 * median(ts);
+}
+
 void BM_Convergence(benchmark::State& s) {
   const int f = static_cast<int>(s.range(0));
   threads(static_cast<int>(s.range(1)));
@@ -327,5 +368,6 @@ void args(benchmark::internal::Benchmark* b) {
 BENCHMARK(BM_PerIteration)->Apply(args)->Iterations(3);
 BENCHMARK(BM_PerIterationShortRange)->Apply(args)->Iterations(3);
 BENCHMARK(BM_Convergence)->Apply(args)->Iterations(3);
+BENCHMARK(BM_Phases)->Apply(args)->Iterations(3);
 
 BENCHMARK_MAIN();

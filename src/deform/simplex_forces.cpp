@@ -216,13 +216,34 @@ GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz
       }
     }
   });
+  bricks_ = {(cx + 3) / 4, (cy + 3) / 4, (cz + 3) / 4};
+  std::vector<std::uint8_t> brick(static_cast<std::size_t>(bricks_[0] * bricks_[1] * bricks_[2]), 0);
+  parallel_for(0, bricks_[2], 1, [&](std::int64_t b0, std::int64_t b1) {
+    for (auto kb = b0; kb < b1; ++kb)
+      for (auto k = 4 * kb; k < std::min(4 * kb + 4, cz); ++k)
+        for (std::int64_t j = 0; j < cy; ++j) {
+          const std::uint64_t* w = hot_.data() + (k * cy + j) * hot_words_;
+          std::uint8_t* out = brick.data() + (kb * bricks_[1] + (j >> 2)) * bricks_[0];
+          for (std::int64_t ib = 0; ib < bricks_[0]; ++ib)
+            if ((w[ib >> 4] >> (4 * (ib & 15))) & 0xFu) out[ib] = 1;
+        }
+  });
+  hot_brick_.assign((brick.size() + 63) / 64, 0);
+  for (std::size_t q = 0; q < brick.size(); ++q)
+    if (brick[q]) hot_brick_[q >> 6] |= std::uint64_t{1} << (q & 63);
 }
 
 bool GradientSearch::may_pass_threshold(const Vec3d& x) const {
   const auto& s = grid_.size;
+  if (!(x[0] >= 0 && x[1] >= 0 && x[0] <= static_cast<double>(s[0] - 1) &&
+        x[1] <= static_cast<double>(s[1] - 1)))
+    return false;
+  if (s[2] > 1 && !(x[2] >= 0 && x[2] <= static_cast<double>(s[2] - 1))) return false;
   const auto i0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[0]), std::max<std::int64_t>(s[0] - 2, 0));
   const auto j0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[1]), std::max<std::int64_t>(s[1] - 2, 0));
   const auto k0 = s[2] == 1 ? 0 : std::min<std::int64_t>(static_cast<std::int64_t>(x[2]), std::max<std::int64_t>(s[2] - 2, 0));
+  const auto qb = static_cast<std::size_t>(((k0 >> 2) * bricks_[1] + (j0 >> 2)) * bricks_[0] + (i0 >> 2));
+  if (!((hot_brick_[qb >> 6] >> (qb & 63)) & 1u)) return false;
   const auto cy = std::max<std::int64_t>(s[1] - 1, 1);
   const std::uint64_t w = hot_[static_cast<std::size_t>((k0 * cy + j0) * hot_words_ + (i0 >> 6))];
   return (w >> (i0 & 63)) & 1u;
@@ -269,31 +290,34 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
     // the whole line first.
     const auto L = static_cast<std::size_t>(2 * K + 3);
     std::vector<double> mag(L, -1.0);
-    std::vector<std::uint8_t> ok(L, 0);
+    std::vector<std::uint8_t> ok(L, 0), hot(L, 0);
     std::vector<std::int64_t> stamp(L, -1);
-    std::vector<std::uint8_t> exact(L, 0); // mag[] holds the magnitude (not only "below")
     for (auto ii = b; ii < e; ++ii) {
       const auto i = static_cast<std::size_t>(ii);
       const Vec3d& nrm = g.normal[i];
       if (nrm.squaredNorm() < 0.5) continue;
       const Vec3d x0 = world_to_index_ * (mesh.points[i] - grid_.origin);
       const Vec3d dxk = world_to_index_ * (opt_.step_mm * nrm);
-      // need_mag = false: only ok[] is wanted, so a sample in a cold cell (see hot_) is
-      // rejected without reading the gradient; the neighbours of a candidate need mag[].
-      const auto probe = [&](int k, bool need_mag) {
+      // First pass over the line, reading only the cell bits (hot_): hot[k] is false where
+      // sample k cannot be a candidate (outside the grid, or in a cell whose corners are all
+      // below the threshold). A line with no hot sample — most of them away from the boundary —
+      // gets the balloon force at once.
+      bool any = false;
+      for (int k = -K; k <= K; ++k) {
         const auto idx = static_cast<std::size_t>(k + K + 1);
-        if (stamp[idx] == ii && (exact[idx] || !need_mag)) return idx;
+        const bool h = may_pass_threshold(x0 + static_cast<double>(k) * dxk);
+        hot[idx] = h;
+        any |= h;
+      }
+      if (!any) {
+        if (opt_.balloon_mm != 0.0) f[i] = opt_.balloon_mm * nrm;
+        continue;
+      }
+      const auto probe = [&](int k) {
+        const auto idx = static_cast<std::size_t>(k + K + 1);
+        if (stamp[idx] == ii) return idx;
         stamp[idx] = ii;
         const Vec3d xk = x0 + static_cast<double>(k) * dxk;
-        if (!need_mag && xk[0] >= 0 && xk[1] >= 0 && xk[2] >= 0 &&
-            xk[0] <= static_cast<double>(grid_.size[0] - 1) &&
-            xk[1] <= static_cast<double>(grid_.size[1] - 1) &&
-            xk[2] <= static_cast<double>(grid_.size[2] - 1) && !may_pass_threshold(xk)) {
-          ok[idx] = 0;
-          exact[idx] = 0;
-          return idx;
-        }
-        exact[idx] = 1;
         Vec3d gr;
         if (!sample_index(xk, gr)) {
           mag[idx] = -1.0;
@@ -306,17 +330,18 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
         ok[idx] = m > opt_.threshold && sign * gn > 0 && std::abs(gn) > opt_.min_cos * m;
         if (ok[idx] && window) { // intensity on the inner side of the candidate
           double v = 0;
-          const Vec3d xin = x0 + static_cast<double>(k) * dxk - world_to_index_ * (woff * nrm);
+          const Vec3d xin = xk - world_to_index_ * (woff * nrm);
           ok[idx] = sample_scalar(intensity_, xin, v) && v >= opt_.window_low && v <= opt_.window_high;
         }
         return idx;
       };
       for (int step = 0; step <= 2 * K; ++step) {
         const int k = (step % 2 == 1) ? (step + 1) / 2 : -(step / 2); // 0, 1, −1, 2, −2, ...
-        const auto idx = probe(k, false);
+        if (!hot[static_cast<std::size_t>(k + K + 1)]) continue;
+        const auto idx = probe(k);
         if (!ok[idx]) continue;
-        probe(k - 1, true);
-        probe(k + 1, true);
+        probe(k - 1);
+        probe(k + 1);
         const double m0 = mag[idx - 1], m1 = mag[idx], m2 = mag[idx + 1];
         if (m1 < m0 || m1 < m2) continue; // not a local maximum of |g| along the line
         double off = 0.0;

@@ -30,6 +30,7 @@
 #include "anatomesh/deform/simplex_mesh.hpp"
 #include "anatomesh/image/image.hpp"
 
+#include <array>
 #include <limits>
 #include <memory>
 #include <optional>
@@ -121,8 +122,9 @@ public:
 private:
   /// Trilinear gradient at continuous index `x`; false outside the grid.
   bool sample_index(const Vec3d& x, Vec3d& grad) const;
-  /// False only if the interpolation cell of the in-grid index `x` cannot hold a sample with
-  /// |∇I| > threshold (all eight corners are below it; see hot_).
+  /// False if continuous index `x` is outside the grid (sample_index fails) or its
+  /// interpolation cell cannot hold a sample with |∇I| > threshold (all eight corners are below
+  /// it; see hot_): then the sample cannot be a boundary candidate.
   bool may_pass_threshold(const Vec3d& x) const;
   ImageGeometry grid_;
   Mat3d world_to_index_; ///< (D·S)⁻¹
@@ -134,6 +136,10 @@ private:
   /// eight gradient reads (2 MB of bits for 256³ against 200 MB of gradient, so it stays cached).
   std::vector<std::uint64_t> hot_;
   std::int64_t hot_words_ = 0; ///< words per cell row
+  /// The same per brick of 4×4×4 cells (bit set where one of its cells is hot): 32 KB for 256³,
+  /// so the first test of a sample far from any edge hits the L1 cache.
+  std::vector<std::uint64_t> hot_brick_;
+  std::array<std::int64_t, 3> bricks_{}; ///< bricks per axis
   GradientSearchOptions opt_;
   Image<float> intensity_; ///< empty unless a window is set
 };
