@@ -298,14 +298,32 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
       if (nrm.squaredNorm() < 0.5) continue;
       const Vec3d x0 = world_to_index_ * (mesh.points[i] - grid_.origin);
       const Vec3d dxk = world_to_index_ * (opt_.step_mm * nrm);
+      const auto& s = grid_.size;
+      const double hx = static_cast<double>(s[0] - 1), hy = static_cast<double>(s[1] - 1),
+                   hz = s[2] > 1 ? static_cast<double>(s[2] - 1) : 0.0;
+      const auto in_grid = [&](const Vec3d& x) {
+        return x[0] >= 0 && x[1] >= 0 && x[2] >= 0 && x[0] <= hx && x[1] <= hy && x[2] <= hz;
+      };
+      // Brick bit of an in-grid index (the brick of the unclamped cell: at the upper faces,
+      // where sample_index clamps to the last cell, the brick holds that cell too).
+      const auto brick_hot = [&](const Vec3d& x) {
+        const auto ib = static_cast<std::int64_t>(x[0]) >> 2, jb = static_cast<std::int64_t>(x[1]) >> 2,
+                   kb = static_cast<std::int64_t>(x[2]) >> 2;
+        const auto q = static_cast<std::size_t>(
+            (std::min(kb, bricks_[2] - 1) * bricks_[1] + std::min(jb, bricks_[1] - 1)) * bricks_[0] +
+            std::min(ib, bricks_[0] - 1));
+        return ((hot_brick_[q >> 6] >> (q & 63)) & 1u) != 0;
+      };
       // First pass over the line, reading only the cell bits (hot_): hot[k] is false where
       // sample k cannot be a candidate (outside the grid, or in a cell whose corners are all
       // below the threshold). A line with no hot sample — most of them away from the boundary —
       // gets the balloon force at once.
       bool any = false;
+      const bool inside = in_grid(x0 - K * dxk) && in_grid(x0 + K * dxk); // a convex box
       for (int k = -K; k <= K; ++k) {
         const auto idx = static_cast<std::size_t>(k + K + 1);
-        const bool h = may_pass_threshold(x0 + static_cast<double>(k) * dxk);
+        const Vec3d xk = x0 + static_cast<double>(k) * dxk;
+        const bool h = inside ? brick_hot(xk) && may_pass_threshold(xk) : may_pass_threshold(xk);
         hot[idx] = h;
         any |= h;
       }

@@ -255,7 +255,9 @@ void compute_geometry(const SimplexMesh& m, SimplexGeometry& g) {
       const double e1 = nrm.dot((c - bb).cross(F - bb)) / wn;
       const double e2 = nrm.dot((a - c).cross(F - c)) / wn;
       const double e3 = 1.0 - e1 - e2;
-      const double phi = std::atan2(2.0 * r * h, r * r - d * d - h * h);
+      const double Y = 2.0 * r * h, X = r * r - d * d - h * h;
+      const double phi = std::atan2(Y, X);
+      const double len = std::sqrt(X * X + Y * Y); // sin φ = Y / len: no sin() call
       g.normal[i] = nrm;
       g.center[i] = C;
       g.foot[i] = F;
@@ -264,7 +266,7 @@ void compute_geometry(const SimplexMesh& m, SimplexGeometry& g) {
       g.h[i] = h;
       g.d[i] = d;
       g.phi[i] = phi;
-      g.H[i] = std::sin(phi) / r;
+      g.H[i] = len > 0 ? Y / len / r : 0.0;
     }
   });
 }
