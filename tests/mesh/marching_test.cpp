@@ -381,6 +381,28 @@ TEST(MarchingCubes, InteriorTunnelBothWays) {
   EXPECT_EQ(ta.euler, ra.euler);
 }
 
+TEST(MarchingCubes, TunnelBandDoesNotFoldOntoItself) {
+  // Case 6.1.2 (corners 3, 6, 5 below iso, face +y ambiguous, the interior joins corner 3 to
+  // edge 5–6): a tube of 3 + 4 vertices. Chosen from edge midpoints, the band folded through
+  // itself for these crossings (found on a random field, mirrored in y here: the geometric band
+  // needs a chord on the ambiguous face, allowed on the upper faces only); chosen from the actual
+  // crossings (all triangles facing one viewpoint in the tunnel) it must not — exact test, every
+  // contact counts.
+  const std::array<float, 8> cell{0.119f, 0.309f, 0.833f, -0.911f, 0.259f, -0.851f, -0.076f, 0.338f};
+  const Image<float> img = embed_cell(cell);
+  const TriMesh m = marching_cubes(img.cview(), 0.0f, {.compute_normals = false});
+  const MeshTopology t = mesh_topology(m);
+  EXPECT_TRUE(t.closed && t.oriented);
+  EXPECT_EQ(t.nonmanifold_edges, 0);
+  const auto ref = trilinear_reference(img, 0.0f, 24);
+  EXPECT_EQ(t.components, ref.surfaces);
+  EXPECT_EQ(t.euler, ref.euler);
+  EXPECT_EQ(self_intersections(m).count, 0);
+  // the cell itself is a tube (7 triangles over 7 crossings, no interior vertex)
+  const auto tris = detail::mc33_cell_triangles(cell, 0.0f);
+  EXPECT_EQ(tris.size(), 7u);
+}
+
 TEST(MarchingCubes, HookMatchesCellTopologyOfCaseFour) {
   // the tunnel triangulation (a band between two triangles) has no disc
   const std::array<float, 8> tunnel{1.0f, -0.1f, -0.1f, -0.1f, -0.1f, -0.1f, 1.0f, -0.1f};

@@ -19,7 +19,14 @@
 ///     topology of each bilinear slice changes only at the roots of the corner lines and of the
 ///     slice's saddle quadratic, and a union–find over (interval, slice component) gives the
 ///     3D components of {F > iso} and {F < iso}. When two patches are joined the two loops that
-///     border them are replaced by a triangulated tube.
+///     border them are replaced by a triangulated tube. A tube without interior vertices is
+///     re-triangulated per cell from the actual edge crossings: the shortest zipper whose
+///     triangles all face one viewpoint inside the tunnel (the midpoint of the loop centroids or
+///     a point of a 3×3×3 lattice), so that it cannot fold through itself; chords along a cell
+///     face are allowed on the +x/+y/+z faces only (never on both sides of a face). When no such
+///     zipper exists the tabled band is kept. Known open: tubes through a ring of interior
+///     vertices, and a few pairs between neighbouring cells, can still self-intersect (about 7 of
+///     30 random 8³ fields, against 13 of 30 with the tabled bands alone).
 /// The disc and tube triangulations of all 256 × 2^6 (case, face decision) combinations are tabled
 /// once; the hot loop does only the face tests (ambiguous faces only) and, rarely, the interior
 /// sweep. Loops of 7 or more vertices get one extra vertex at their centroid (as Lewiner's vertex

@@ -462,6 +462,160 @@ void interior_components(const double b[8], int comp[8]) {
   for (int c = 0; c < 8; ++c) comp[c] = sets.find(c);
 }
 
+namespace {
+
+struct P3 {
+  double x, y, z;
+};
+
+/// Crossing of edge e in local cell coordinates (b = value − iso at the corners).
+P3 edge_point(const double b[8], int e) {
+  const int c0 = edge_corners[e][0], c1 = edge_corners[e][1];
+  const double t = b[c0] / (b[c0] - b[c1]);
+  return {corner_x[c0] + t * (corner_x[c1] - corner_x[c0]),
+          corner_y[c0] + t * (corner_y[c1] - corner_y[c0]),
+          corner_z[c0] + t * (corner_z[c1] - corner_z[c0])};
+}
+
+/// Do the crossings on edges x and y lie on a common face that is not one of the cell's upper
+/// faces (+z, +y, +x)? A tube may run a chord along an upper face only: the neighbour across
+/// that face sees it as a lower face, so two cells never put chords on the same face (which
+/// could duplicate an edge or cross).
+bool share_lower_face(int x, int y) {
+  auto on = [](int e, int f) {
+    int hits = 0;
+    for (int k = 0; k < 4; ++k)
+      hits += (face_corners[f][k] == edge_corners[e][0]) + (face_corners[f][k] == edge_corners[e][1]);
+    return hits == 2;
+  };
+  for (int f : {0, 2, 4})
+    if (on(x, f) && on(y, f)) return true;
+  return false;
+}
+
+/// Sign of ((q − p) × (r − p)) · (c − p).
+int side(const P3& p, const P3& q, const P3& r, const P3& c) {
+  const double ux = q.x - p.x, uy = q.y - p.y, uz = q.z - p.z;
+  const double vx = r.x - p.x, vy = r.y - p.y, vz = r.z - p.z;
+  const double wx = c.x - p.x, wy = c.y - p.y, wz = c.z - p.z;
+  const double d = (uy * vz - uz * vy) * wx + (uz * vx - ux * vz) * wy + (ux * vy - uy * vx) * wz;
+  return (d > 1e-12) - (d < -1e-12);
+}
+
+/// Geometric tube between loops a and b (a forwards, b backwards, as `band_search`): a zipper
+/// (dynamic programme over the (i, j) lattice, every start offset of b) whose triangles all face
+/// the same way (`want`) as seen from a viewpoint c inside the tunnel, computed from the actual
+/// crossings. Each triangle then projects radially from c onto the cell boundary, where the two
+/// loops are disjoint simple curves, so the band cannot fold through itself however the crossings
+/// lie on their edges (the table's band, chosen from edge midpoints, can). Diagonals joining two
+/// vertices of a common face are refused (with `face_chords`: only on the lower faces). Among the
+/// admissible zippers the shortest (sum of diagonal lengths) is taken; false when there is none.
+bool geometric_band_from(const double b[8], const std::vector<std::int8_t>& a,
+                         const std::vector<std::int8_t>& bl, int want, int view,
+                         bool face_chords, std::vector<LocalTri>& out) {
+  const int p = static_cast<int>(a.size()), q = static_cast<int>(bl.size());
+  if (p > 12 || q > 12) return false;
+  P3 pos[12];
+  P3 ca{0, 0, 0}, cb{0, 0, 0};
+  for (auto e : a) {
+    pos[e] = edge_point(b, e);
+    ca = {ca.x + pos[e].x / p, ca.y + pos[e].y / p, ca.z + pos[e].z / p};
+  }
+  for (auto e : bl) {
+    pos[e] = edge_point(b, e);
+    cb = {cb.x + pos[e].x / q, cb.y + pos[e].y / q, cb.z + pos[e].z / q};
+  }
+  // viewpoint 0: half-way between the loops' centroids; 1..27: a 3×3×3 lattice in the cell
+  P3 c{0.5 * (ca.x + cb.x), 0.5 * (ca.y + cb.y), 0.5 * (ca.z + cb.z)};
+  if (view > 0) {
+    const int k = view - 1;
+    c = {0.2 + 0.3 * (k % 3), 0.2 + 0.3 * (k / 3 % 3), 0.2 + 0.3 * (k / 9)};
+  }
+  auto tri_ok = [&](int x, int y, int z) { return side(pos[x], pos[y], pos[z], c) == want; };
+  auto len = [&](int x, int y) {
+    const double dx = pos[x].x - pos[y].x, dy = pos[x].y - pos[y].y, dz = pos[x].z - pos[y].z;
+    return std::sqrt(dx * dx + dy * dy + dz * dz);
+  };
+  const std::vector<std::int8_t> br(bl.rbegin(), bl.rend());
+  auto A = [&](int i) { return static_cast<int>(a[static_cast<std::size_t>(i % p)]); };
+  double best = 1e300;
+  std::vector<LocalTri> best_tris;
+  constexpr double kInf = 1e300;
+  for (int off = 0; off < q; ++off) {
+    auto B = [&](int j) { return static_cast<int>(br[static_cast<std::size_t>((j + off) % q)]); };
+    if (face_chords ? share_lower_face(A(0), B(0)) : share_face(A(0), B(0))) continue;
+    double cost[13][13];
+    std::int8_t from[13][13]; // 1: reached by an a-step, 2: by a b-step
+    for (auto& r : cost) std::fill(std::begin(r), std::end(r), kInf);
+    cost[0][0] = len(A(0), B(0));
+    for (int i = 0; i <= p; ++i)
+      for (int j = 0; j <= q; ++j) {
+        if (i == 0 && j == 0) continue;
+        {
+          const bool diag_ok =
+              (i == p && j == q) ||
+              !(face_chords ? share_lower_face(A(i), B(j)) : share_face(A(i), B(j)));
+          double c1 = kInf, c2 = kInf;
+          if (i > 0 && cost[i - 1][j] < kInf && tri_ok(A(i - 1), A(i), B(j))) c1 = cost[i - 1][j];
+          if (j > 0 && cost[i][j - 1] < kInf && tri_ok(B(j), B(j - 1), A(i))) c2 = cost[i][j - 1];
+          if (!diag_ok || (c1 == kInf && c2 == kInf)) continue;
+          const double d = (i == p && j == q) ? 0.0 : len(A(i), B(j));
+          if (c1 <= c2) {
+            cost[i][j] = c1 + d;
+            from[i][j] = 1;
+          } else {
+            cost[i][j] = c2 + d;
+            from[i][j] = 2;
+          }
+        }
+      }
+    if (!(cost[p][q] < best)) continue;
+    // walk back; reject paths that repeat a diagonal (the tube would pinch)
+    std::vector<LocalTri> tris;
+    std::array<bool, 13 * 13> seen{};
+    bool simple = true;
+    int i = p, j = q;
+    while (i > 0 || j > 0) {
+      if (i < p || j < q) {
+        bool& d = seen[static_cast<std::size_t>((i % p) * 13 + (j % q))];
+        if (d) simple = false;
+        d = true;
+      }
+      if (from[i][j] == 1) {
+        tris.push_back({static_cast<std::int8_t>(A(i - 1)), static_cast<std::int8_t>(A(i)),
+                        static_cast<std::int8_t>(B(j))});
+        --i;
+      } else {
+        tris.push_back({static_cast<std::int8_t>(B(j)), static_cast<std::int8_t>(B(j - 1)),
+                        static_cast<std::int8_t>(A(i))});
+        --j;
+      }
+    }
+    if (seen[0]) simple = false;
+    if (!simple) continue;
+    best = cost[p][q];
+    best_tris = std::move(tris);
+  }
+  if (best_tris.empty()) return false;
+  out.insert(out.end(), best_tris.rbegin(), best_tris.rend());
+  return true;
+}
+
+/// The first viewpoint (see `geometric_band_from`) that admits a zipper; false when none does.
+/// Seen from inside the tunnel, the triangles face the viewpoint when the tube encloses
+/// negative values (normals point towards lower values) and face away when it encloses
+/// positive ones.
+bool geometric_band(const double b[8], const std::vector<std::int8_t>& a,
+                    const std::vector<std::int8_t>& bl, bool positive,
+                    std::vector<LocalTri>& out) {
+  for (int chords = 0; chords < 2; ++chords)
+    for (int view = 0; view <= 27; ++view)
+      if (geometric_band_from(b, a, bl, positive ? -1 : 1, view, chords != 0, out)) return true;
+  return false;
+}
+
+} // namespace
+
 bool cell_triangles(const double b[8], int cube_case, std::vector<LocalTri>& out,
                     Derived& derived) {
   const Tables& t = tables();
@@ -483,6 +637,11 @@ bool cell_triangles(const double b[8], int cube_case, std::vector<LocalTri>& out
     if (comp[tube.corner_a] != comp[tube.corner_b]) continue;
     if ((consumed >> tube.loop_a) & 1 || (consumed >> tube.loop_b) & 1) continue;
     consumed |= (1u << tube.loop_a) | (1u << tube.loop_b);
+    bool ring = false;
+    for (auto d : tube.derived) ring = ring || d != 0;
+    if (!ring && geometric_band(b, e.loops[static_cast<std::size_t>(tube.loop_a)],
+                                e.loops[static_cast<std::size_t>(tube.loop_b)], tube.positive, out))
+      continue;
     out.insert(out.end(), tube.tris.begin(), tube.tris.end());
     for (int k = 0; k < kMaxDerived; ++k)
       if (tube.derived[static_cast<std::size_t>(k)]) {
