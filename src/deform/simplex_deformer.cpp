@@ -116,7 +116,7 @@ struct ChunkSums {
   std::int64_t count = 0;
 };
 
-constexpr std::int64_t kGrain = 2048;
+constexpr std::int64_t kGrain = 1024;
 
 } // namespace
 

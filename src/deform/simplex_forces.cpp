@@ -93,7 +93,7 @@ void internal_forces(const SimplexMesh& mesh, const SimplexGeometry& g, const Ne
     throw ParameterError("curvature-adaptive metric: the gain must be in [0, 1)");
   const bool adaptive = !memory && opt.curvature_gain > 0;
   f.resize(static_cast<std::size_t>(n));
-  parallel_for(0, n, 4096, [&](std::int64_t b, std::int64_t e) {
+  parallel_for(0, n, 1024, [&](std::int64_t b, std::int64_t e) {
     for (auto ii = b; ii < e; ++ii) {
       const auto i = static_cast<std::size_t>(ii);
       const auto& nb = mesh.neighbors[i];
@@ -282,7 +282,7 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
   const double sign = opt_.polarity == Polarity::bright ? -1.0 : 1.0; // expected sgn(g·n)
   const bool window = !intensity_.empty();
   const double woff = opt_.window_offset_mm > 0 ? opt_.window_offset_mm : 2.0 * opt_.step_mm;
-  parallel_for(0, n, 1024, [&](std::int64_t b, std::int64_t e) {
+  parallel_for(0, n, 256, [&](std::int64_t b, std::int64_t e) {
     // Samples k = −K−1 .. K+1 of the current vertex's line, taken lazily in the nearest-first
     // scan order (a candidate needs its two neighbours for the maximum test), so a mesh that
     // sits on its boundary samples a handful of points instead of the whole line. `stamp`

@@ -226,7 +226,7 @@ void SimplexGeometry::resize(std::size_t n) {
 void compute_geometry(const SimplexMesh& m, SimplexGeometry& g) {
   const auto n = static_cast<std::int64_t>(m.vertex_count());
   g.resize(static_cast<std::size_t>(n));
-  parallel_for(0, n, 4096, [&](std::int64_t b, std::int64_t e) {
+  parallel_for(0, n, 1024, [&](std::int64_t b, std::int64_t e) {
     for (std::int64_t ii = b; ii < e; ++ii) {
       const auto i = static_cast<std::size_t>(ii);
       const auto& nb = m.neighbors[i];
