@@ -231,6 +231,28 @@ GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz
   hot_brick_.assign((brick.size() + 63) / 64, 0);
   for (std::size_t q = 0; q < brick.size(); ++q)
     if (brick[q]) hot_brick_[q >> 6] |= std::uint64_t{1} << (q & 63);
+  // Separable dilation (radius R bricks per axis) for the whole-line test in compute(): the
+  // samples of a line lie within T = K·step/min spacing (+1 for the cell of the floor) cells of
+  // its vertex per axis, hence within ceil(T/4) bricks.
+  const int K = static_cast<int>(std::ceil(opt_.range_mm / opt_.step_mm));
+  const double T = K * opt_.step_mm / grid_.spacing.minCoeff() + 1.0;
+  const auto R = static_cast<std::int64_t>(std::ceil(std::ceil(T) / 4.0));
+  const std::array<std::int64_t, 3> bstride{1, bricks_[0], bricks_[0] * bricks_[1]};
+  std::vector<std::uint8_t> tmp(brick.size());
+  for (int a = 0; a < 3; ++a) {
+    const std::int64_t na = bricks_[static_cast<std::size_t>(a)], st = bstride[static_cast<std::size_t>(a)];
+    for (std::int64_t q = 0; q < static_cast<std::int64_t>(brick.size()); ++q) {
+      const std::int64_t c = (q / st) % na;
+      std::uint8_t v = 0;
+      for (std::int64_t d = std::max<std::int64_t>(-R, -c); d <= std::min<std::int64_t>(R, na - 1 - c) && !v; ++d)
+        v = brick[static_cast<std::size_t>(q + d * st)];
+      tmp[static_cast<std::size_t>(q)] = v;
+    }
+    brick.swap(tmp);
+  }
+  near_hot_.assign((brick.size() + 63) / 64, 0);
+  for (std::size_t q = 0; q < brick.size(); ++q)
+    if (brick[q]) near_hot_[q >> 6] |= std::uint64_t{1} << (q & 63);
 }
 
 bool GradientSearch::may_pass_threshold(const Vec3d& x) const {
@@ -314,6 +336,17 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
             std::min(ib, bricks_[0] - 1));
         return ((hot_brick_[q >> 6] >> (q & 63)) & 1u) != 0;
       };
+      if (in_grid(x0)) { // the whole line cold: one lookup (see near_hot_)
+        const auto ib = static_cast<std::int64_t>(x0[0]) >> 2, jb = static_cast<std::int64_t>(x0[1]) >> 2,
+                   kb = static_cast<std::int64_t>(x0[2]) >> 2;
+        const auto q = static_cast<std::size_t>(
+            (std::min(kb, bricks_[2] - 1) * bricks_[1] + std::min(jb, bricks_[1] - 1)) * bricks_[0] +
+            std::min(ib, bricks_[0] - 1));
+        if (!((near_hot_[q >> 6] >> (q & 63)) & 1u)) {
+          if (opt_.balloon_mm != 0.0) f[i] = opt_.balloon_mm * nrm;
+          continue;
+        }
+      }
       // First pass over the line, reading only the cell bits (hot_): hot[k] is false where
       // sample k cannot be a candidate (outside the grid, or in a cell whose corners are all
       // below the threshold). A line with no hot sample — most of them away from the boundary —

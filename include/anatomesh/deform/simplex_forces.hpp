@@ -140,6 +140,10 @@ private:
   /// so the first test of a sample far from any edge hits the L1 cache.
   std::vector<std::uint64_t> hot_brick_;
   std::array<std::int64_t, 3> bricks_{}; ///< bricks per axis
+  /// hot_brick_ dilated by the bricks a whole search line can reach (ceil((range/min spacing +
+  /// 1)/4) per axis): a vertex inside the grid whose brick is clear here has no candidate on its
+  /// line, and gets the balloon force after one lookup instead of one per sample.
+  std::vector<std::uint64_t> near_hot_;
   GradientSearchOptions opt_;
   Image<float> intensity_; ///< empty unless a window is set
 };
