@@ -2,7 +2,7 @@
 
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/parallel.hpp"
-#include "anatomesh/mesh/distance.hpp"
+#include "anatomesh/mesh/distance.hpp" // Box3
 
 #include <Eigen/Geometry>
 
@@ -218,7 +218,16 @@ bool coplanar_overlap_strict(const Vec3d* A, const Vec3d* B) {
   return same >= 3;
 }
 
+/// True when the points q0..q2 lie strictly on one side of the plane of (p0, p1, p2).
+bool one_side(const Vec3d* P, const Vec3d* Q) {
+  const int s0 = orient3(P[0], P[1], P[2], Q[0]);
+  if (s0 == 0) return false;
+  return orient3(P[0], P[1], P[2], Q[1]) == s0 && orient3(P[0], P[1], P[2], Q[2]) == s0;
+}
+
 bool tri_tri(const Vec3d* A, const Vec3d* B, bool strict) {
+  // plane-separation early exit (Möller): no contact when one triangle is strictly on one side
+  if (one_side(A, B) || one_side(B, A)) return false;
   if (strict && coplanar(A, B)) return coplanar_overlap_strict(A, B);
   for (int i = 0; i < 3; ++i) {
     if (segment_triangle(A[i], A[(i + 1) % 3], B[0], B[1], B[2], strict)) return true;
@@ -278,6 +287,14 @@ bool pair_intersects(const TriMesh& m, const Tri& t1, const Tri& t2, bool strict
   const Vec3d& b = A[(s1 + 2) % 3];
   const Vec3d& c = B[(s2 + 1) % 3];
   const Vec3d& d = B[(s2 + 2) % 3];
+  // Early exit: when a and b lie strictly on one side of the plane (v, c, d), T1 meets that plane
+  // only at the shared vertex (and symmetrically).
+  {
+    const int sa = orient3(v, c, d, a);
+    if (sa != 0 && orient3(v, c, d, b) == sa) return false;
+    const int sc = orient3(v, a, b, c);
+    if (sc != 0 && orient3(v, a, b, d) == sc) return false;
+  }
   if (segment_triangle(a, b, v, c, d, strict) || segment_triangle(c, d, v, a, b, strict))
     return true;
   if (strict) {
@@ -313,32 +330,117 @@ SelfIntersections self_intersections(const TriMesh& mesh, const IntersectOptions
     throw ParameterError("max_listed " + std::to_string(options.max_listed) + " is below 0");
   SelfIntersections out;
   if (mesh.triangles.empty()) return out;
-  const TriangleTree tree(mesh); // validates indices and finiteness
+  for (const auto& p : mesh.points)
+    if (!p.allFinite()) throw InputError("mesh has a non-finite point");
+  const auto nv = static_cast<std::int32_t>(mesh.points.size());
+  for (const auto& t : mesh.triangles)
+    for (auto v : t)
+      if (v < 0 || v >= nv)
+        throw InputError("mesh has a triangle with vertex index " + std::to_string(v) +
+                         " outside [0, " + std::to_string(nv - 1) + "]");
   const auto n = static_cast<std::int64_t>(mesh.triangles.size());
+  const bool strict = options.ignore_touching;
+  // Triangle boxes and the grid: cell edge 1.5 × the mean largest box extent.
+  std::vector<Box3> box(static_cast<std::size_t>(n));
+  Vec3d lo = mesh.points[static_cast<std::size_t>(mesh.triangles[0][0])], hi = lo;
+  double mean_extent = 0;
+  for (std::int64_t i = 0; i < n; ++i) {
+    const Tri& t = mesh.triangles[static_cast<std::size_t>(i)];
+    Box3& b = box[static_cast<std::size_t>(i)];
+    b.min = b.max = mesh.points[static_cast<std::size_t>(t[0])];
+    for (auto v : t) {
+      b.min = b.min.cwiseMin(mesh.points[static_cast<std::size_t>(v)]);
+      b.max = b.max.cwiseMax(mesh.points[static_cast<std::size_t>(v)]);
+    }
+    lo = lo.cwiseMin(b.min);
+    hi = hi.cwiseMax(b.max);
+    mean_extent += (b.max - b.min).maxCoeff();
+  }
+  mean_extent /= double(n);
+  const double diag = (hi - lo).maxCoeff();
+  double h = 1.5 * mean_extent;
+  if (!(h > 0)) h = diag > 0 ? diag : 1.0;
+  h = std::max(h, diag / 1024.0); // at most 1024 cells per axis
+  const double inv = 1.0 / h;
+  auto cell_of = [&](const Vec3d& p, int k) {
+    return static_cast<std::int64_t>(std::floor((p[k] - lo[k]) * inv));
+  };
+  const std::int64_t dim = static_cast<std::int64_t>(std::floor(diag * inv)) + 2;
+  auto key = [&](std::int64_t x, std::int64_t y, std::int64_t z) { return (z * dim + y) * dim + x; };
+  auto overlap = [&](const Box3& a, const Box3& b) {
+    return a.min.x() <= b.max.x() && b.min.x() <= a.max.x() && a.min.y() <= b.max.y() &&
+           b.min.y() <= a.max.y() && a.min.z() <= b.max.z() && b.min.z() <= a.max.z();
+  };
+  // (cell, triangle) entries; a triangle covering more than 64 cells is "big" and is tested
+  // against every other triangle instead.
+  std::vector<std::pair<std::int64_t, std::int32_t>> entries;
+  entries.reserve(static_cast<std::size_t>(2 * n));
+  std::vector<std::int32_t> big;
+  for (std::int64_t i = 0; i < n; ++i) {
+    const Box3& b = box[static_cast<std::size_t>(i)];
+    std::int64_t c0[3], c1[3], cells = 1;
+    for (int k = 0; k < 3; ++k) {
+      c0[k] = cell_of(b.min, k);
+      c1[k] = cell_of(b.max, k);
+      cells *= c1[k] - c0[k] + 1;
+    }
+    if (cells > 64) {
+      big.push_back(static_cast<std::int32_t>(i));
+      continue;
+    }
+    for (std::int64_t z = c0[2]; z <= c1[2]; ++z)
+      for (std::int64_t y = c0[1]; y <= c1[1]; ++y)
+        for (std::int64_t x = c0[0]; x <= c1[0]; ++x)
+          entries.push_back({key(x, y, z), static_cast<std::int32_t>(i)});
+  }
+  std::sort(entries.begin(), entries.end());
+  std::vector<std::int64_t> runs; // start of each cell's run
+  for (std::size_t e = 0; e < entries.size(); ++e)
+    if (e == 0 || entries[e].first != entries[e - 1].first) runs.push_back(static_cast<std::int64_t>(e));
+  runs.push_back(static_cast<std::int64_t>(entries.size()));
   using Pairs = std::vector<std::array<std::int32_t, 2>>;
-  auto parts = parallel_map_chunks<Pairs>(0, n, 256, [&](std::int64_t b, std::int64_t e) {
+  auto test = [&](std::int32_t i, std::int32_t j, Pairs& found) {
+    const std::int32_t a = std::min(i, j), b = std::max(i, j);
+    if (pair_intersects(mesh, mesh.triangles[static_cast<std::size_t>(a)],
+                        mesh.triangles[static_cast<std::size_t>(b)], strict))
+      found.push_back({a, b});
+  };
+  const auto nruns = static_cast<std::int64_t>(runs.size()) - 1;
+  auto parts = parallel_map_chunks<Pairs>(0, nruns, 64, [&](std::int64_t rb, std::int64_t re) {
     Pairs found;
-    for (std::int64_t i = b; i < e; ++i) {
-      const Tri& t = mesh.triangles[static_cast<std::size_t>(i)];
-      Box3 box{mesh.points[static_cast<std::size_t>(t[0])], mesh.points[static_cast<std::size_t>(t[0])]};
-      for (auto v : t) {
-        box.min = box.min.cwiseMin(mesh.points[static_cast<std::size_t>(v)]);
-        box.max = box.max.cwiseMax(mesh.points[static_cast<std::size_t>(v)]);
-      }
-      for (std::int32_t j : tree.overlapping(box)) {
-        if (j <= i) continue;
-        if (pair_intersects(mesh, t, mesh.triangles[static_cast<std::size_t>(j)],
-                            options.ignore_touching))
-          found.push_back({static_cast<std::int32_t>(i), j});
-      }
+    for (std::int64_t r = rb; r < re; ++r) {
+      const auto b0 = static_cast<std::size_t>(runs[static_cast<std::size_t>(r)]);
+      const auto b1 = static_cast<std::size_t>(runs[static_cast<std::size_t>(r) + 1]);
+      const std::int64_t cell = entries[b0].first;
+      for (std::size_t x = b0; x < b1; ++x)
+        for (std::size_t y = x + 1; y < b1; ++y) {
+          const std::int32_t i = entries[x].second, j = entries[y].second;
+          const Box3 &bi = box[static_cast<std::size_t>(i)], &bj = box[static_cast<std::size_t>(j)];
+          if (!overlap(bi, bj)) continue;
+          // the pair is tested once: in the cell holding the lower corner of the boxes' overlap
+          const Vec3d m = bi.min.cwiseMax(bj.min);
+          if (key(cell_of(m, 0), cell_of(m, 1), cell_of(m, 2)) != cell) continue;
+          test(i, j, found);
+        }
     }
     return found;
   });
-  for (auto& p : parts) {
-    out.count += static_cast<std::int64_t>(p.size());
-    for (auto& q : p)
-      if (static_cast<std::int64_t>(out.pairs.size()) < options.max_listed) out.pairs.push_back(q);
+  Pairs all;
+  for (auto& p : parts) all.insert(all.end(), p.begin(), p.end());
+  for (std::size_t bi = 0; bi < big.size(); ++bi) {
+    const std::int32_t i = big[bi];
+    for (std::int32_t j = 0; j < static_cast<std::int32_t>(n); ++j) {
+      if (j == i) continue;
+      const bool j_big = std::binary_search(big.begin(), big.end(), j);
+      if (j_big && j < i) continue;
+      if (overlap(box[static_cast<std::size_t>(i)], box[static_cast<std::size_t>(j)])) test(i, j, all);
+    }
   }
+  std::sort(all.begin(), all.end());
+  out.count = static_cast<std::int64_t>(all.size());
+  if (static_cast<std::int64_t>(all.size()) > options.max_listed)
+    all.resize(static_cast<std::size_t>(options.max_listed));
+  out.pairs = std::move(all);
   return out;
 }
 

@@ -443,14 +443,16 @@ std::string random_field_defects(const TriMesh& m, bool intersections) {
   return {};
 }
 
-/// Checks `fields` seeded random fields of n³ with `extract(seed, image)`, in parallel.
+/// Checks `fields` seeded random fields of n³ with `extract(seed, image)`, in parallel; every
+/// `intersect_every`-th field (0: none) also for self-intersections.
 template <class Extract>
-void check_random_fields(const char* method, int fields, std::int64_t n, bool intersections,
+void check_random_fields(const char* method, int fields, std::int64_t n, int intersect_every,
                          Extract extract) {
   std::vector<std::string> defects(static_cast<std::size_t>(fields));
   for_items_in_parallel(fields, [&](std::int64_t f) {
     const auto seed = static_cast<std::uint32_t>(f + 1);
     const Image<float> img = random_field(seed, n);
+    const bool intersections = intersect_every > 0 && f % intersect_every == 0;
     defects[static_cast<std::size_t>(f)] = random_field_defects(extract(seed, img), intersections);
   });
   int failed = 0;
@@ -463,7 +465,7 @@ void check_random_fields(const char* method, int fields, std::int64_t n, bool in
 }
 
 TEST(MarchingCubes, RandomFieldsAreClosedOrientedManifolds) {
-  check_random_fields("mc", 1000, 16, false, [](std::uint32_t, const Image<float>& img) {
+  check_random_fields("mc", 1000, 16, 0, [](std::uint32_t, const Image<float>& img) {
     return marching_cubes(img.cview(), 0.0f, {.compute_normals = false});
   });
 }
@@ -486,22 +488,18 @@ TEST(MarchingCubes, RandomFieldTopologyMatchesTrilinear) {
   EXPECT_GE(compared, 35);
 }
 
-TEST(MarchingTetrahedra, RandomFieldsAreClosedOrientedManifolds) {
-  // 1,000 seeded fields, the two splits alternating (500 each)
-  check_random_fields("mt", 1000, 16, false, [](std::uint32_t seed, const Image<float>& img) {
+TEST(MarchingTetrahedra, RandomFieldsAreClosedOrientedManifoldsWithoutSelfIntersections) {
+  // 1,000 seeded fields of 16³ in oblique anisotropic geometry, the two splits alternating (500
+  // each): closed oriented manifolds. The surface is the level set of a piecewise-linear
+  // function on a conforming tetrahedral mesh (each triangle inside its tetrahedron, neighbours
+  // sharing vertices by index), so it cannot cross itself; on every 10th field (50 per split)
+  // the exact test (every contact counts) must find no pair. All 1,000 pass that test too, but
+  // it costs ~60 s CPU, too much for CI. (Before the orientation predicates were exact, rounding
+  // in the oblique world geometry made coplanar fans of the 5-tet split look crossing in 27 of
+  // 30 fields of 8³.)
+  check_random_fields("mt", 1000, 16, 10, [](std::uint32_t seed, const Image<float>& img) {
     return marching_tetrahedra(img.cview(), 0.0f,
                                {.split = seed % 2 ? 5 : 6, .compute_normals = false});
-  });
-}
-
-TEST(MarchingTetrahedra, RandomFieldsHaveNoSelfIntersectionsWithSixTets) {
-  // Each triangle lies in its tetrahedron and neighbours share vertices by index, so the surface
-  // of the 6-tet split cannot cross itself. (The exact AABB test costs ~20x the extraction, so
-  // it runs on 100 smaller fields.) Known open defects, measured on the first 30 of these 8³
-  // fields but not asserted: marching cubes self-intersects in 13 of them (mostly pairs within
-  // one cell: the band of a tunnel case), the 5-tet split in 23 (pairs in neighbouring cells).
-  check_random_fields("mt6", 100, 8, true, [](std::uint32_t, const Image<float>& img) {
-    return marching_tetrahedra(img.cview(), 0.0f, {.split = 6, .compute_normals = false});
   });
 }
 

@@ -2,8 +2,11 @@
 /// \file
 /// Self-intersecting triangle pairs of a mesh.
 ///
-/// **Method.** Candidate pairs come from the AABB tree of distance.hpp (pairs whose bounding
-/// boxes overlap); each candidate gets an exact-predicate triangle–triangle test: two triangles
+/// **Method.** Candidate pairs are the pairs whose bounding boxes overlap, found with a uniform
+/// grid hash of the triangle boxes (cell edge 1.5 × the mean largest box extent, so iso-surface
+/// triangles of one voxel fall into a few cells; each pair is tested once, in the cell holding
+/// the lower corner of the two boxes' overlap; triangles covering more than 64 cells are tested
+/// against all others); each candidate gets an exact-predicate triangle–triangle test: two triangles
 /// meet iff an edge of one meets the other (segment–triangle test from the signs of orientation
 /// determinants; coplanar pairs are resolved in the plane). No tolerance is used and the signs are
 /// exact for any double input: each 3D/2D orientation determinant is evaluated in doubles and
@@ -23,8 +26,8 @@
 /// or coplanar triangles overlap in area. Block surfaces from `cuberille` with split vertices
 /// touch but never properly intersect.
 ///
-/// **Complexity.** O(n log n + k) for n triangles and k candidate pairs; parallel over triangles
-/// with results merged in triangle order (deterministic).
+/// **Complexity.** O(n log n + k) for n triangles of similar size and k candidate pairs (plus
+/// O(n) per big triangle); parallel over grid cells, the pairs sorted at the end (deterministic).
 
 #include "anatomesh/mesh/trimesh.hpp"
 
