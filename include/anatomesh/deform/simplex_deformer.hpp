@@ -23,7 +23,10 @@
 /// iteration 70 to 400, Dice unchanged), so the max rule never fires there.
 ///
 /// Cost per iteration: O(V·(1 + |Q_s|)) for geometry and internal forces plus the external force
-/// (a line scan: O(V·range/step) trilinear samples, which dominates); every per-vertex pass runs
+/// (a line scan: O(V·range/step) trilinear samples at most, fewer where the gradient search's
+/// masks prune lines far from any edge; bench/deform_bench BM_Phases gives the split: about
+/// 0.05 µs per vertex for geometry, 0.02 for C2 forces, 0.05 for the search on the 256³
+/// ellipsoid); every per-vertex pass runs
 /// in parallel over fixed chunks (parallel_for / parallel_reduce), all buffers are allocated once,
 /// and the sums of the trace are reduced in chunk order, so the result is bit-identical for any
 /// thread count.
