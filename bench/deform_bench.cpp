@@ -30,6 +30,7 @@
 #include "anatomesh/mesh/voxelize.hpp"
 
 #include "support/itk_bridge.hpp"
+#include "bench_support.hpp"
 
 #include <benchmark/benchmark.h>
 #include <itkDefaultDynamicMeshTraits.h>
@@ -61,24 +62,9 @@ double secs(clock_type::time_point a, clock_type::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
 
-/// CPU time of the whole process (s): on a machine shared with other engineers' builds, the
-/// one-thread figures in CPU seconds are steadier than wall seconds.
-double cpu_now() {
-  timespec t{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
-  return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n == 0 ? 0 : n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-void threads(int t) {
-  set_threads(t);
-  itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads(static_cast<itk::ThreadIdType>(t));
-}
+double cpu_now() { return bench::process_cpu_s(); }
+using bench::median;
+using bench::threads;
 
 /// Class-I geodesic sphere of frequency f (20 f² triangles, outward), unit radius. Points shared
 /// by faces are merged exactly: each is keyed by its integer barycentric weights on the

@@ -9,6 +9,7 @@
 #include "anatomesh/image/filters.hpp"
 #include "anatomesh/image/gvf.hpp"
 #include "support/itk_bridge.hpp"
+#include "bench_support.hpp"
 
 #include <benchmark/benchmark.h>
 #include <itkGradientVectorFlowImageFilter.h>
@@ -59,53 +60,9 @@ Image<std::uint8_t> mask(std::int64_t n) {
   return m;
 }
 
-void threads(int t) {
-  set_threads(t);
-  itk::MultiThreaderBase::SetGlobalDefaultNumberOfThreads(static_cast<itk::ThreadIdType>(t));
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n == 0 ? 0 : n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-/// CPU seconds used by the whole process (all threads, kernel time included).
-double process_cpu_s() {
-  timespec t{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
-  return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
-}
-
-/// Times `ours()` then `peer()` in every iteration; reports medians of the wall times and their
-/// ratio, and medians of the process CPU times (on a loaded machine the CPU ratio of the
-/// one-thread runs is the steadier measure of work).
-template <class Ours, class Peer>
-void paired(benchmark::State& s, Ours&& ours, Peer&& peer) {
-  using clock = std::chrono::steady_clock;
-  std::vector<double> to, tp, co, cp;
-  for (auto _ : s) {
-    const double c0 = process_cpu_s();
-    const auto t0 = clock::now();
-    ours();
-    const auto t1 = clock::now();
-    const double c1 = process_cpu_s();
-    peer();
-    const auto t2 = clock::now();
-    const double c2 = process_cpu_s();
-    to.push_back(std::chrono::duration<double>(t1 - t0).count());
-    tp.push_back(std::chrono::duration<double>(t2 - t1).count());
-    co.push_back(c1 - c0);
-    cp.push_back(c2 - c1);
-    s.SetIterationTime(to.back() + tp.back());
-  }
-  s.counters["ours_s"] = median(to);
-  s.counters["itk_s"] = median(tp);
-  s.counters["ratio"] = median(tp) / median(to);
-  s.counters["ours_cpu_s"] = median(co);
-  s.counters["itk_cpu_s"] = median(cp);
-  s.counters["cpu_ratio"] = median(cp) / median(co);
-}
+using bench::median;
+using bench::paired;
+using bench::threads;
 
 void BM_Gaussian(benchmark::State& s) {
   threads(static_cast<int>(s.range(0)));
