@@ -30,6 +30,7 @@
 #include "anatomesh/mesh/voxelize.hpp"
 
 #include "support/itk_bridge.hpp"
+#include "support/itk_simplex.hpp"
 #include "bench_support.hpp"
 
 #include <benchmark/benchmark.h>
@@ -53,9 +54,9 @@ using namespace anatomesh;
 
 namespace {
 
-using ItkTraits = itk::DefaultDynamicMeshTraits<double, 3, 3, double, double>;
-using ItkSimplex = itk::SimplexMesh<double, 3, ItkTraits>;
-using ItkBalloon = itk::DeformableSimplexMesh3DBalloonForceFilter<ItkSimplex, ItkSimplex>;
+using test::ItkBalloon;
+using test::ItkSimplex;
+using test::to_itk_simplex;
 using clock_type = std::chrono::steady_clock;
 
 double secs(clock_type::time_point a, clock_type::time_point b) {
@@ -130,22 +131,7 @@ const Scene& scene() {
           g.c[0], g.c[1], g.c[2],
           GradientSearchOptions{.range_mm = 0.5, .polarity = Polarity::bright, .balloon_mm = 1.0});
     }
-    using F = itk::Image<float, 3>;
-    auto gm = itk::GradientMagnitudeRecursiveGaussianImageFilter<F, F>::New();
-    gm->SetInput(test::to_itk(r.ph.image));
-    gm->SetSigma(1.0);
-    auto sg = itk::SigmoidImageFilter<F, F>::New();
-    sg->SetInput(gm->GetOutput());
-    sg->SetOutputMinimum(0);
-    sg->SetOutputMaximum(1);
-    sg->SetAlpha(3.0);
-    sg->SetBeta(15.0);
-    auto gr = itk::GradientRecursiveGaussianImageFilter<F, ItkBalloon::GradientImageType>::New();
-    gr->SetInput(sg->GetOutput());
-    gr->SetSigma(1.0);
-    gr->Update();
-    r.itk_gradient = gr->GetOutput();
-    r.itk_gradient->DisconnectPipeline();
+    r.itk_gradient = test::itk_edge_gradient(r.ph.image, 1.0);
     return r;
   }();
   return s;
@@ -159,22 +145,6 @@ SimplexMesh initial_mesh(int frequency) {
   return m;
 }
 
-ItkSimplex::Pointer to_itk_simplex(const SimplexMesh& m) {
-  auto out = ItkSimplex::New();
-  for (std::size_t i = 0; i < m.vertex_count(); ++i) {
-    ItkSimplex::PointType p;
-    for (int a = 0; a < 3; ++a)
-      p[static_cast<unsigned>(a)] = m.points[i][a];
-    out->SetPoint(i, p);
-    auto* g = new itk::SimplexMeshGeometry();
-    g->referenceMetrics.Fill(1.0 / 3.0);
-    out->SetGeometryData(i, g);
-    for (int k = 0; k < 3; ++k)
-      out->AddNeighbor(
-          i, static_cast<ItkSimplex::PointIdentifier>(m.neighbors[i][static_cast<std::size_t>(k)]));
-  }
-  return out;
-}
 
 SimplexDeformOptions our_options(int iterations) {
   SimplexDeformOptions o;

@@ -15,6 +15,7 @@
 #include "anatomesh/mesh/voxelize.hpp"
 
 #include "support/itk_bridge.hpp"
+#include "support/itk_simplex.hpp"
 
 #include <gtest/gtest.h>
 #include <itkDefaultDynamicMeshTraits.h>
@@ -31,9 +32,8 @@ using namespace anatomesh;
 
 namespace {
 
-using ItkTraits = itk::DefaultDynamicMeshTraits<double, 3, 3, double, double>;
-using ItkSimplex = itk::SimplexMesh<double, 3, ItkTraits>;
-using ItkBalloon = itk::DeformableSimplexMesh3DBalloonForceFilter<ItkSimplex, ItkSimplex>;
+using test::ItkBalloon;
+using test::to_itk_simplex;
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -49,24 +49,6 @@ double dice(const Image<std::uint8_t>& a, const Image<std::uint8_t>& b) {
   return 2.0 * static_cast<double>(both) / static_cast<double>(na + nb);
 }
 
-/// Our simplex mesh as an itk::SimplexMesh: same points, same neighbour order (so ITK's normal
-/// (n1 − n0)×(n2 − n0) is ours), uniform reference metrics.
-ItkSimplex::Pointer to_itk_simplex(const SimplexMesh& m) {
-  auto out = ItkSimplex::New();
-  for (std::size_t i = 0; i < m.vertex_count(); ++i) {
-    ItkSimplex::PointType p;
-    for (int a = 0; a < 3; ++a)
-      p[static_cast<unsigned>(a)] = m.points[i][a];
-    out->SetPoint(i, p);
-    auto* g = new itk::SimplexMeshGeometry();
-    g->referenceMetrics.Fill(1.0 / 3.0);
-    out->SetGeometryData(i, g);
-    for (int k = 0; k < 3; ++k)
-      out->AddNeighbor(
-          i, static_cast<ItkSimplex::PointIdentifier>(m.neighbors[i][static_cast<std::size_t>(k)]));
-  }
-  return out;
-}
 
 } // namespace
 
@@ -87,26 +69,13 @@ TEST(SimplexItk, BalloonSphereToEllipsoidAgainstItk) {
 
   // --- ITK: edge map (as the peer in ../shared/peers/seg and ITK's own test), balloon filter.
   const auto t_itk_prep = std::chrono::steady_clock::now();
-  using F = itk::Image<float, 3>;
-  auto gm = itk::GradientMagnitudeRecursiveGaussianImageFilter<F, F>::New();
-  gm->SetInput(test::to_itk(ph.image));
-  gm->SetSigma(1.0);
-  auto sg = itk::SigmoidImageFilter<F, F>::New();
-  sg->SetInput(gm->GetOutput());
-  sg->SetOutputMinimum(0);
-  sg->SetOutputMaximum(1);
-  sg->SetAlpha(3.0);
-  sg->SetBeta(15.0);
-  auto gr = itk::GradientRecursiveGaussianImageFilter<F, ItkBalloon::GradientImageType>::New();
-  gr->SetInput(sg->GetOutput());
-  gr->SetSigma(1.0);
-  gr->Update();
+  const auto edge_gradient = test::itk_edge_gradient(ph.image, 1.0);
   const double itk_prep = seconds_since(t_itk_prep);
   auto itk_mesh = to_itk_simplex(init);
   const auto t_itk = std::chrono::steady_clock::now();
   auto df = ItkBalloon::New();
   df->SetInput(itk_mesh);
-  df->SetGradient(gr->GetOutput());
+  df->SetGradient(edge_gradient);
   df->SetKappa(0.1);
   df->SetAlpha(0.1);
   df->SetBeta(2.0);
