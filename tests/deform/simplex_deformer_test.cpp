@@ -7,6 +7,7 @@
 #include "anatomesh/mesh/measures.hpp"
 #include "anatomesh/mesh/shapes.hpp"
 #include "anatomesh/mesh/voxelize.hpp"
+#include "deform_fixtures.hpp"
 
 #include <gtest/gtest.h>
 
@@ -16,30 +17,7 @@
 #include <random>
 
 using namespace anatomesh;
-
-namespace {
-
-SimplexMesh sphere_mesh(const Vec3d& c, double R, int level) {
-  SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, level));
-  for (auto& p : s.points) p = c + R * p.normalized();
-  return s;
-}
-
-double dice(const Image<std::uint8_t>& a, const Image<std::uint8_t>& b) {
-  std::int64_t na = 0, nb = 0, both = 0;
-  for (std::int64_t i = 0; i < a.count(); ++i) {
-    na += a[i] != 0;
-    nb += b[i] != 0;
-    both += a[i] != 0 && b[i] != 0;
-  }
-  return 2.0 * static_cast<double>(both) / static_cast<double>(na + nb);
-}
-
-Vec3d fov_centre(const ImageGeometry& g) {
-  return g.index_to_world(Vec3d((g.size[0] - 1) / 2.0, (g.size[1] - 1) / 2.0, (g.size[2] - 1) / 2.0));
-}
-
-} // namespace
+using namespace anatomesh::deform_test;
 
 TEST(SimplexForces, ZeroForcesKeepTheMeshStill) {
   // Shape prior at its own reference: f_int = 0 exactly; no external force, no initial velocity.

@@ -7,6 +7,7 @@
 #include "anatomesh/mesh/measures.hpp"
 #include "anatomesh/mesh/shapes.hpp"
 #include "anatomesh/mesh/voxelize.hpp"
+#include "deform_fixtures.hpp"
 
 #include <gtest/gtest.h>
 
@@ -17,29 +18,9 @@
 #include <string>
 
 using namespace anatomesh;
+using namespace anatomesh::deform_test;
 
 namespace {
-
-SimplexMesh sphere_mesh(const Vec3d& c, double R, int level) {
-  SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, level));
-  for (auto& p : s.points) p = c + R * p.normalized();
-  return s;
-}
-
-Vec3d fov_centre(const ImageGeometry& g) {
-  return g.index_to_world(
-      Vec3d((g.size[0] - 1) / 2.0, (g.size[1] - 1) / 2.0, (g.size[2] - 1) / 2.0));
-}
-
-double dice(const Image<std::uint8_t>& a, const Image<std::uint8_t>& b) {
-  std::int64_t na = 0, nb = 0, both = 0;
-  for (std::int64_t i = 0; i < a.count(); ++i) {
-    na += a[i] != 0;
-    nb += b[i] != 0;
-    both += a[i] != 0 && b[i] != 0;
-  }
-  return 2.0 * static_cast<double>(both) / static_cast<double>(na + nb);
-}
 
 PhantomOptions grid_options(bool oblique, std::int64_t size, double noise) {
   PhantomOptions po;

@@ -13,6 +13,7 @@
 #include "anatomesh/mesh/measures.hpp"
 #include "anatomesh/mesh/shapes.hpp"
 #include "anatomesh/mesh/voxelize.hpp"
+#include "deform_fixtures.hpp"
 
 #include "support/itk_bridge.hpp"
 #include "support/itk_simplex.hpp"
@@ -29,6 +30,7 @@
 #include <cstdio>
 
 using namespace anatomesh;
+using namespace anatomesh::deform_test;
 
 namespace {
 
@@ -37,16 +39,6 @@ using test::to_itk_simplex;
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-
-double dice(const Image<std::uint8_t>& a, const Image<std::uint8_t>& b) {
-  std::int64_t na = 0, nb = 0, both = 0;
-  for (std::int64_t i = 0; i < a.count(); ++i) {
-    na += a[i] != 0;
-    nb += b[i] != 0;
-    both += a[i] != 0 && b[i] != 0;
-  }
-  return 2.0 * static_cast<double>(both) / static_cast<double>(na + nb);
 }
 
 
