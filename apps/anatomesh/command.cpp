@@ -143,6 +143,18 @@ nlohmann::json Context::summary() const {
   return j;
 }
 
+nlohmann::json Context::output_summary(const std::string& input, const std::string& output,
+                                       const nlohmann::json& parameters,
+                                       const nlohmann::json& metrics) const {
+  nlohmann::json j = summary();
+  j["input"] = input;
+  j["output"] = output;
+  j["parameters"] = parameters;
+  j["metrics"] = metrics;
+  j["sidecar"] = output + ".json";
+  return j;
+}
+
 void Context::finish(nlohmann::json j) const {
   if (!options_.json) return;
   const auto base = summary();

@@ -143,6 +143,11 @@ public:
   /// The base of every --json summary: {"command", "version", "threads", "seconds": {...}}.
   /// "seconds" is refreshed by `finish`, so call `summary()` whenever convenient.
   nlohmann::json summary() const;
+  /// `summary()` plus what every one-input, one-output command reports: "input", "output",
+  /// "parameters", "metrics" and "sidecar" (`<output>.json`, as `write_sidecar` writes it).
+  nlohmann::json output_summary(const std::string& input, const std::string& output,
+                                const nlohmann::json& parameters,
+                                const nlohmann::json& metrics) const;
   /// Prints `j` (with "seconds" and "threads" updated) as one line of JSON on stdout when --json.
   void finish(nlohmann::json j) const;
 

@@ -93,13 +93,8 @@ public:
       write_image(result, out_, {.force = ctx.force()});
       ctx.write_sidecar(out_, {fs::path(in_)}, params, metrics);
     }
-    nlohmann::json j = ctx.summary();
-    j["input"] = in_;
-    j["output"] = out_;
+    nlohmann::json j = ctx.output_summary(in_, out_, params, metrics);
     j["operation"] = op_;
-    j["parameters"] = params;
-    j["metrics"] = metrics;
-    j["sidecar"] = out_ + ".json";
     if (!ctx.json())
       std::cout << fmt::format("wrote {} ({} of {})\n", out_, op_, in_);
     ctx.finish(j);
