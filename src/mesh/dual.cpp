@@ -2,7 +2,7 @@
 
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/parallel.hpp"
-#include "anatomesh/mesh/cuberille.hpp"
+#include "mesh/detail/block_surface.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -19,89 +19,143 @@ TriMesh dual_surface(ImageView<const std::uint8_t> mask, const DualOptions& opti
   if (!(options.relaxation > 0 && options.relaxation <= 1))
     throw ParameterError("dual: relaxation " + std::to_string(options.relaxation) +
                          " is outside (0, 1]");
-  // Block form in index space (identity geometry), where cells are unit cubes.
-  ImageView<const std::uint8_t> index_view = mask;
-  const ImageGeometry g = mask.geometry;
-  index_view.geometry.spacing = Vec3d::Ones();
-  index_view.geometry.origin = Vec3d::Zero();
-  index_view.geometry.direction = Mat3d::Identity();
-  TriMesh m = cuberille(index_view, {.connectivity = options.connectivity, .label = options.label});
-  const std::size_t nv = m.points.size();
+  if (!mask.data || mask.count() == 0) throw InputError("dual: the mask is empty");
+  if (mask.geometry.size[3] != 1)
+    throw InputError("dual: the mask has " + std::to_string(mask.geometry.size[3]) +
+                     " frames; a 2D or 3D mask is required");
+  if (options.label < 0 || options.label > 255)
+    throw ParameterError("dual: label " + std::to_string(options.label) + " is outside [0, 255]");
+  const int conn = options.connectivity;
+  if (conn != 6 && conn != 18 && conn != 26)
+    throw ParameterError("dual: connectivity " + std::to_string(conn) +
+                         " is not one of 6, 18, 26");
+  // Block form in index space (cells are unit cubes): the same engine and vertex order as
+  // cuberille.
+  const ImageGeometry& g = mask.geometry;
+  const std::int64_t lo[3] = {0, 0, 0}, size[3] = {g.size[0], g.size[1], g.size[2]};
+  const detail::VoxelBits bits = detail::make_voxel_bits(
+      mask, lo, size, static_cast<std::uint8_t>(options.label), options.label == 0);
+  TriMesh m = detail::block_surface(bits, conn != 6, Mat3d::Identity(), Vec3d::Constant(-0.5),
+                                    false);
+  if (m.triangles.empty())
+    throw InputError(options.label == 0 ? std::string("dual: the mask has no foreground voxel")
+                                        : "dual: the mask has no voxel with label " +
+                                              std::to_string(options.label));
+  const auto nv = static_cast<std::int64_t>(m.points.size());
+  const auto nt = static_cast<std::int64_t>(m.triangles.size());
   const auto& quad = m.face_attributes.get<std::int32_t>("quad");
 
-  // Edge neighbours, without the internal diagonal of two-triangle quads.
-  std::vector<std::pair<std::int32_t, std::int32_t>> edges;
-  edges.reserve(m.triangles.size() * 3);
-  // Triangles of one quad are consecutive; a run of two is a split quad (v0,v1,v2),(v0,v2,v3).
-  std::vector<std::size_t> run_start(m.triangles.size()), run_len(m.triangles.size());
-  for (std::size_t t = 0; t < m.triangles.size();) {
-    std::size_t e = t;
-    while (e < m.triangles.size() && quad[e] == quad[t]) ++e;
-    for (std::size_t u = t; u < e; ++u) {
-      run_start[u] = t;
-      run_len[u] = e - t;
+  // Edge neighbours as directed edges: the surface is a closed oriented 2-manifold, so each
+  // undirected edge is walked once in each direction, by its two faces. A plain quad (a run of
+  // two triangles (v0,v1,v2),(v0,v2,v3)) gives v0→v1→v2→v3→v0 (its diagonal is not an edge); a
+  // fanned quad gives every directed edge of its triangles. "to" of the directed edge from a is
+  // stored in a's CSR row.
+  auto plain = [&](std::int64_t t) { // t starts a run of exactly two triangles
+    return t + 1 < nt && quad[static_cast<std::size_t>(t + 1)] == quad[static_cast<std::size_t>(t)] &&
+           (t + 2 >= nt || quad[static_cast<std::size_t>(t + 2)] != quad[static_cast<std::size_t>(t)]);
+  };
+  auto for_edges = [&](std::int64_t t, auto&& fn) -> std::int64_t { // returns the next run start
+    const Tri& a = m.triangles[static_cast<std::size_t>(t)];
+    if (plain(t)) {
+      const std::int32_t v3 = m.triangles[static_cast<std::size_t>(t + 1)][2];
+      fn(a[0], a[1]);
+      fn(a[1], a[2]);
+      fn(a[2], v3);
+      fn(v3, a[0]);
+      return t + 2;
     }
-    t = e;
-  }
-  for (std::size_t t = 0; t < m.triangles.size(); ++t) {
-    const Tri& f = m.triangles[t];
-    for (int c = 0; c < 3; ++c) {
-      const std::int32_t a = f[static_cast<std::size_t>(c)], b = f[static_cast<std::size_t>((c + 1) % 3)];
-      if (run_len[t] == 2 && (t == run_start[t] ? c == 2 : c == 0)) continue; // the diagonal
-      edges.emplace_back(std::min(a, b), std::max(a, b));
+    std::int64_t e = t;
+    while (e < nt && quad[static_cast<std::size_t>(e)] == quad[static_cast<std::size_t>(t)]) {
+      const Tri& f = m.triangles[static_cast<std::size_t>(e)];
+      fn(f[0], f[1]);
+      fn(f[1], f[2]);
+      fn(f[2], f[0]);
+      ++e;
     }
-  }
-  std::sort(edges.begin(), edges.end());
-  edges.erase(std::unique(edges.begin(), edges.end()), edges.end());
-  std::vector<std::size_t> start(nv + 1, 0);
-  for (auto [a, b] : edges) {
-    ++start[static_cast<std::size_t>(a) + 1];
-    ++start[static_cast<std::size_t>(b) + 1];
-  }
-  for (std::size_t v = 0; v < nv; ++v) start[v + 1] += start[v];
-  std::vector<std::int32_t> nbr(start[nv]);
+    return e;
+  };
+  std::vector<std::int32_t> start(static_cast<std::size_t>(nv) + 1, 0);
+  for (std::int64_t t = 0; t < nt;)
+    t = for_edges(t, [&](std::int32_t a, std::int32_t) { ++start[static_cast<std::size_t>(a) + 1]; });
+  for (std::int64_t v = 0; v < nv; ++v)
+    start[static_cast<std::size_t>(v) + 1] += start[static_cast<std::size_t>(v)];
+  std::vector<std::int32_t> nbr(static_cast<std::size_t>(start.back()));
   {
-    std::vector<std::size_t> fill(start.begin(), start.end() - 1);
-    for (auto [a, b] : edges) {
-      nbr[fill[static_cast<std::size_t>(a)]++] = b;
-      nbr[fill[static_cast<std::size_t>(b)]++] = a;
-    }
+    std::vector<std::int32_t> fill(start.begin(), start.end() - 1);
+    for (std::int64_t t = 0; t < nt;)
+      t = for_edges(t, [&](std::int32_t a, std::int32_t b) {
+        nbr[static_cast<std::size_t>(fill[static_cast<std::size_t>(a)]++)] = b;
+      });
   }
 
-  // Relaxation within the cells.
-  const std::vector<Vec3d> home = m.points;
-  std::vector<Vec3d> cur = m.points, next(nv);
-  const double lambda = options.relaxation;
+  // Relaxation within the cells (Jacobi, so any thread count gives the same result), in flat
+  // float triples: the cell bounds home ± ½ are exact in float.
+  struct P3 {
+    float x, y, z;
+  };
+  std::vector<P3> home(static_cast<std::size_t>(nv)), cur, next(static_cast<std::size_t>(nv));
+  for (std::int64_t v = 0; v < nv; ++v) {
+    const Vec3d& p = m.points[static_cast<std::size_t>(v)];
+    home[static_cast<std::size_t>(v)] = {float(p[0]), float(p[1]), float(p[2])};
+  }
+  cur = home;
+  const auto lambda = static_cast<float>(options.relaxation);
   for (int it = 0; it < options.iterations; ++it) {
-    parallel_for(0, static_cast<std::int64_t>(nv), 4096, [&](std::int64_t b, std::int64_t e) {
+    parallel_for(0, nv, 1 << 14, [&](std::int64_t b, std::int64_t e) {
+      const P3* c = cur.data();
       for (std::int64_t vi = b; vi < e; ++vi) {
         const auto v = static_cast<std::size_t>(vi);
-        Vec3d avg = Vec3d::Zero();
-        for (std::size_t n = start[v]; n < start[v + 1]; ++n)
-          avg += cur[static_cast<std::size_t>(nbr[n])];
-        const std::size_t deg = start[v + 1] - start[v];
-        Vec3d p = deg ? Vec3d(cur[v] + lambda * (avg / double(deg) - cur[v])) : cur[v];
-        next[v] = p.cwiseMax(home[v] - Vec3d::Constant(0.5)).cwiseMin(home[v] + Vec3d::Constant(0.5));
+        const std::int32_t n0 = start[v], n1 = start[v + 1];
+        float sx = 0, sy = 0, sz = 0;
+        for (std::int32_t n = n0; n < n1; ++n) {
+          const P3& q = c[nbr[static_cast<std::size_t>(n)]];
+          sx += q.x;
+          sy += q.y;
+          sz += q.z;
+        }
+        const P3 p = c[v], h = home[v];
+        P3 r = p;
+        if (n1 > n0) {
+          const float inv = 1.0f / static_cast<float>(n1 - n0);
+          r = {p.x + lambda * (sx * inv - p.x), p.y + lambda * (sy * inv - p.y),
+               p.z + lambda * (sz * inv - p.z)};
+        }
+        next[v] = {std::clamp(r.x, h.x - 0.5f, h.x + 0.5f), std::clamp(r.y, h.y - 0.5f, h.y + 0.5f),
+                   std::clamp(r.z, h.z - 0.5f, h.z + 0.5f)};
       }
     });
     std::swap(cur, next);
   }
 
   // World coordinates, then shorter-diagonal splits.
-  for (std::size_t v = 0; v < nv; ++v) m.points[v] = g.index_to_world(cur[v]);
-  for (std::size_t t = 0; t + 1 < m.triangles.size(); ++t) {
-    if (run_len[t] != 2 || run_start[t] != t) continue;
-    const std::int32_t v0 = m.triangles[t][0], v1 = m.triangles[t][1], v2 = m.triangles[t][2],
-                       v3 = m.triangles[t + 1][2];
-    const double d02 = (m.points[static_cast<std::size_t>(v0)] - m.points[static_cast<std::size_t>(v2)]).squaredNorm();
-    const double d13 = (m.points[static_cast<std::size_t>(v1)] - m.points[static_cast<std::size_t>(v3)]).squaredNorm();
-    if (d13 < d02) {
-      m.triangles[t] = {v0, v1, v3};
-      m.triangles[t + 1] = {v1, v2, v3};
+  const Mat3d to_world = g.index_to_world_matrix();
+  parallel_for(0, nv, 1 << 14, [&](std::int64_t b, std::int64_t e) {
+    for (std::int64_t v = b; v < e; ++v) {
+      const P3& p = cur[static_cast<std::size_t>(v)];
+      m.points[static_cast<std::size_t>(v)] = g.origin + to_world * Vec3d(p.x, p.y, p.z);
     }
-    ++t;
-  }
-  if (g.index_to_world_matrix().determinant() < 0)
+  });
+  parallel_for(0, nt, 1 << 14, [&](std::int64_t b, std::int64_t e) {
+    // A chunk starts inside a run when the run began before b: skip to the next run start.
+    std::int64_t t = b;
+    while (t > 0 && t < e && quad[static_cast<std::size_t>(t - 1)] == quad[static_cast<std::size_t>(t)]) ++t;
+    while (t < e) {
+      std::int64_t r = t + 1;
+      while (r < nt && quad[static_cast<std::size_t>(r)] == quad[static_cast<std::size_t>(t)]) ++r;
+      if (r - t == 2) {
+        auto& t0 = m.triangles[static_cast<std::size_t>(t)];
+        auto& t1 = m.triangles[static_cast<std::size_t>(t + 1)];
+        const std::int32_t v0 = t0[0], v1 = t0[1], v2 = t0[2], v3 = t1[2];
+        const auto P = [&](std::int32_t v) -> const Vec3d& { return m.points[static_cast<std::size_t>(v)]; };
+        if ((P(v1) - P(v3)).squaredNorm() < (P(v0) - P(v2)).squaredNorm()) {
+          t0 = {v0, v1, v3};
+          t1 = {v1, v2, v3};
+        }
+      }
+      t = r;
+    }
+  });
+  if (to_world.determinant() < 0)
     for (auto& f : m.triangles) std::swap(f[1], f[2]);
   return m;
 }
