@@ -5,6 +5,8 @@
 #include "anatomesh/image/distance.hpp"
 #include "anatomesh/image/filters.hpp"
 #include "anatomesh/mesh/voxelize.hpp"
+#include "deform/detail/internal_forces.hpp"
+#include "deform/detail/simplex_math.hpp"
 
 #include <algorithm>
 #include <array>
@@ -80,27 +82,39 @@ Neighborhoods Neighborhoods::build(const SimplexMesh& mesh, int rigidity) {
   return nb;
 }
 
-void internal_forces(const SimplexMesh& mesh, const SimplexGeometry& g, const Neighborhoods& nbh,
-                     const InternalForceOptions& opt, const SimplexReference* ref,
-                     std::vector<Vec3d>& f) {
-  const bool shape = opt.regularity == Regularity::shape;
-  const bool memory = shape || opt.shape_memory;
-  const auto n = static_cast<std::int64_t>(mesh.vertex_count());
+namespace detail {
+
+void check_internal_options(const SimplexMesh& mesh, const InternalForceOptions& opt,
+                            const SimplexReference* ref) {
+  const bool memory = opt.regularity == Regularity::shape || opt.shape_memory;
   if (memory && (ref == nullptr || ref->eps.size() != mesh.vertex_count() ||
                  ref->phi.size() != mesh.vertex_count()))
     throw ParameterError("shape memory / shape prior needs a reference with one entry per vertex");
   if (!(opt.curvature_gain >= 0 && opt.curvature_gain < 1))
     throw ParameterError("curvature-adaptive metric: the gain must be in [0, 1)");
+}
+
+void internal_forces_range(const SimplexMesh& mesh, const SimplexGeometry& g,
+                           const Neighborhoods& nbh, const InternalForceOptions& opt,
+                           const SimplexReference* ref, std::int64_t b, std::int64_t e, Vec3d* f) {
+  const bool shape = opt.regularity == Regularity::shape;
+  const bool memory = shape || opt.shape_memory;
   const bool adaptive = !memory && opt.curvature_gain > 0;
-  f.resize(static_cast<std::size_t>(n));
-  parallel_for(0, n, 1024, [&](std::int64_t b, std::int64_t e) {
-    for (auto ii = b; ii < e; ++ii) {
-      const auto i = static_cast<std::size_t>(ii);
-      const auto& nb = mesh.neighbors[i];
-      const Vec3d& P = mesh.points[i];
-      const Vec3d& a = mesh.points[static_cast<std::size_t>(nb[0])];
-      const Vec3d& bb = mesh.points[static_cast<std::size_t>(nb[1])];
-      const Vec3d& c = mesh.points[static_cast<std::size_t>(nb[2])];
+  const Vec3d* pts = mesh.points.data();
+  const double* phi = g.phi.data();
+  const std::int32_t* off = nbh.offsets.data();
+  const std::int32_t* items = nbh.items.data();
+  for (auto ii = b; ii < e; ++ii) {
+    const auto i = static_cast<std::size_t>(ii);
+    const auto& nb = mesh.neighbors[i];
+    const Vec3d& P = pts[i];
+    const Vec3d& a = pts[static_cast<std::size_t>(nb[0])];
+    const Vec3d& bb = pts[static_cast<std::size_t>(nb[1])];
+    const Vec3d& c = pts[static_cast<std::size_t>(nb[2])];
+    Vec3d Ft; // reference foot ε̃1 a + ε̃2 b + ε̃3 c
+    if (!memory && !adaptive) {
+      Ft = (a + bb + c) * (1.0 / 3.0);
+    } else {
       Vec3d eps_ref = memory ? ref->eps[i] : Vec3d::Constant(1.0 / 3.0);
       if (adaptive) {
         const Vec3d Hn(std::abs(g.H[static_cast<std::size_t>(nb[0])]),
@@ -113,48 +127,63 @@ void internal_forces(const SimplexMesh& mesh, const SimplexGeometry& g, const Ne
           eps_ref /= eps_ref.sum();
         }
       }
-      const Vec3d Ft = eps_ref[0] * a + eps_ref[1] * bb + eps_ref[2] * c; // reference foot
-      if (g.r[i] <= 0.0) { // degenerate neighbours: only pull towards the reference foot
-        f[i] = Ft - P;
-        continue;
-      }
-      const Vec3d& nrm = g.normal[i];
-      if (shape) {
-        // Exact reference point F̃ + L(r, d̃, φ⁰) n (ALGORITHMS §5 "which d?").
-        const double dt = (Ft - g.center[i]).norm();
-        f[i] = Ft + simplex_height(g.r[i], dt, ref->phi[i]) * nrm - P;
-        continue;
-      }
-      const Vec3d f_tg = Ft - g.foot[i];
-      double phi_star = 0.0;
-      switch (opt.regularity) {
-      case Regularity::c0:
-        f[i] = f_tg;
-        continue;
-      case Regularity::c1: phi_star = 0.0; break;
-      case Regularity::c2:
-      case Regularity::g2: {
-        double sum = 0;
-        const auto o0 = nbh.offsets[i], o1 = nbh.offsets[i + 1];
-        for (auto k = o0; k < o1; ++k) {
-          const auto j = static_cast<std::size_t>(nbh.items[static_cast<std::size_t>(k)]);
-          sum += opt.regularity == Regularity::c2 ? g.phi[j] : g.H[j];
-        }
-        const double mean = o1 > o0 ? sum / (o1 - o0) : 0.0;
-        if (opt.regularity == Regularity::c2) {
-          phi_star = mean;
-        } else {
-          phi_star = std::asin(std::clamp(g.r[i] * mean, -1.0, 1.0));
-          // Keep the branch of φ: |φ*| > π/2 when |φ| > π/2.
-          if (std::cos(g.phi[i]) < 0) phi_star = (phi_star >= 0 ? M_PI : -M_PI) - phi_star;
-        }
-        break;
-      }
-      case Regularity::shape: break;
-      }
-      const double L = simplex_height(g.r[i], g.d[i], phi_star);
-      f[i] = f_tg + (L - g.h[i]) * nrm;
+      Ft = eps_ref[0] * a + eps_ref[1] * bb + eps_ref[2] * c;
     }
+    const double r = g.r[i];
+    if (r <= 0.0) { // degenerate neighbours: only pull towards the reference foot
+      f[i] = Ft - P;
+      continue;
+    }
+    const Vec3d& nrm = g.normal[i];
+    if (shape) {
+      // Exact reference point F̃ + L(r, d̃, φ⁰) n (ALGORITHMS §5 "which d?").
+      const double dt = (Ft - g.center[i]).norm();
+      f[i] = Ft + simplex_height(r, dt, ref->phi[i]) * nrm - P;
+      continue;
+    }
+    const Vec3d f_tg = Ft - g.foot[i];
+    double sin_star = 0.0, cos_star = 1.0; // of the target angle φ*
+    switch (opt.regularity) {
+    case Regularity::c0:
+      f[i] = f_tg;
+      continue;
+    case Regularity::c1: break; // φ* = 0
+    case Regularity::c2: {
+      double sum = 0;
+      const auto o0 = off[i], o1 = off[i + 1];
+      for (auto k = o0; k < o1; ++k) sum += phi[items[k]];
+      simplex_sincos(o1 > o0 ? sum / (o1 - o0) : 0.0, sin_star, cos_star);
+      break;
+    }
+    case Regularity::g2: {
+      double sum = 0;
+      const auto o0 = off[i], o1 = off[i + 1];
+      for (auto k = o0; k < o1; ++k) sum += g.H[static_cast<std::size_t>(items[k])];
+      const double mean = o1 > o0 ? sum / (o1 - o0) : 0.0;
+      // φ* = asin(r · mean H), on the branch of φ (|φ*| > π/2 where |φ| > π/2): sin φ* is
+      // r · mean H itself and cos φ* takes the sign of cos φ.
+      sin_star = std::clamp(r * mean, -1.0, 1.0);
+      cos_star = std::sqrt(std::max(0.0, 1.0 - sin_star * sin_star));
+      if (std::cos(phi[i]) < 0) cos_star = -cos_star;
+      break;
+    }
+    case Regularity::shape: break;
+    }
+    const double L = simplex_height_sc(r, g.d[i], sin_star, cos_star);
+    f[i] = f_tg + (L - g.h[i]) * nrm;
+  }
+}
+
+} // namespace detail
+
+void internal_forces(const SimplexMesh& mesh, const SimplexGeometry& g, const Neighborhoods& nbh,
+                     const InternalForceOptions& opt, const SimplexReference* ref,
+                     std::vector<Vec3d>& f) {
+  detail::check_internal_options(mesh, opt, ref);
+  const auto n = static_cast<std::int64_t>(mesh.vertex_count());
+  f.resize(static_cast<std::size_t>(n));
+  parallel_for(0, n, 1024, [&](std::int64_t b, std::int64_t e) {
+    detail::internal_forces_range(mesh, g, nbh, opt, ref, b, e, f.data());
   });
 }
 
