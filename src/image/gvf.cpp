@@ -1,9 +1,13 @@
-// Gradient vector flow: explicit Euler (Xu & Prince) and preconditioned conjugate gradient.
+// Gradient vector flow: explicit Euler (Xu & Prince), Jacobi-preconditioned CG, geometric
+// multigrid and multigrid-preconditioned CG.
 #include "anatomesh/image/gvf.hpp"
 #include "image/detail/filter_util.hpp"
+#include "image/detail/multigrid.hpp"
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
+#include <utility>
 #include <vector>
 
 namespace anatomesh {
@@ -67,6 +71,29 @@ void check_gvf_options(const GvfOptions& o) {
                          std::to_string(o.time_step));
   if (!std::isfinite(o.tolerance) || o.tolerance <= 0 || o.tolerance >= 1)
     throw ParameterError("tolerance must be in (0, 1), got " + std::to_string(o.tolerance));
+  if (o.cycles < 1 || o.cycles > 10000)
+    throw ParameterError("cycles must be in [1, 10000], got " + std::to_string(o.cycles));
+  if (o.solver != GvfSolver::explicit_euler && o.solver != GvfSolver::conjugate_gradient &&
+      o.solver != GvfSolver::multigrid && o.solver != GvfSolver::multigrid_cg)
+    throw ParameterError("solver: unknown GvfSolver value " +
+                         std::to_string(static_cast<int>(o.solver)));
+}
+
+// ‖b g − (b v − μ ∇²v)‖₂ and ‖b g‖₂ for one component.
+std::pair<double, double> residual_norms(const Grid& G, const std::vector<float>& b, const float* g,
+                                         const float* v, double mu) {
+  const std::int64_t n = G.count();
+  std::vector<double> r(static_cast<std::size_t>(n)), rhs(static_cast<std::size_t>(n));
+  sweep(G, v, r.data(), [&](std::int64_t o, double vi, double lap) {
+    const double bo = b[static_cast<std::size_t>(o)];
+    rhs[static_cast<std::size_t>(o)] = bo * g[o];
+    return bo * g[o] - (bo * vi - mu * lap);
+  });
+  return {std::sqrt(dot(r, r)), std::sqrt(dot(rhs, rhs))};
+}
+
+double relative(std::pair<double, double> rn) {
+  return rn.second > 0 ? rn.first / rn.second : rn.first;
 }
 
 void explicit_component(const Grid& G, const std::vector<float>& b, const float* fgrad,
@@ -89,8 +116,8 @@ void explicit_component(const Grid& G, const std::vector<float>& b, const float*
   std::copy(u.begin(), u.end(), result);
 }
 
-void cg_component(const Grid& G, const std::vector<float>& b, const float* fgrad, float* result,
-                  double mu, double tol, int max_iter, Progress& progress, int comp) {
+int cg_component(const Grid& G, const std::vector<float>& b, const float* fgrad, float* result,
+                 double mu, double tol, int max_iter, Progress& progress, int comp, double* rel) {
   const std::int64_t n = G.count();
   const auto N = static_cast<std::size_t>(n);
   std::vector<double> x(fgrad, fgrad + n), r(N), z(N), p(N), q(N), diag(N), rhs(N);
@@ -116,8 +143,10 @@ void cg_component(const Grid& G, const std::vector<float>& b, const float* fgrad
   for (std::size_t i = 0; i < N; ++i) z[i] = r[i] / diag[i];
   p = z;
   double rz = dot(r, z);
-  for (int it = 0; it < max_iter; ++it) {
-    if (std::sqrt(dot(r, r)) <= stop) break;
+  int it = 0;
+  double res = std::sqrt(dot(r, r));
+  for (; it < max_iter; ++it) {
+    if (res <= stop) break;
     apply(p, q);
     const double pq = dot(p, q);
     if (!(pq > 0)) break;
@@ -130,6 +159,7 @@ void cg_component(const Grid& G, const std::vector<float>& b, const float* fgrad
         z[u] = r[u] / diag[u];
       }
     });
+    res = std::sqrt(dot(r, r));
     const double rz_new = dot(r, z);
     const double beta = rz_new / rz;
     rz = rz_new;
@@ -144,6 +174,114 @@ void cg_component(const Grid& G, const std::vector<float>& b, const float* fgrad
   }
   for (std::int64_t o = 0; o < n; ++o)
     result[o] = static_cast<float>(x[static_cast<std::size_t>(o)]);
+  *rel = bnorm > 0 ? res / bnorm : res;
+  return it;
+}
+
+constexpr int kSmoothingSteps = 2;
+
+// Multigrid V-cycles from v⁰ = ∇f until the relative residual ≤ tol; returns the cycles done.
+int mg_component(detail::GvfMultigrid& mg, const Grid& G, const std::vector<float>& b,
+                 const float* fgrad, float* result, double tol, int max_cycles,
+                 Progress& progress, int comp, double* rel) {
+  const std::int64_t n = G.count();
+  const auto N = static_cast<std::size_t>(n);
+  std::vector<double> x(fgrad, fgrad + n), rhs(N);
+  for (std::size_t s = 0; s < N; ++s) rhs[s] = static_cast<double>(b[s]) * fgrad[s];
+  const double bnorm = std::sqrt(dot(rhs, rhs));
+  const double stop = tol * (bnorm > 0 ? bnorm : 1.0);
+  double res = mg.residual_norm(rhs.data(), x.data());
+  int cyc = 0;
+  while (res > stop && cyc < max_cycles) {
+    mg.cycle(rhs.data(), x.data());
+    ++cyc;
+    res = mg.residual_norm(rhs.data(), x.data());
+    progress.report((comp + std::min(1.0, std::log(bnorm / std::max(res, 1e-300)) /
+                                              std::log(1.0 / tol))) /
+                        3.0,
+                    "gradient vector flow");
+  }
+  for (std::size_t s = 0; s < N; ++s) result[s] = static_cast<float>(x[s]);
+  *rel = bnorm > 0 ? res / bnorm : res;
+  return cyc;
+}
+
+// CG preconditioned by one symmetric V-cycle from zero; returns the iterations done.
+int mgcg_component(detail::GvfMultigrid& mg, const Grid& G, const std::vector<float>& b,
+                   const float* fgrad, float* result, double tol, int max_iter,
+                   Progress& progress, int comp, double* rel) {
+  const std::int64_t n = G.count();
+  const auto N = static_cast<std::size_t>(n);
+  std::vector<double> x(fgrad, fgrad + n), r(N), z(N), p(N), q(N);
+  for (std::size_t s = 0; s < N; ++s) z[s] = static_cast<double>(b[s]) * fgrad[s]; // rhs
+  const double bnorm = std::sqrt(dot(z, z));
+  const double stop = tol * (bnorm > 0 ? bnorm : 1.0);
+  mg.apply(x.data(), q.data());
+  for (std::size_t s = 0; s < N; ++s) r[s] = z[s] - q[s];
+  auto precondition = [&] {
+    std::fill(z.begin(), z.end(), 0.0);
+    mg.cycle(r.data(), z.data());
+  };
+  int it = 0;
+  double res = std::sqrt(dot(r, r));
+  if (res > stop) {
+    precondition();
+    p = z;
+    double rz = dot(r, z);
+    for (; it < max_iter;) {
+      mg.apply(p.data(), q.data());
+      const double pq = dot(p, q);
+      if (!(pq > 0)) break;
+      const double alpha = rz / pq;
+      parallel_for(0, n, 1 << 15, [&](std::int64_t s0, std::int64_t e) {
+        for (std::int64_t i = s0; i < e; ++i) {
+          const auto u = static_cast<std::size_t>(i);
+          x[u] += alpha * p[u];
+          r[u] -= alpha * q[u];
+        }
+      });
+      ++it;
+      res = std::sqrt(dot(r, r));
+      progress.report((comp + std::min(1.0, std::log(bnorm / std::max(res, 1e-300)) /
+                                                std::log(1.0 / tol))) /
+                          3.0,
+                      "gradient vector flow");
+      if (res <= stop) break;
+      precondition();
+      const double rz_new = dot(r, z);
+      const double beta = rz_new / rz;
+      rz = rz_new;
+      parallel_for(0, n, 1 << 15, [&](std::int64_t s0, std::int64_t e) {
+        for (std::int64_t i = s0; i < e; ++i) {
+          const auto u = static_cast<std::size_t>(i);
+          p[u] = z[u] + beta * p[u];
+        }
+      });
+    }
+  }
+  for (std::size_t s = 0; s < N; ++s) result[s] = static_cast<float>(x[s]);
+  *rel = bnorm > 0 ? res / bnorm : res;
+  return it;
+}
+
+// b = Σ_c grad_c² (float), checking finiteness.
+std::vector<float> edge_strength(const VectorImage& grad, int comps, float* bmax) {
+  const std::int64_t n = grad.c[0].count();
+  std::vector<float> b(static_cast<std::size_t>(n));
+  float mx = 0;
+  for (std::int64_t i = 0; i < n; ++i) {
+    double s = 0;
+    for (int c = 0; c < comps; ++c) {
+      const double v = grad.c[static_cast<std::size_t>(c)][i];
+      s += v * v;
+    }
+    if (!std::isfinite(s))
+      throw InputError("gradient vector flow: the edge map has non-finite values");
+    b[static_cast<std::size_t>(i)] = static_cast<float>(s);
+    mx = std::max(mx, b[static_cast<std::size_t>(i)]);
+  }
+  *bmax = mx;
+  return b;
 }
 
 } // namespace
@@ -154,27 +292,18 @@ double gvf_stable_time_step(const ImageGeometry& g, double mu) {
   return s > 0 ? 1.0 / (2.0 * mu * s) : 1.0 / (2.0 * mu);
 }
 
-VectorImage gradient_vector_flow_from_gradient(const VectorImage& grad, const GvfOptions& opt,
-                                               Progress& progress) {
+namespace {
+
+// The solve; the final residuals (one more pass) are computed only when `stats` is given.
+VectorImage solve_gvf(const VectorImage& grad, const GvfOptions& opt, GvfStats* stats_out,
+                      Progress& progress) {
   const ImageGeometry& g = grad.geometry();
   detail::check_filter_input(g, grad.c[0].count(), "gradient vector flow");
   check_gvf_options(opt);
   const Grid G(g);
-  const std::int64_t n = G.count();
   const int comps = detail::spatial_axes(g);
-  std::vector<float> b(static_cast<std::size_t>(n));
   float bmax = 0;
-  for (std::int64_t i = 0; i < n; ++i) {
-    double s = 0;
-    for (int c = 0; c < comps; ++c) {
-      const double v = grad.c[static_cast<std::size_t>(c)][i];
-      s += v * v;
-    }
-    if (!std::isfinite(s))
-      throw InputError("gradient vector flow: the edge map has non-finite values");
-    b[static_cast<std::size_t>(i)] = static_cast<float>(s);
-    bmax = std::max(bmax, b[static_cast<std::size_t>(i)]);
-  }
+  const std::vector<float> b = edge_strength(grad, comps, &bmax);
   const double bound = gvf_stable_time_step(g, opt.mu);
   double dt = opt.time_step;
   if (dt > bound * (1 + 1e-9))
@@ -187,22 +316,85 @@ VectorImage gradient_vector_flow_from_gradient(const VectorImage& grad, const Gv
     const double full = 2.0 / (bmax + 2.0 / bound);
     dt = 0.95 * std::min(bound, full);
   }
+  GvfStats stats;
   VectorImage out;
   for (int c = 0; c < 3; ++c) out.c[static_cast<std::size_t>(c)] = Image<float>(g, 0.0f);
-  for (int c = 0; c < comps; ++c) {
-    const float* f = grad.c[static_cast<std::size_t>(c)].data();
-    float* res = out.c[static_cast<std::size_t>(c)].data();
-    if (opt.solver == GvfSolver::explicit_euler)
-      explicit_component(G, b, f, res, opt.mu, dt, opt.iterations, progress, c);
-    else
-      cg_component(G, b, f, res, opt.mu, opt.tolerance, opt.iterations, progress, c);
+  std::unique_ptr<detail::GvfMultigrid> mg;
+  if (opt.solver == GvfSolver::multigrid || opt.solver == GvfSolver::multigrid_cg) {
+    mg = std::make_unique<detail::GvfMultigrid>(
+        std::array<std::int64_t, 3>{g.size[0], g.size[1], g.size[2]},
+        std::array<double, 3>{g.spacing[0], g.spacing[1], g.spacing[2]}, b.data(), opt.mu,
+        kSmoothingSteps);
+    stats.levels = mg->levels();
   }
+  bool converged = true;
+  for (int c = 0; c < comps; ++c) {
+    const auto C = static_cast<std::size_t>(c);
+    const float* f = grad.c[C].data();
+    float* res = out.c[C].data();
+    switch (opt.solver) {
+    case GvfSolver::explicit_euler:
+      explicit_component(G, b, f, res, opt.mu, dt, opt.iterations, progress, c);
+      stats.iterations[C] = opt.iterations;
+      if (stats_out) stats.relative_residual[C] = relative(residual_norms(G, b, f, res, opt.mu));
+      break;
+    case GvfSolver::conjugate_gradient:
+      stats.iterations[C] = cg_component(G, b, f, res, opt.mu, opt.tolerance, opt.iterations,
+                                         progress, c, &stats.relative_residual[C]);
+      break;
+    case GvfSolver::multigrid:
+      stats.iterations[C] = mg_component(*mg, G, b, f, res, opt.tolerance, opt.cycles, progress,
+                                         c, &stats.relative_residual[C]);
+      break;
+    case GvfSolver::multigrid_cg:
+      stats.iterations[C] = mgcg_component(*mg, G, b, f, res, opt.tolerance, opt.cycles, progress,
+                                           c, &stats.relative_residual[C]);
+      break;
+    }
+    converged = converged && stats.relative_residual[C] <= opt.tolerance;
+  }
+  stats.converged = opt.solver != GvfSolver::explicit_euler && converged;
+  if (stats_out) *stats_out = stats;
   progress.report(1.0, "gradient vector flow");
   return out;
 }
 
-VectorImage gradient_vector_flow(ImageView<const float> edge_map, const GvfOptions& opt,
-                                 Progress& progress) {
+} // namespace
+
+VectorImage gradient_vector_flow_from_gradient(const VectorImage& grad, const GvfOptions& opt,
+                                               Progress& progress) {
+  return solve_gvf(grad, opt, nullptr, progress);
+}
+
+VectorImage gradient_vector_flow_from_gradient(const VectorImage& grad, const GvfOptions& opt,
+                                               GvfStats& stats, Progress& progress) {
+  return solve_gvf(grad, opt, &stats, progress);
+}
+
+double gvf_relative_residual(const VectorImage& grad, const VectorImage& v, double mu) {
+  const ImageGeometry& g = grad.geometry();
+  detail::check_filter_input(g, grad.c[0].count(), "gvf_relative_residual");
+  detail::check_finite_positive(mu, "mu");
+  for (int c = 0; c < 3; ++c)
+    if (v.c[static_cast<std::size_t>(c)].geometry().size != g.size ||
+        grad.c[static_cast<std::size_t>(c)].geometry().size != g.size)
+      throw InputError("gvf_relative_residual: the field and the gradient differ in size");
+  const Grid G(g);
+  const int comps = detail::spatial_axes(g);
+  float bmax = 0;
+  const std::vector<float> b = edge_strength(grad, comps, &bmax);
+  double worst = 0;
+  for (int c = 0; c < comps; ++c) {
+    const auto C = static_cast<std::size_t>(c);
+    worst = std::max(worst, relative(residual_norms(G, b, grad.c[C].data(), v.c[C].data(), mu)));
+  }
+  return worst;
+}
+
+namespace {
+
+VectorImage gvf_of_edge_map(ImageView<const float> edge_map, const GvfOptions& opt,
+                            GvfStats* stats, Progress& progress) {
   const ImageGeometry& g = edge_map.geometry;
   detail::check_filter_input(g, edge_map.count(), "gradient vector flow");
   check_gvf_options(opt);
@@ -217,7 +409,7 @@ VectorImage gradient_vector_flow(ImageView<const float> edge_map, const GvfOptio
   for (std::int64_t i = 0; i < edge_map.count(); ++i) f[i] = static_cast<float>(edge_map[i] * s);
   VectorImage grad =
       gradient(f.cview(), {.sigma_mm = 0.0, .frame = GradientFrame::axes});
-  VectorImage v = gradient_vector_flow_from_gradient(grad, opt, progress);
+  VectorImage v = solve_gvf(grad, opt, stats, progress);
   if (opt.frame == GradientFrame::world && !g.direction.isIdentity(0.0)) {
     const Mat3d d = g.direction;
     for (std::int64_t i = 0; i < v.c[0].count(); ++i) {
@@ -226,6 +418,18 @@ VectorImage gradient_vector_flow(ImageView<const float> edge_map, const GvfOptio
     }
   }
   return v;
+}
+
+} // namespace
+
+VectorImage gradient_vector_flow(ImageView<const float> edge_map, const GvfOptions& opt,
+                                 Progress& progress) {
+  return gvf_of_edge_map(edge_map, opt, nullptr, progress);
+}
+
+VectorImage gradient_vector_flow(ImageView<const float> edge_map, const GvfOptions& opt,
+                                 GvfStats& stats, Progress& progress) {
+  return gvf_of_edge_map(edge_map, opt, &stats, progress);
 }
 
 } // namespace anatomesh

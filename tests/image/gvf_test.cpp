@@ -1,5 +1,8 @@
 // Gradient vector flow: against ITK's GradientVectorFlowImageFilter, on edge maps with known
-// answers (ring, U-shaped concavity), and the CG solver against the converged explicit one.
+// answers (ring, U-shaped concavity, sphere) for every solver, the CG solver against the converged
+// explicit one, and multigrid against CG (odd, anisotropic, oblique grids, 2D and 3D), with the
+// explicit iteration converging towards the multigrid steady state.
+#include "anatomesh/core/parallel.hpp"
 #include "anatomesh/image/gvf.hpp"
 #include "image/filter_fixtures.hpp"
 #include "support/itk_bridge.hpp"
@@ -7,8 +10,11 @@
 #include <gtest/gtest.h>
 #include <itkGradientVectorFlowImageFilter.h>
 
+#include <array>
 #include <cmath>
+#include <cstdio>
 #include <limits>
+#include <utility>
 
 using namespace anatomesh;
 using namespace anatomesh::test;
@@ -75,7 +81,9 @@ TEST(Gvf, ExplicitMatchesItkGradientVectorFlowImageFilter) {
 }
 
 TEST(Gvf, RingFieldPointsToTheRingFromBothSides) {
-  for (auto solver : {GvfSolver::explicit_euler, GvfSolver::conjugate_gradient}) {
+  for (auto solver : {GvfSolver::explicit_euler, GvfSolver::conjugate_gradient,
+                      GvfSolver::multigrid, GvfSolver::multigrid_cg}) {
+    SCOPED_TRACE(static_cast<int>(solver));
     const ImageGeometry g = make_geometry(61, 45, 1, Vec3d(0.8, 1.1, 1.0), true, true);
     Vec3d c;
     const double R = 12.0;
@@ -130,16 +138,18 @@ TEST(Gvf, ReachesIntoAUShapedConcavityWhereTheGradientIsZero) {
     }
   const Image<float> edge = gradient_magnitude(shape.cview(), {.sigma_mm = 1.0});
   const VectorImage grad = gradient(edge.cview(), {.frame = GradientFrame::axes});
-  const VectorImage v = gradient_vector_flow(
-      edge.cview(), {.mu = 0.2, .iterations = 3000, .solver = GvfSolver::conjugate_gradient,
-                     .tolerance = 1e-8, .frame = GradientFrame::axes});
-  const std::int64_t o = g.offset(24, 17, 0); // x = 24, y = 21.25 mm
-  const double gmax = 1.0;                    // normalised edge map: |∇f| ≲ 1/mm
-  const double plain = std::hypot(grad.c[0][o], grad.c[1][o]);
-  EXPECT_LT(plain, 1e-4 * gmax);
-  EXPECT_GT(v.c[1][o], 1e-3);                    // points down into the U, toward the base
-  EXPECT_LT(std::abs(v.c[0][o]), 0.2 * v.c[1][o]); // and along the symmetry axis
-  EXPECT_GT(v.c[1][o], 50 * plain);
+  for (auto solver : {GvfSolver::conjugate_gradient, GvfSolver::multigrid}) {
+    const VectorImage v = gradient_vector_flow(
+        edge.cview(), {.mu = 0.2, .iterations = 3000, .solver = solver, .tolerance = 1e-8,
+                       .frame = GradientFrame::axes});
+    const std::int64_t o = g.offset(24, 17, 0); // x = 24, y = 21.25 mm
+    const double gmax = 1.0;                    // normalised edge map: |∇f| ≲ 1/mm
+    const double plain = std::hypot(grad.c[0][o], grad.c[1][o]);
+    EXPECT_LT(plain, 1e-4 * gmax);
+    EXPECT_GT(v.c[1][o], 1e-3);                      // points down into the U, toward the base
+    EXPECT_LT(std::abs(v.c[0][o]), 0.2 * v.c[1][o]); // and along the symmetry axis
+    EXPECT_GT(v.c[1][o], 50 * plain);
+  }
 }
 
 TEST(Gvf, ConjugateGradientMatchesTheConvergedExplicitScheme) {
@@ -171,9 +181,10 @@ TEST(Gvf, ThreeDimensionalSphere) {
         const double r = (Vec3d(i * 0.9, j * 1.0, k * 1.3) - c).norm();
         f(i, j, k) = static_cast<float>(std::exp(-(r - 7) * (r - 7) / 2.0));
       }
+  for (auto solver : {GvfSolver::conjugate_gradient, GvfSolver::multigrid}) {
   const VectorImage v = gradient_vector_flow(
-      f.cview(), {.mu = 0.2, .iterations = 1000, .solver = GvfSolver::conjugate_gradient,
-                  .tolerance = 1e-7, .frame = GradientFrame::axes});
+      f.cview(), {.mu = 0.2, .iterations = 1000, .solver = solver, .tolerance = 1e-7,
+                  .frame = GradientFrame::axes});
   int checked = 0;
   for (std::int64_t k = 2; k < 18; ++k)
     for (std::int64_t j = 2; j < 22; ++j)
@@ -191,6 +202,7 @@ TEST(Gvf, ThreeDimensionalSphere) {
         ++checked;
       }
   EXPECT_GT(checked, 200);
+  }
 }
 
 TEST(Gvf, BadInput) {
@@ -220,4 +232,191 @@ TEST(Gvf, BadInput) {
   EXPECT_NEAR(gvf_stable_time_step(g, 0.2), 1.0 / (6 * 0.2), 1e-12);
   const ImageGeometry g2 = make_geometry(10, 10, 1, Vec3d(0.5, 0.5, 1));
   EXPECT_NEAR(gvf_stable_time_step(g2, 0.2), 0.25 / (4 * 0.2), 1e-12);
+}
+
+// ---- multigrid ------------------------------------------------------------------------------
+
+namespace {
+
+// Sphere edge map of radius R (mm) around the grid's centre, in index-axis mm coordinates.
+Image<float> sphere_edge_map(const ImageGeometry& g, double R) {
+  Image<float> f(g);
+  const Vec3d c(0.5 * (g.size[0] - 1) * g.spacing[0], 0.5 * (g.size[1] - 1) * g.spacing[1],
+                0.5 * (g.size[2] - 1) * g.spacing[2]);
+  for (std::int64_t k = 0; k < g.size[2]; ++k)
+    for (std::int64_t j = 0; j < g.size[1]; ++j)
+      for (std::int64_t i = 0; i < g.size[0]; ++i) {
+        const double r = (Vec3d(i * g.spacing[0], j * g.spacing[1], k * g.spacing[2]) - c).norm();
+        f(i, j, k) = static_cast<float>(std::exp(-(r - R) * (r - R) / 2.0));
+      }
+  return f;
+}
+
+// max_c,n |a − b| and max_c,n |∇f| over the spatial components.
+std::pair<double, double> field_diff(const VectorImage& a, const VectorImage& b,
+                                     const VectorImage& grad) {
+  double worst = 0, gmax = 0;
+  for (std::int64_t n = 0; n < a.c[0].count(); ++n) {
+    double g2 = 0;
+    for (std::size_t c = 0; c < 3; ++c) {
+      worst = std::max(worst, std::abs(double(a.c[c][n]) - b.c[c][n]));
+      g2 += double(grad.c[c][n]) * grad.c[c][n];
+    }
+    gmax = std::max(gmax, std::sqrt(g2));
+  }
+  return {worst, gmax};
+}
+
+} // namespace
+
+TEST(GvfMultigrid, AgreesWithConjugateGradientOnOddAnisotropicObliqueGrids) {
+  struct Case {
+    std::int64_t nx, ny, nz;
+    Vec3d sp;
+  };
+  for (const Case& k : {Case{37, 29, 23, Vec3d(1.0, 1.0, 2.5)}, Case{33, 40, 17, Vec3d(0.8, 1.1, 1.7)},
+                        Case{61, 47, 1, Vec3d(0.7, 1.3, 1.0)}}) {
+    const ImageGeometry g = make_geometry(k.nx, k.ny, k.nz, k.sp, true, true);
+    const double R = 0.3 * std::min(k.nx * k.sp[0], k.ny * k.sp[1]);
+    const Image<float> f = sphere_edge_map(g, R);
+    const VectorImage grad = gradient(f.cview(), {.frame = GradientFrame::axes});
+    GvfStats sc, sm, sk;
+    const VectorImage cg = gradient_vector_flow_from_gradient(
+        grad, {.mu = 0.2, .iterations = 5000, .solver = GvfSolver::conjugate_gradient,
+               .tolerance = 1e-9}, sc);
+    const VectorImage mg = gradient_vector_flow_from_gradient(
+        grad, {.mu = 0.2, .solver = GvfSolver::multigrid, .tolerance = 1e-9, .cycles = 40}, sm);
+    const VectorImage mk = gradient_vector_flow_from_gradient(
+        grad, {.mu = 0.2, .solver = GvfSolver::multigrid_cg, .tolerance = 1e-9, .cycles = 40}, sk);
+    EXPECT_TRUE(sc.converged && sm.converged && sk.converged)
+        << sc.iterations[0] << " " << sm.iterations[0] << " " << sk.iterations[0];
+    // multigrid's rate does not depend on the grid: ≤ 20 cycles (≤ 12 preconditioned CG
+    // iterations) for 9 decades, where CG needs O(n) iterations
+    for (int c = 0; c < (k.nz > 1 ? 3 : 2); ++c) {
+      EXPECT_LE(sm.iterations[static_cast<std::size_t>(c)], 20);
+      EXPECT_LE(sk.iterations[static_cast<std::size_t>(c)], 12);
+      EXPECT_LT(sk.iterations[static_cast<std::size_t>(c)], sc.iterations[static_cast<std::size_t>(c)]);
+    }
+    EXPECT_GE(sm.levels, 3);
+    // the returned (float) fields satisfy the steady state to float rounding
+    EXPECT_LT(gvf_relative_residual(grad, mg, 0.2), 1e-6);
+    const auto [d1, gmax] = field_diff(mg, cg, grad);
+    const auto [d2, gmax2] = field_diff(mk, cg, grad);
+    (void)gmax2;
+    EXPECT_LT(d1, 1e-4 * gmax) << k.nx << "x" << k.ny << "x" << k.nz;
+    EXPECT_LT(d2, 1e-4 * gmax);
+    std::printf("%lldx%lldx%lld levels %d: CG %d, MG %d, MG-CG %d iterations; residuals %.2g %.2g "
+                "%.2g; max diff/max|grad f| %.2g %.2g\n",
+                (long long)k.nx, (long long)k.ny, (long long)k.nz, sm.levels, sc.iterations[0],
+                sm.iterations[0], sk.iterations[0], sc.relative_residual[0],
+                sm.relative_residual[0], sk.relative_residual[0], d1 / gmax, d2 / gmax);
+  }
+}
+
+TEST(GvfMultigrid, ExplicitIterationConvergesTowardsTheMultigridSteadyState) {
+  const ImageGeometry g = make_geometry(41, 33, 1, Vec3d(1.0, 1.2, 1.0));
+  const Image<float> f = sphere_edge_map(g, 9.0);
+  const VectorImage grad = gradient(f.cview(), {.frame = GradientFrame::axes});
+  const VectorImage steady = gradient_vector_flow_from_gradient(
+      grad, {.mu = 0.25, .solver = GvfSolver::multigrid, .tolerance = 1e-9});
+  double prev_d = std::numeric_limits<double>::infinity(), prev_r = prev_d, gmax = 0;
+  for (int iters : {100, 400, 1600, 6400}) {
+    GvfStats st;
+    const VectorImage e =
+        gradient_vector_flow_from_gradient(grad, {.mu = 0.25, .iterations = iters}, st);
+    const auto [d, gm] = field_diff(e, steady, grad);
+    gmax = gm;
+    const double r = gvf_relative_residual(grad, e, 0.25);
+    EXPECT_NEAR(r, std::max(st.relative_residual[0], st.relative_residual[1]), 1e-6 + 1e-3 * r);
+    EXPECT_FALSE(st.converged);
+    EXPECT_LT(d, 0.7 * prev_d) << iters;
+    EXPECT_LT(r, 0.7 * prev_r) << iters;
+    std::printf("explicit %d iterations: max |v - v_mg| / max|grad f| %.3g, residual %.3g\n", iters,
+                d / gm, r);
+    prev_d = d, prev_r = r;
+  }
+  EXPECT_LT(prev_d, 1e-3 * gmax);
+}
+
+TEST(GvfMultigrid, ResultsDoNotDependOnTheThreadCount) {
+  const ImageGeometry g = make_geometry(45, 40, 31, Vec3d(1.0, 1.0, 2.5), true, true);
+  const Image<float> f = sphere_edge_map(g, 12.0);
+  const int before = thread_count();
+  for (auto solver : {GvfSolver::multigrid, GvfSolver::multigrid_cg}) {
+    set_threads(1);
+    GvfStats s1, s2;
+    const VectorImage a =
+        gradient_vector_flow(f.cview(), {.solver = solver, .tolerance = 1e-6}, s1);
+    set_threads(2);
+    const VectorImage b =
+        gradient_vector_flow(f.cview(), {.solver = solver, .tolerance = 1e-6}, s2);
+    set_threads(before);
+    EXPECT_TRUE(s1.converged);
+    for (std::size_t c = 0; c < 3; ++c) {
+      EXPECT_EQ(s1.iterations[c], s2.iterations[c]);
+      EXPECT_EQ(s1.relative_residual[c], s2.relative_residual[c]);
+      for (std::int64_t n = 0; n < a.c[c].count(); ++n)
+        ASSERT_EQ(a.c[c][n], b.c[c][n]) << "component " << c << " voxel " << n;
+    }
+  }
+}
+
+TEST(GvfMultigrid, BadParametersNameTheParameter) {
+  const ImageGeometry g = make_geometry(9, 8, 7, Vec3d(1, 1, 2));
+  const Image<float> f = sphere_edge_map(g, 2.0);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  auto message = [&](const GvfOptions& o) -> std::string {
+    try {
+      gradient_vector_flow(f.cview(), o);
+    } catch (const ParameterError& e) {
+      return e.what();
+    }
+    return "no error";
+  };
+  for (double tol : {0.0, -1e-3, 1.0, nan})
+    EXPECT_NE(message({.solver = GvfSolver::multigrid, .tolerance = tol}).find("tolerance"),
+              std::string::npos)
+        << tol;
+  for (int cycles : {0, -2, 10001}) {
+    const std::string m = message({.solver = GvfSolver::multigrid, .cycles = cycles});
+    EXPECT_NE(m.find("cycles"), std::string::npos) << m;
+    EXPECT_EQ(m.find('\n'), std::string::npos) << m;
+  }
+  EXPECT_NE(message({.solver = static_cast<GvfSolver>(7)}).find("solver"), std::string::npos);
+  // residual of fields of another size
+  const VectorImage grad = gradient(f.cview(), {.frame = GradientFrame::axes});
+  const Image<float> small(make_geometry(4, 4, 4, Vec3d(1, 1, 1)), 0.0f);
+  const VectorImage other = gradient(small.cview(), {.frame = GradientFrame::axes});
+  EXPECT_THROW(gvf_relative_residual(grad, other, 0.2), InputError);
+  EXPECT_THROW(gvf_relative_residual(grad, grad, 0.0), ParameterError);
+  // a flat edge map (no edges): the field is zero and every solver says so at once
+  const Image<float> flat(g, 3.0f);
+  for (auto solver : {GvfSolver::multigrid, GvfSolver::multigrid_cg}) {
+    GvfStats st;
+    const VectorImage v = gradient_vector_flow(flat.cview(), {.solver = solver}, st);
+    EXPECT_TRUE(st.converged);
+    EXPECT_EQ(st.iterations[0], 0);
+    for (std::size_t c = 0; c < 3; ++c)
+      for (float x : v.c[c].buffer()) ASSERT_EQ(x, 0.0f);
+  }
+}
+
+TEST(GvfMultigrid, TinyAndOneDimensionalGrids) {
+  // Grids at or below the direct-solve size, and a line of cells, against CG.
+  for (const auto& sz : {std::array<std::int64_t, 3>{5, 4, 3}, std::array<std::int64_t, 3>{700, 1, 1},
+                         std::array<std::int64_t, 3>{3, 257, 1}}) {
+    const ImageGeometry g = make_geometry(sz[0], sz[1], sz[2], Vec3d(0.6, 1.4, 2.0), false);
+    Image<float> f(g);
+    for (std::int64_t n = 0; n < f.count(); ++n)
+      f[n] = static_cast<float>(std::sin(0.37 * double(n)) + std::cos(0.05 * double(n)));
+    const VectorImage grad = gradient(f.cview(), {.frame = GradientFrame::axes});
+    const VectorImage cg = gradient_vector_flow_from_gradient(
+        grad, {.iterations = 20000, .solver = GvfSolver::conjugate_gradient, .tolerance = 1e-10});
+    GvfStats st;
+    const VectorImage mg = gradient_vector_flow_from_gradient(
+        grad, {.solver = GvfSolver::multigrid, .tolerance = 1e-10}, st);
+    EXPECT_TRUE(st.converged) << sz[0] << "x" << sz[1];
+    const auto [d, gmax] = field_diff(mg, cg, grad);
+    EXPECT_LT(d, 1e-4 * gmax) << sz[0] << "x" << sz[1];
+  }
 }

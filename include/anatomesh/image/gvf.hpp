@@ -8,15 +8,24 @@
 /// Near edges v ≈ ∇f; far from edges v is the smooth (harmonic) extension of ∇f, so it points
 /// toward the edges from far away and reaches into concavities, where ∇f itself is zero.
 ///
-/// **Solvers.**
+/// **Solvers.** All but the explicit one solve the steady state (b − μ∇²) v = b ∇f per component,
+/// a symmetric positive (semi)definite system (the explicit scheme's fixed point), from v⁰ = ∇f
+/// until ‖b∇f − (b − μ∇²)v‖ ≤ `tolerance` · ‖b∇f‖; `GvfStats` reports iterations and residuals.
 /// - `explicit_euler` (the paper's scheme): v ← v + Δt (μ ∇²v − b (v − ∇f)), v⁰ = ∇f, 7-point
 ///   (5-point in 2D) Laplacian with the spacing (mm) and Neumann (replicate) borders. Stable for
 ///   Δt ≤ 1 / (2 μ Σ_a 1/h_a²) (= h²/(6μ) isotropic 3D, h²/(4μ) 2D) and Δt·b ≤ 1; the default step
-///   is 0.95 × that bound. O(N) per iteration; the capture range grows like sqrt(4 μ t).
-/// - `conjugate_gradient`: the steady state (b − μ∇²) v = b ∇f, a symmetric positive
-///   (semi)definite system, solved per component by Jacobi-preconditioned CG from v⁰ = ∇f until
-///   the relative residual < `tolerance`. Converges in O(n) iterations for an n-wide image where
-///   the explicit scheme needs O(n²): use it for large images or a wide capture range.
+///   is 0.95 × that bound. O(N) per iteration, but O(n²) iterations to the steady state of an
+///   n-wide image (the capture range grows like sqrt(4 μ t)).
+/// - `conjugate_gradient`: Jacobi-preconditioned CG; O(n) iterations (at most `iterations`).
+/// - `multigrid`: geometric multigrid V(2,2)-cycles (at most `cycles`): red–black Gauss–Seidel,
+///   cell-centred full-weighting restriction and trilinear prolongation, coarse operators
+///   rediscretised with the restricted |∇f|², semi-coarsening of the finer axes of an anisotropic
+///   grid, a dense direct solve on the coarsest (≤ 512 cells) grid; any size (odd,
+///   non-power-of-two). The residual falls by a roughly size-independent factor per cycle, so the
+///   cost is O(N) to a given tolerance (see src/image/detail/multigrid.hpp).
+/// - `multigrid_cg`: CG preconditioned by one such V-cycle (symmetric), at most `cycles`
+///   iterations; a little more work per iteration, fewer iterations where b varies sharply.
+/// Measured (bench/filter_bench, BM_GvfSolvers) in the issue note.
 ///
 /// **Units.** ∇f is computed by central differences in mm along the index axes (the edge map is
 /// first divided by its maximum when `normalize_edge_map`, the usual advice so that μ and Δt are
@@ -24,14 +33,17 @@
 /// coordinates unless `frame` says otherwise (the PDE is rotation invariant).
 ///
 /// **Parameters.** μ = 0.1–0.3 (larger for noisy images) in mm²-scaled units; explicit iterations
-/// ~ (capture range in mm)² / (4 μ Δt).
+/// ~ (capture range in mm)² / (4 μ Δt); for the steady state use `multigrid` (tolerance 1e-4 to
+/// 1e-6 is ample: the field is a force, not a measurement).
 
 #include "anatomesh/core/progress.hpp"
 #include "anatomesh/image/filters.hpp"
 
+#include <array>
+
 namespace anatomesh {
 
-enum class GvfSolver { explicit_euler, conjugate_gradient };
+enum class GvfSolver { explicit_euler, conjugate_gradient, multigrid, multigrid_cg };
 
 struct GvfOptions {
   /// Regularisation μ (> 0, ≤ 1e6).
@@ -41,18 +53,34 @@ struct GvfOptions {
   /// Explicit time step; 0 = 0.95 × the stability bound. Rejected above the bound.
   double time_step = 0.0;
   GvfSolver solver = GvfSolver::explicit_euler;
-  /// CG: stop when ‖r‖ ≤ tolerance · ‖b ∇f‖ (per component).
+  /// CG / multigrid: stop when ‖r‖ ≤ tolerance · ‖b ∇f‖ (per component), in (0, 1).
   double tolerance = 1e-6;
+  /// multigrid: V-cycle cap; multigrid_cg: iteration cap (1 … 10000).
+  int cycles = 100;
   /// Divide f by max |f| first (so ∇f is in 1/mm units of a [0,1] map).
   bool normalize_edge_map = true;
   GradientFrame frame = GradientFrame::world;
 };
 
+/// What a solve did, per component (index axes; unused components 0).
+struct GvfStats {
+  /// Explicit or CG iterations, or V-cycles, per component.
+  std::array<int, 3> iterations{0, 0, 0};
+  /// Final ‖b∇f − (b − μ∇²)v‖ / ‖b∇f‖ per component, of the solver's double-precision iterate
+  /// (CG: its recursive residual); the returned float field adds its rounding, ≈ 1e-7 relative
+  /// (see gvf_relative_residual). Explicit: of the returned field.
+  std::array<double, 3> relative_residual{0, 0, 0};
+  /// Multigrid levels (1 for the other solvers).
+  int levels = 1;
+  /// All components reached `tolerance` (always false for the explicit scheme, which has none).
+  bool converged = false;
+};
+
 /// The explicit scheme's stable time step bound 1 / (2 μ Σ_a 1/h_a²) over the image's axes.
 double gvf_stable_time_step(const ImageGeometry& g, double mu);
 
-/// GVF of the edge map `edge_map`. \throw ParameterError naming `mu`, `iterations`, `time_step` or
-/// `tolerance`; InputError for a 4D or empty image or a non-finite edge map.
+/// GVF of the edge map `edge_map`. \throw ParameterError naming `mu`, `iterations`, `time_step`,
+/// `tolerance` or `cycles`; InputError for a 4D or empty image or a non-finite edge map.
 VectorImage gradient_vector_flow(ImageView<const float> edge_map, const GvfOptions& opt = {},
                                  Progress& progress = Progress::none());
 
@@ -61,5 +89,18 @@ VectorImage gradient_vector_flow(ImageView<const float> edge_map, const GvfOptio
 /// input. The result is along the index axes.
 VectorImage gradient_vector_flow_from_gradient(const VectorImage& grad, const GvfOptions& opt = {},
                                                Progress& progress = Progress::none());
+/// The same, filling `stats`.
+VectorImage gradient_vector_flow_from_gradient(const VectorImage& grad, const GvfOptions& opt,
+                                               GvfStats& stats,
+                                               Progress& progress = Progress::none());
+/// `gradient_vector_flow`, filling `stats`.
+VectorImage gradient_vector_flow(ImageView<const float> edge_map, const GvfOptions& opt,
+                                 GvfStats& stats, Progress& progress = Progress::none());
+
+/// Steady-state residual of a field `v` (index axes, as returned by
+/// gradient_vector_flow_from_gradient) for the gradient `grad`: the largest over components of
+/// ‖b∇f − (b − μ∇²)v‖₂ / ‖b∇f‖₂, b = |∇f|² (0 for a component with b∇f = 0 and v = 0).
+/// \throw ParameterError for μ; InputError when the geometries differ.
+double gvf_relative_residual(const VectorImage& grad, const VectorImage& v, double mu);
 
 } // namespace anatomesh
