@@ -1,12 +1,14 @@
 #include "anatomesh/mesh/cuberille.hpp"
 
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/core/parallel.hpp"
 #include "anatomesh/mesh/intersect.hpp"
 #include "e2_mesh_check.hpp"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <random>
 
 namespace anatomesh {
 namespace {
@@ -144,6 +146,67 @@ TEST(Cuberille, RandomFieldsAreClosedOrientedManifolds) {
     if (seed % 10 == 0) {
       ASSERT_EQ(self_intersections(m, {.ignore_touching = true}).count, 0) << "seed " << seed;
     }
+  }
+}
+
+// Random voxels everywhere, the image border included, on rows that span several 64-bit words.
+Image<std::uint8_t> wide_field(std::int64_t nx, std::int64_t ny, std::int64_t nz,
+                               std::uint32_t seed, double p) {
+  ImageGeometry g = test::oblique_geometry(nx, ny, nz, seed % 2 == 0);
+  std::mt19937 rng(seed);
+  std::bernoulli_distribution coin(p);
+  return make_mask(g, [&](auto, auto, auto) { return coin(rng); });
+}
+
+TEST(Cuberille, RowsAcrossWordBoundariesAndTheImageBorderStayExactManifolds) {
+  std::uint32_t seed = 0;
+  std::int64_t fanned_triangles = 0; // triangles of quads fanned around edge midpoints
+  for (std::int64_t nx : {63, 64, 65, 127, 128, 130})
+    for (int conn : {6, 18}) {
+      ++seed;
+      const auto img = wide_field(nx, 6, 5, seed, seed % 3 ? 0.5 : 0.8);
+      std::int64_t voxels = 0;
+      for (auto v : img.buffer()) voxels += v != 0;
+      const TriMesh m = cuberille(img.cview(), {.connectivity = conn});
+      const auto t = check_topology(m);
+      ASSERT_TRUE(t.manifold()) << "nx " << nx << " connectivity " << conn << ": " << t.bad_edges
+                                << " bad edges, " << t.bad_vertices << " bad vertices";
+      EXPECT_NEAR(test::signed_volume(m), double(voxels) * img.geometry().voxel_volume(), 1e-6)
+          << "nx " << nx;
+      // One "quad" per voxel face, counted independently of the extraction.
+      const auto& quad = m.face_attributes.get<std::int32_t>("quad");
+      EXPECT_EQ(*std::max_element(quad.begin(), quad.end()) + 1, cuberille_face_count(img.cview()));
+      fanned_triangles += static_cast<std::int64_t>(m.triangle_count()) - 2 * (quad.back() + 1);
+      std::int64_t pairs = 0;
+      const auto& g = img.geometry();
+      auto in = [&](std::int64_t i, std::int64_t j, std::int64_t k) {
+        return g.contains(i, j, k) && img(i, j, k) != 0;
+      };
+      for (std::int64_t k = 0; k < g.size[2]; ++k)
+        for (std::int64_t j = 0; j < g.size[1]; ++j)
+          for (std::int64_t i = 0; i < g.size[0]; ++i)
+            if (in(i, j, k))
+              pairs += !in(i - 1, j, k) + !in(i + 1, j, k) + !in(i, j - 1, k) +
+                       !in(i, j + 1, k) + !in(i, j, k - 1) + !in(i, j, k + 1);
+      EXPECT_EQ(cuberille_face_count(img.cview()), pairs) << "nx " << nx;
+    }
+  EXPECT_GT(fanned_triangles, 0); // the midpoint/fan path was exercised
+}
+
+TEST(Cuberille, ResultDoesNotDependOnTheThreadCount) {
+  for (int conn : {6, 18}) {
+    const auto img = wide_field(70, 19, 26, 7u + static_cast<std::uint32_t>(conn), 0.55);
+    const int before = thread_count();
+    set_threads(0);
+    const TriMesh serial = cuberille(img.cview(), {.connectivity = conn});
+    set_threads(2);
+    const TriMesh two = cuberille(img.cview(), {.connectivity = conn});
+    set_threads(before);
+    EXPECT_EQ(serial.points, two.points) << conn;
+    EXPECT_EQ(serial.triangles, two.triangles) << conn;
+    EXPECT_EQ(serial.face_attributes.get<std::int32_t>("quad"),
+              two.face_attributes.get<std::int32_t>("quad"));
+    EXPECT_TRUE(check_topology(serial).manifold());
   }
 }
 

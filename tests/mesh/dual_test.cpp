@@ -1,6 +1,7 @@
 #include "anatomesh/mesh/dual.hpp"
 
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/core/parallel.hpp"
 #include "anatomesh/mesh/cuberille.hpp"
 #include "anatomesh/mesh/distance.hpp"
 #include "anatomesh/mesh/intersect.hpp"
@@ -99,6 +100,26 @@ TEST(Dual, RandomFieldsAreClosedOrientedManifoldsWithoutSelfIntersections) {
     if (seed % 10 == 0) {
       ASSERT_EQ(self_intersections(m, {.ignore_touching = true}).count, 0) << "seed " << seed;
     }
+  }
+}
+
+TEST(Dual, ResultDoesNotDependOnTheThreadCount) {
+  const auto g = test::oblique_geometry(70, 17, 23, true);
+  std::uint32_t state = 12345;
+  const auto img = test::make_mask(g, [&](auto, auto, auto) {
+    state = state * 1664525u + 1013904223u;
+    return (state >> 16) % 100 < 55;
+  });
+  for (int conn : {6, 18}) {
+    const int before = thread_count();
+    set_threads(0);
+    const TriMesh serial = dual_surface(img.cview(), {.connectivity = conn});
+    set_threads(2);
+    const TriMesh two = dual_surface(img.cview(), {.connectivity = conn});
+    set_threads(before);
+    EXPECT_EQ(serial.points, two.points) << conn;
+    EXPECT_EQ(serial.triangles, two.triangles) << conn;
+    EXPECT_TRUE(test::check_topology(serial).manifold()) << conn;
   }
 }
 
