@@ -282,6 +282,65 @@ GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz
   near_hot_.assign((brick.size() + 63) / 64, 0);
   for (std::size_t q = 0; q < brick.size(); ++q)
     if (brick[q]) near_hot_[q >> 6] |= std::uint64_t{1} << (q & 63);
+
+  // The same reach at cell resolution: separable dilation of the cell bits by Rc cells per axis
+  // (x by shifts within and across the words of a row, y and z by OR-ing whole rows).
+  const auto Rc = static_cast<int>(std::ceil(T));
+  const auto W = hot_words_;
+  std::vector<std::uint64_t> dil(hot_.size(), 0);
+  parallel_for(0, cy * cz, 256, [&](std::int64_t r0, std::int64_t r1) {
+    for (auto row = r0; row < r1; ++row) {
+      const std::uint64_t* in = hot_.data() + row * W;
+      std::uint64_t* out = dil.data() + row * W;
+      for (std::int64_t q = 0; q < W; ++q) {
+        std::uint64_t v = in[q];
+        for (int d = 1; d <= Rc; ++d) {
+          // Shifts by up to Rc bits, carrying from the neighbouring words (Rc < 64 here; a
+          // larger reach saturates the row).
+          if (d >= 64) {
+            v = ~std::uint64_t{0};
+            break;
+          }
+          v |= in[q] << d | in[q] >> d;
+          if (q > 0) v |= in[q - 1] >> (64 - d);
+          if (q + 1 < W) v |= in[q + 1] << (64 - d);
+        }
+        out[q] = v;
+      }
+      // Bits beyond the last cell of the row stay clear (they are never looked up).
+    }
+  });
+  {
+    // y: rows (j, k) at (k·cy + j)·W; z: at (k·cy + j)·W too, stride cy·W.
+    std::vector<std::uint64_t> src = dil;
+    parallel_for(0, cz, 4, [&](std::int64_t k0, std::int64_t k1) {
+      for (auto k = k0; k < k1; ++k)
+        for (std::int64_t j = 0; j < cy; ++j) {
+          const std::int64_t lo = std::max<std::int64_t>(j - Rc, 0), hi = std::min<std::int64_t>(j + Rc, cy - 1);
+          std::uint64_t* out = dil.data() + (k * cy + j) * W;
+          for (std::int64_t q = 0; q < W; ++q) {
+            std::uint64_t v = 0;
+            for (std::int64_t jj = lo; jj <= hi; ++jj) v |= src[static_cast<std::size_t>((k * cy + jj) * W + q)];
+            out[q] = v;
+          }
+        }
+    });
+    src = dil;
+    parallel_for(0, cz, 4, [&](std::int64_t k0, std::int64_t k1) {
+      for (auto k = k0; k < k1; ++k) {
+        const std::int64_t lo = std::max<std::int64_t>(k - Rc, 0), hi = std::min<std::int64_t>(k + Rc, cz - 1);
+        for (std::int64_t j = 0; j < cy; ++j) {
+          std::uint64_t* out = dil.data() + (k * cy + j) * W;
+          for (std::int64_t q = 0; q < W; ++q) {
+            std::uint64_t v = 0;
+            for (std::int64_t kk = lo; kk <= hi; ++kk) v |= src[static_cast<std::size_t>((kk * cy + j) * W + q)];
+            out[q] = v;
+          }
+        }
+      }
+    });
+  }
+  near_hot_cell_ = std::move(dil);
 }
 
 bool GradientSearch::may_pass_threshold(const Vec3d& x) const {
@@ -327,72 +386,80 @@ bool GradientSearch::sample_index(const Vec3d& x, Vec3d& grad) const {
 void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
                              std::vector<Vec3d>& f, std::vector<std::uint8_t>& found) const {
   const auto n = static_cast<std::int64_t>(mesh.vertex_count());
-  f.assign(static_cast<std::size_t>(n), Vec3d::Zero());
-  found.assign(static_cast<std::size_t>(n), 0);
+  f.resize(static_cast<std::size_t>(n));
+  found.resize(static_cast<std::size_t>(n));
   const int K = static_cast<int>(std::ceil(opt_.range_mm / opt_.step_mm));
   const double sign = opt_.polarity == Polarity::bright ? -1.0 : 1.0; // expected sgn(g·n)
   const bool window = !intensity_.empty();
   const double woff = opt_.window_offset_mm > 0 ? opt_.window_offset_mm : 2.0 * opt_.step_mm;
+  const auto& s = grid_.size;
+  const double hx = static_cast<double>(s[0] - 1), hy = static_cast<double>(s[1] - 1),
+               hz = s[2] > 1 ? static_cast<double>(s[2] - 1) : 0.0;
+  const auto in_grid = [&](const Vec3d& x) {
+    return x[0] >= 0 && x[1] >= 0 && x[2] >= 0 && x[0] <= hx && x[1] <= hy && x[2] <= hz;
+  };
+  const auto cy = std::max<std::int64_t>(s[1] - 1, 1);
+  // Cell word of an in-grid index (the cell sample_index interpolates in: clamped at the upper
+  // faces) and the bit within it.
+  const auto cell_bit = [&](const std::vector<std::uint64_t>& bits, const Vec3d& x) {
+    const auto i0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[0]), std::max<std::int64_t>(s[0] - 2, 0));
+    const auto j0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[1]), std::max<std::int64_t>(s[1] - 2, 0));
+    const auto k0 = s[2] == 1 ? 0 : std::min<std::int64_t>(static_cast<std::int64_t>(x[2]), std::max<std::int64_t>(s[2] - 2, 0));
+    return ((bits[static_cast<std::size_t>((k0 * cy + j0) * hot_words_ + (i0 >> 6))] >> (i0 & 63)) & 1u) != 0;
+  };
   parallel_for(0, n, 256, [&](std::int64_t b, std::int64_t e) {
     // Samples k = −K−1 .. K+1 of the current vertex's line, taken lazily in the nearest-first
     // scan order (a candidate needs its two neighbours for the maximum test), so a mesh that
     // sits on its boundary samples a handful of points instead of the whole line. `stamp`
     // marks the samples already taken for vertex `ii`; the result is the same as sampling
     // the whole line first.
+    constexpr std::size_t kStack = 128;
     const auto L = static_cast<std::size_t>(2 * K + 3);
-    std::vector<double> mag(L, -1.0);
-    std::vector<std::uint8_t> ok(L, 0), hot(L, 0);
-    std::vector<std::int64_t> stamp(L, -1);
+    double mag_s[kStack];
+    std::uint8_t ok_s[kStack];
+    std::int64_t stamp_s[kStack];
+    std::vector<double> mag_v;
+    std::vector<std::uint8_t> ok_v;
+    std::vector<std::int64_t> stamp_v;
+    double* mag = mag_s;
+    std::uint8_t* ok = ok_s;
+    std::int64_t* stamp = stamp_s;
+    if (L > kStack) {
+      mag_v.resize(L);
+      ok_v.resize(L);
+      stamp_v.resize(L);
+      mag = mag_v.data();
+      ok = ok_v.data();
+      stamp = stamp_v.data();
+    }
+    std::fill(stamp, stamp + L, std::int64_t{-1});
     for (auto ii = b; ii < e; ++ii) {
       const auto i = static_cast<std::size_t>(ii);
+      f[i] = Vec3d::Zero();
+      found[i] = 0;
       const Vec3d& nrm = g.normal[i];
       if (nrm.squaredNorm() < 0.5) continue;
+      const Vec3d balloon = opt_.balloon_mm * nrm;
       const Vec3d x0 = world_to_index_ * (mesh.points[i] - grid_.origin);
       const Vec3d dxk = world_to_index_ * (opt_.step_mm * nrm);
-      const auto& s = grid_.size;
-      const double hx = static_cast<double>(s[0] - 1), hy = static_cast<double>(s[1] - 1),
-                   hz = s[2] > 1 ? static_cast<double>(s[2] - 1) : 0.0;
-      const auto in_grid = [&](const Vec3d& x) {
-        return x[0] >= 0 && x[1] >= 0 && x[2] >= 0 && x[0] <= hx && x[1] <= hy && x[2] <= hz;
-      };
-      // Brick bit of an in-grid index (the brick of the unclamped cell: at the upper faces,
-      // where sample_index clamps to the last cell, the brick holds that cell too).
-      const auto brick_hot = [&](const Vec3d& x) {
-        const auto ib = static_cast<std::int64_t>(x[0]) >> 2, jb = static_cast<std::int64_t>(x[1]) >> 2,
-                   kb = static_cast<std::int64_t>(x[2]) >> 2;
-        const auto q = static_cast<std::size_t>(
-            (std::min(kb, bricks_[2] - 1) * bricks_[1] + std::min(jb, bricks_[1] - 1)) * bricks_[0] +
-            std::min(ib, bricks_[0] - 1));
-        return ((hot_brick_[q >> 6] >> (q & 63)) & 1u) != 0;
-      };
-      if (in_grid(x0)) { // the whole line cold: one lookup (see near_hot_)
+      if (in_grid(x0)) { // the whole line cold: one or two lookups (see near_hot_, near_hot_cell_)
         const auto ib = static_cast<std::int64_t>(x0[0]) >> 2, jb = static_cast<std::int64_t>(x0[1]) >> 2,
                    kb = static_cast<std::int64_t>(x0[2]) >> 2;
         const auto q = static_cast<std::size_t>(
             (std::min(kb, bricks_[2] - 1) * bricks_[1] + std::min(jb, bricks_[1] - 1)) * bricks_[0] +
             std::min(ib, bricks_[0] - 1));
-        if (!((near_hot_[q >> 6] >> (q & 63)) & 1u)) {
-          if (opt_.balloon_mm != 0.0) f[i] = opt_.balloon_mm * nrm;
+        if (!((near_hot_[q >> 6] >> (q & 63)) & 1u) || !cell_bit(near_hot_cell_, x0)) {
+          f[i] = balloon;
           continue;
         }
       }
-      // First pass over the line, reading only the cell bits (hot_): hot[k] is false where
-      // sample k cannot be a candidate (outside the grid, or in a cell whose corners are all
-      // below the threshold). A line with no hot sample — most of them away from the boundary —
-      // gets the balloon force at once.
-      bool any = false;
-      const bool inside = in_grid(x0 - K * dxk) && in_grid(x0 + K * dxk); // a convex box
-      for (int k = -K; k <= K; ++k) {
-        const auto idx = static_cast<std::size_t>(k + K + 1);
+      // Whether sample k can be a candidate: inside the grid and in a hot cell (hot_). When the
+      // whole line lies in the grid (a convex box), the bounds tests are skipped.
+      const bool inside = in_grid(x0 - K * dxk) && in_grid(x0 + K * dxk);
+      const auto hot = [&](int k) {
         const Vec3d xk = x0 + static_cast<double>(k) * dxk;
-        const bool h = inside ? brick_hot(xk) && may_pass_threshold(xk) : may_pass_threshold(xk);
-        hot[idx] = h;
-        any |= h;
-      }
-      if (!any) {
-        if (opt_.balloon_mm != 0.0) f[i] = opt_.balloon_mm * nrm;
-        continue;
-      }
+        return inside ? cell_bit(hot_, xk) : may_pass_threshold(xk);
+      };
       const auto probe = [&](int k) {
         const auto idx = static_cast<std::size_t>(k + K + 1);
         if (stamp[idx] == ii) return idx;
@@ -415,9 +482,10 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
         }
         return idx;
       };
+      bool hit = false;
       for (int step = 0; step <= 2 * K; ++step) {
         const int k = (step % 2 == 1) ? (step + 1) / 2 : -(step / 2); // 0, 1, −1, 2, −2, ...
-        if (!hot[static_cast<std::size_t>(k + K + 1)]) continue;
+        if (!hot(k)) continue;
         const auto idx = probe(k);
         if (!ok[idx]) continue;
         probe(k - 1);
@@ -429,9 +497,10 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
         if (m0 >= 0 && m2 >= 0 && den < 0) off = std::clamp(0.5 * (m0 - m2) / den, -0.5, 0.5);
         f[i] = ((k + off) * opt_.step_mm) * nrm;
         found[i] = 1;
+        hit = true;
         break;
       }
-      if (!found[i] && opt_.balloon_mm != 0.0) f[i] = opt_.balloon_mm * nrm;
+      if (!hit) f[i] = balloon;
     }
   });
 }

@@ -149,6 +149,10 @@ private:
   /// 1)/4) per axis): a vertex inside the grid whose brick is clear here has no candidate on its
   /// line, and gets the balloon force after one lookup instead of one per sample.
   std::vector<std::uint64_t> near_hot_;
+  /// hot_ dilated by the cells a whole search line can reach (ceil(range/min spacing + 1) per
+  /// axis, a cube): the exact whole-line test behind near_hot_'s coarse one (same layout as
+  /// hot_). A line whose vertex cell is clear here has no sample in a hot cell.
+  std::vector<std::uint64_t> near_hot_cell_;
   GradientSearchOptions opt_;
   Image<float> intensity_; ///< empty unless a window is set
 };
