@@ -51,8 +51,8 @@ public:
     app.add_flag("--normalize", normalize_,
                  "edge-potential: divide |grad| by its maximum first (P in [0.5, 1])");
     app.add_option("--iterations", iterations_,
-                   "diffuse: iterations 1..10000 (default 5); gvf: iterations or CG cap "
-                   "(default 200)");
+                   "diffuse: iterations 1..10000 (default 5); gvf: explicit iterations or CG "
+                   "iteration cap, 1..1000000 (default 200)");
     app.add_option("--conductance", conductance_,
                    "diffuse: conductance K relative to the mean gradient (> 0, default 1)");
     app.add_flag("--curvature", curvature_, "diffuse: curvature-driven instead of Perona-Malik");
@@ -60,8 +60,16 @@ public:
                    "diffuse / gvf (explicit): time step; 0 = the stable bound (default)");
     app.add_flag("--signed", signed_, "distance: signed (inside negative, boundary 0)");
     app.add_option("--mu", mu_, "gvf: regularisation mu (> 0, default 0.2)");
-    app.add_option("--solver", solver_, "gvf: explicit (Xu-Prince iteration) or cg (steady state)")
-        ->check(CLI::IsMember({"explicit", "cg"}));
+    app.add_option("--solver", solver_,
+                   "gvf: explicit (Xu-Prince iteration, default), or the steady state by cg "
+                   "(Jacobi-preconditioned conjugate gradient), multigrid (W-cycles) or mgcg "
+                   "(multigrid-preconditioned CG, the fastest)")
+        ->check(CLI::IsMember({"explicit", "cg", "multigrid", "mgcg"}));
+    app.add_option("--tolerance", tolerance_,
+                   "gvf (cg, multigrid, mgcg): stop at this relative residual, in (0, 1) "
+                   "(default 1e-6)");
+    app.add_option("--cycles", cycles_,
+                   "gvf (multigrid, mgcg): cap on cycles / iterations, 1..10000 (default 100)");
     app.add_option("--spacing", spacing_, "resample: new spacing in mm, 'x,y,z' (2D: 'x,y')");
     app.add_flag("--nearest", nearest_, "resample: nearest neighbour (labels) instead of linear");
   }
@@ -118,6 +126,17 @@ private:
     only(signed_, "--signed", {"distance"});
     only(mu_.has_value(), "--mu", {"gvf"});
     only(!solver_.empty(), "--solver", {"gvf"});
+    only(tolerance_.has_value(), "--tolerance", {"gvf"});
+    only(cycles_.has_value(), "--cycles", {"gvf"});
+    if (op_ == "gvf") {
+      const bool steady = solver_ == "cg" || solver_ == "multigrid" || solver_ == "mgcg";
+      if (tolerance_ && !steady)
+        throw ParameterError("--tolerance needs --solver cg, multigrid or mgcg");
+      if (cycles_ && solver_ != "multigrid" && solver_ != "mgcg")
+        throw ParameterError("--cycles needs --solver multigrid or mgcg");
+      if (time_step_ && steady)
+        throw ParameterError("--time-step applies to --solver explicit only");
+    }
     only(!spacing_.empty(), "--spacing", {"resample"});
     only(nearest_, "--nearest", {"resample"});
     if (op_ == "resample" && spacing_.empty())
@@ -187,21 +206,51 @@ private:
       return anisotropic_diffusion(f.cview(), o, ctx.progress());
     }
     // gvf
+    const GvfSolver solver = solver_ == "cg"          ? GvfSolver::conjugate_gradient
+                             : solver_ == "multigrid" ? GvfSolver::multigrid
+                             : solver_ == "mgcg"      ? GvfSolver::multigrid_cg
+                                                      : GvfSolver::explicit_euler;
     const GvfOptions o{.mu = mu_.value_or(0.2),
                        .iterations = iterations_.value_or(200),
                        .time_step = time_step_.value_or(0.0),
-                       .solver = solver_ == "cg" ? GvfSolver::conjugate_gradient
-                                                 : GvfSolver::explicit_euler};
+                       .solver = solver,
+                       .tolerance = tolerance_.value_or(1e-6),
+                       .cycles = cycles_.value_or(100)};
     params["mu"] = o.mu;
-    params["iterations"] = o.iterations;
     params["solver"] = solver_.empty() ? "explicit" : solver_;
+    if (solver == GvfSolver::explicit_euler) {
+      params["iterations"] = o.iterations;
+    } else {
+      params["tolerance"] = o.tolerance;
+      if (solver == GvfSolver::conjugate_gradient)
+        params["max_iterations"] = o.iterations;
+      else
+        params["max_cycles"] = o.cycles;
+    }
     params["layout"] = "3 frames: x, y, z components in LPS world coordinates";
-    return stack_components(gradient_vector_flow(f.cview(), o, ctx.progress()));
+    GvfStats st;
+    VectorImage v = gradient_vector_flow(f.cview(), o, st, ctx.progress());
+    const int comps = g.size[2] > 1 ? 3 : 2;
+    metrics["iterations"] = std::vector<int>(st.iterations.begin(), st.iterations.begin() + comps);
+    metrics["relative_residual"] =
+        std::vector<double>(st.relative_residual.begin(), st.relative_residual.begin() + comps);
+    if (solver != GvfSolver::explicit_euler) metrics["converged"] = st.converged;
+    if (solver == GvfSolver::multigrid || solver == GvfSolver::multigrid_cg)
+      metrics["levels"] = st.levels;
+    if (solver != GvfSolver::explicit_euler && !st.converged)
+      ctx.warn(fmt::format("gvf: the {} solver stopped at relative residual {:.3g} above the "
+                           "tolerance {:g}; raise --{}",
+                           params["solver"].get<std::string>(),
+                           *std::max_element(st.relative_residual.begin(),
+                                             st.relative_residual.end()),
+                           o.tolerance,
+                           solver == GvfSolver::conjugate_gradient ? "iterations" : "cycles"));
+    return stack_components(v);
   }
 
   std::string op_, in_, out_, solver_, spacing_;
-  std::optional<double> sigma_, conductance_, time_step_, mu_;
-  std::optional<int> iterations_;
+  std::optional<double> sigma_, conductance_, time_step_, mu_, tolerance_;
+  std::optional<int> iterations_, cycles_;
   bool vector_ = false, normalize_ = false, curvature_ = false, signed_ = false, nearest_ = false;
 };
 
@@ -221,7 +270,8 @@ const Registrar reg{{
                  "anatomesh filter edge-potential t1.nii.gz p.nii.gz --sigma 1.5",
                  "anatomesh filter diffuse ct.nii.gz ct_d.nii.gz --iterations 10 --conductance 2",
                  "anatomesh filter distance mask.nii.gz d.nii.gz --signed",
-                 "anatomesh filter gvf edges.nii.gz gvf.nii.gz --mu 0.2 --iterations 500 --solver cg",
+                 "anatomesh filter gvf edges.nii.gz gvf.nii.gz --mu 0.2 --iterations 500",
+                 "anatomesh filter gvf edges.nii.gz gvf.nii.gz --mu 0.2 --solver mgcg --tolerance 1e-5",
                  "anatomesh filter resample ct.nii.gz ct_1mm.nii.gz --spacing 1,1,1"},
     .references = {"Deriche R. Recursively implementing the Gaussian and its derivatives. INRIA "
                    "RR-1893, 1993.",
@@ -230,7 +280,8 @@ const Registrar reg{{
                    "Felzenszwalb PF, Huttenlocher DP. Distance transforms of sampled functions. "
                    "Theory of Computing 8, 2012.",
                    "Xu C, Prince JL. Snakes, shapes, and gradient vector flow. IEEE TIP 7(3), "
-                   "1998."},
+                   "1998.",
+                   "Trottenberg U, Oosterlee CW, Schueller A. Multigrid. Academic Press, 2001."},
     .make = [] { return std::make_unique<Filter>(); },
 }};
 
