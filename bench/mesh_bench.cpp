@@ -5,12 +5,15 @@
 //   the TriMesh copy).
 // - Label surfaces on the 256³ label map of the brain3 phantom (labels 1 CSF, 2 grey, 3 white;
 //   nested blobs, spacing 0.75 mm): one label (2, the grey shell) by our cuberille, dual (surface
-//   nets, 10 relaxation steps) and MC33 on the label's 0/1 field (the mask -> float conversion the
-//   CLI does is included) against vtkDiscreteFlyingEdges3D and vtkDiscreteMarchingCubes; all
+//   nets, 10 relaxation steps) and MC33 on the label's 0/1 field, both by label_marching_cubes
+//   (slabs of the indicator in a reused buffer, "mc33") and by marching_cubes on a whole float copy
+//   ("mc33_float": the mask -> float conversion the CLI does is included), against vtkDiscreteFlyingEdges3D and vtkDiscreteMarchingCubes; all
 //   labels by our shared-interface complex + closed per-label surfaces (multilabel_surfaces)
 //   against the same VTK filters with the values 1, 2, 3 (VTK emits each label's surface
 //   separately; no shared interfaces). 1 and 2 threads (vtkDiscreteMarchingCubes is serial).
 //   No normals; VTK's label scalars on only for the multi-label runs (ours tags faces always).
+// The summary prints ratios of the median real times and, for one thread, of the median CPU
+// times (on a shared machine the one-thread CPU ratio is the steadier figure).
 // Repetitions are interleaved at random across benchmarks (random interleaving is switched on
 // unless the command line says otherwise) so that a shared machine slows ours and the peer alike;
 // the ratios of the medians are printed at the end.
@@ -22,6 +25,7 @@
 #include "anatomesh/io/mesh_io.hpp"
 #include "anatomesh/mesh/cuberille.hpp"
 #include "anatomesh/mesh/dual.hpp"
+#include "anatomesh/mesh/label_marching.hpp"
 #include "anatomesh/mesh/marching.hpp"
 #include "anatomesh/mesh/measures.hpp"
 #include "anatomesh/mesh/multilabel.hpp"
@@ -205,7 +209,7 @@ const LabelInput& label_input() {
   return in;
 }
 
-enum class Ours { cuberille, dual, mc, multilabel };
+enum class Ours { cuberille, dual, mc, mc_float, multilabel };
 
 void label_ours(benchmark::State& state, Ours method, int threads) {
   const LabelInput& in = label_input();
@@ -219,7 +223,10 @@ void label_ours(benchmark::State& state, Ours method, int threads) {
     case Ours::dual:
       tris = dual_surface(in.labels.cview(), {.label = kLabel}).triangle_count();
       break;
-    case Ours::mc: {
+    case Ours::mc:
+      tris = label_marching_cubes(in.labels.cview(), {.label = kLabel}).triangle_count();
+      break;
+    case Ours::mc_float: {
       Image<float> f(in.labels.geometry(), 0.0f);
       const std::uint8_t* src = in.labels.data();
       float* dst = f.data();
@@ -275,6 +282,8 @@ void register_label_benchmarks() {
     reg("label/one/ours_cuberille" + th, [=](benchmark::State& s) { label_ours(s, Ours::cuberille, t); });
     reg("label/one/ours_dual" + th, [=](benchmark::State& s) { label_ours(s, Ours::dual, t); });
     reg("label/one/ours_mc33" + th, [=](benchmark::State& s) { label_ours(s, Ours::mc, t); });
+    reg("label/one/ours_mc33_float" + th,
+        [=](benchmark::State& s) { label_ours(s, Ours::mc_float, t); });
     reg("label/one/vtkDiscreteFlyingEdges3D" + th,
         [=](benchmark::State& s) { label_vtk<vtkDiscreteFlyingEdges3D>(s, false, t); });
     reg("label/all/ours_multilabel" + th,
@@ -299,6 +308,7 @@ public:
       std::string name = r.run_name.str(); // without "/real_time"
       if (const auto p = name.find("/real_time"); p != std::string::npos) name.erase(p, 10);
       times_[name] = r.GetAdjustedRealTime(); // the median, or the single run
+      cpu_[name] = r.GetAdjustedCPUTime();
     }
   }
   void Finalize() override {
@@ -319,9 +329,13 @@ public:
         auto it = times_.find(set + peer + th);
         if (it == times_.end() && std::string(peer) == "vtkDiscreteMarchingCubes")
           it = times_.find(set + peer + "/threads:1"); // serial peer against our 2 threads
-        if (it != times_.end())
-          std::printf("  %-26s %-10s vs %-26s %6.2fx\n", (set + who).c_str(), th.c_str() + 1,
-                      peer, it->second / t);
+        if (it != times_.end()) {
+          std::printf("  %-26s %-10s vs %-26s %6.2fx", (set + who).c_str(), th.c_str() + 1, peer,
+                      it->second / t);
+          if (th == "/threads:1")
+            std::printf("  (CPU %6.2fx)", cpu_[it->first] / cpu_[name]);
+          std::printf("\n");
+        }
       }
       if (th == "/threads:1") {
         auto it = times_.find(set + who + "/threads:2");
@@ -333,7 +347,7 @@ public:
   }
 
 private:
-  std::map<std::string, double> times_;
+  std::map<std::string, double> times_, cpu_;
 };
 
 } // namespace
