@@ -12,6 +12,8 @@ namespace anatomesh {
 namespace {
 
 using Nb = std::array<std::int32_t, 3>;
+/// Per-vertex attributes edited like the positions (see adapt_simplex_mesh).
+using Carried = std::span<std::vector<Vec3d>* const>;
 
 int slot_of(const Nb& nb, std::int32_t v) {
   for (int k = 0; k < 3; ++k)
@@ -145,7 +147,7 @@ bool can_exchange(const SimplexMesh& m, const EdgeConf& e, int max_degree) {
 
 // ---- raw edits (neighbours and points only) -----------------------------------------------------
 
-void split_raw(SimplexMesh& m, std::int32_t f, int ea, int eb) {
+void split_raw(SimplexMesh& m, std::int32_t f, int ea, int eb, Carried carried = {}) {
   const auto cyc = m.face(static_cast<std::size_t>(f));
   const int n = static_cast<int>(cyc.size());
   const auto p1 = cyc[static_cast<std::size_t>(ea)], q1 = cyc[static_cast<std::size_t>((ea + 1) % n)];
@@ -155,6 +157,13 @@ void split_raw(SimplexMesh& m, std::int32_t f, int ea, int eb) {
   const Vec3d py = 0.5 * (m.points[static_cast<std::size_t>(p2)] + m.points[static_cast<std::size_t>(q2)]);
   m.points.push_back(px);
   m.points.push_back(py);
+  for (auto* a : carried) {
+    auto& A = *a;
+    const Vec3d ax = 0.5 * (A[static_cast<std::size_t>(p1)] + A[static_cast<std::size_t>(q1)]);
+    const Vec3d ay = 0.5 * (A[static_cast<std::size_t>(p2)] + A[static_cast<std::size_t>(q2)]);
+    A.push_back(ax);
+    A.push_back(ay);
+  }
   m.neighbors.push_back({q1, y, p1});
   m.neighbors.push_back({x, p2, q2});
   m.face_of.push_back({-1, -1, -1});
@@ -174,20 +183,26 @@ void merge_raw(SimplexMesh& m, const EdgeConf& e) {
   m.neighbors[static_cast<std::size_t>(e.v)] = {-1, -1, -1};
 }
 
-void exchange_raw(SimplexMesh& m, const EdgeConf& e) {
-  auto P = [&](std::int32_t i) -> Vec3d& { return m.points[static_cast<std::size_t>(i)]; };
+/// Moves u and v of an exchange to the centroids of their new neighbourhoods, in `x`.
+void exchange_move(std::vector<Vec3d>& x, const EdgeConf& e) {
+  auto P = [&](std::int32_t i) -> Vec3d& { return x[static_cast<std::size_t>(i)]; };
   const Vec3d mid = 0.5 * (P(e.u) + P(e.v));
   const Vec3d pu = (mid + P(e.a) + P(e.d)) / 3.0, pv = (mid + P(e.b) + P(e.c)) / 3.0;
-  m.neighbors[static_cast<std::size_t>(e.u)] = {e.v, e.d, e.a};
-  m.neighbors[static_cast<std::size_t>(e.v)] = {e.u, e.b, e.c};
-  replace(m, e.b, e.u, e.v);
-  replace(m, e.d, e.v, e.u);
   P(e.u) = pu;
   P(e.v) = pv;
 }
 
+void exchange_raw(SimplexMesh& m, const EdgeConf& e, Carried carried = {}) {
+  exchange_move(m.points, e);
+  for (auto* a : carried) exchange_move(*a, e);
+  m.neighbors[static_cast<std::size_t>(e.u)] = {e.v, e.d, e.a};
+  m.neighbors[static_cast<std::size_t>(e.v)] = {e.u, e.b, e.c};
+  replace(m, e.b, e.u, e.v);
+  replace(m, e.d, e.v, e.u);
+}
+
 /// Removes vertices whose neighbour list is {-1, -1, -1}; keeps the relative order of the others.
-void compact(SimplexMesh& m) {
+void compact(SimplexMesh& m, Carried carried = {}) {
   const auto n = m.vertex_count();
   std::vector<std::int32_t> map(n, -1);
   std::int32_t k = 0;
@@ -198,11 +213,13 @@ void compact(SimplexMesh& m) {
     if (map[i] < 0) continue;
     const auto j = static_cast<std::size_t>(map[i]);
     m.points[j] = m.points[i];
+    for (auto* a : carried) (*a)[j] = (*a)[i];
     Nb nb = m.neighbors[i];
     for (auto& w : nb) w = map[static_cast<std::size_t>(w)];
     m.neighbors[j] = nb;
   }
   m.points.resize(static_cast<std::size_t>(k));
+  for (auto* a : carried) a->resize(static_cast<std::size_t>(k));
   m.neighbors.resize(static_cast<std::size_t>(k));
   m.face_of.resize(static_cast<std::size_t>(k));
 }
@@ -325,6 +342,11 @@ std::pair<int, int> best_chord(const SimplexMesh& m, std::size_t f) {
 } // namespace
 
 SimplexAdaptResult adapt_simplex_mesh(SimplexMesh& m, const SimplexAdaptOptions& o) {
+  return adapt_simplex_mesh(m, o, {});
+}
+
+SimplexAdaptResult adapt_simplex_mesh(SimplexMesh& m, const SimplexAdaptOptions& o,
+                                      std::span<std::vector<Vec3d>* const> carried) {
   auto bad = [](double v) { return !(v >= 0) || !std::isfinite(v); };
   if (bad(o.max_area_mm2) || bad(o.min_area_mm2))
     throw ParameterError("simplex adapt: areas must be finite and >= 0 (mm^2)");
@@ -338,6 +360,9 @@ SimplexAdaptResult adapt_simplex_mesh(SimplexMesh& m, const SimplexAdaptOptions&
     throw ParameterError("simplex adapt: max_face_degree must be in [6, 30]");
   if (o.passes < 1 || o.passes > 1000) throw ParameterError("simplex adapt: passes must be in [1, 1000]");
   m.validate();
+  for (auto* a : carried)
+    if (a == nullptr || a->size() != m.vertex_count())
+      throw ParameterError("simplex adapt: a carried attribute does not have one value per vertex");
   SimplexAdaptResult res;
   SimplexGeometry g;
   for (int pass = 0; pass < o.passes; ++pass) {
@@ -358,7 +383,9 @@ SimplexAdaptResult adapt_simplex_mesh(SimplexMesh& m, const SimplexAdaptOptions&
         for (auto v : m.face(f)) hmax = std::max(hmax, std::abs(g.H[static_cast<std::size_t>(v)]));
         score = std::max(score, std::sqrt(area[f]) * hmax / o.max_curvature_angle);
       }
-      if (score > 1) cand.emplace_back(-score, static_cast<std::int32_t>(f));
+      // Never split a face whose halves would fall below the merge limit (no split/merge
+      // oscillation when curvature or elongation asks for more than the area range allows).
+      if (score > 1 && area[f] >= 2 * o.min_area_mm2) cand.emplace_back(-score, static_cast<std::int32_t>(f));
     }
     std::sort(cand.begin(), cand.end());
     std::vector<std::uint8_t> face_used(nf, 0), vert_used(nv, 0);
@@ -388,7 +415,7 @@ SimplexAdaptResult adapt_simplex_mesh(SimplexMesh& m, const SimplexAdaptOptions&
       if (!ffree({f, o1, o2}) || !vfree({p1, q1, p2, q2})) continue;
       for (auto x : {f, o1, o2}) face_used[static_cast<std::size_t>(x)] = 1;
       for (auto x : {p1, q1, p2, q2}) vert_used[static_cast<std::size_t>(x)] = 1;
-      split_raw(m, f, ea, eb);
+      split_raw(m, f, ea, eb, carried);
       vert_used.resize(m.vertex_count(), 1);
       ++res.splits;
       ++changed;
@@ -422,7 +449,7 @@ SimplexAdaptResult adapt_simplex_mesh(SimplexMesh& m, const SimplexAdaptOptions&
         ++changed;
       }
     }
-    compact(m);
+    compact(m, carried);
     rebuild_faces(m);
     if (o.exchange) {
       const std::size_t nv2 = m.vertex_count();
@@ -445,7 +472,7 @@ SimplexAdaptResult adapt_simplex_mesh(SimplexMesh& m, const SimplexAdaptOptions&
           if (after >= before || !can_exchange(m, e, o.max_face_degree)) continue;
           for (auto x : {e.F1, e.F2, e.Gu, e.Gv}) fu[static_cast<std::size_t>(x)] = 1;
           for (auto x : {e.u, e.v, e.a, e.b, e.c, e.d}) vu[static_cast<std::size_t>(x)] = 1;
-          exchange_raw(m, e);
+          exchange_raw(m, e, carried);
           ++res.exchanges;
         }
       rebuild_faces(m);
@@ -453,6 +480,46 @@ SimplexAdaptResult adapt_simplex_mesh(SimplexMesh& m, const SimplexAdaptOptions&
     if (changed == 0) break;
   }
   return res;
+}
+
+SimplexAdaptOptions adapt_options_for_edge(double edge_mm, double curvature_angle,
+                                           double max_elongation) {
+  if (!(edge_mm > 0) || !std::isfinite(edge_mm))
+    throw ParameterError("--target-edge: must be > 0 mm");
+  const double a = regular_hexagon_area(edge_mm);
+  return {.max_area_mm2 = 2.0 * a,
+          .min_area_mm2 = 0.5 * a,
+          .max_elongation = max_elongation,
+          .max_curvature_angle = curvature_angle};
+}
+
+std::vector<double> edge_lengths(const SimplexMesh& m) {
+  std::vector<double> out;
+  out.reserve(m.edge_count());
+  for (std::size_t u = 0; u < m.vertex_count(); ++u)
+    for (auto v : m.neighbors[u])
+      if (static_cast<std::size_t>(v) > u)
+        out.push_back((m.points[u] - m.points[static_cast<std::size_t>(v)]).norm());
+  return out;
+}
+
+EdgeLengthStats edge_length_stats(const SimplexMesh& m) {
+  std::vector<double> e = edge_lengths(m);
+  EdgeLengthStats s;
+  if (e.empty()) return s;
+  std::sort(e.begin(), e.end());
+  auto q = [&](double p) {
+    return e[static_cast<std::size_t>(std::lround(p * static_cast<double>(e.size() - 1)))];
+  };
+  double sum = 0;
+  for (double x : e) sum += x;
+  s.min = e.front();
+  s.max = e.back();
+  s.mean = sum / static_cast<double>(e.size());
+  s.p05 = q(0.05);
+  s.median = q(0.5);
+  s.p95 = q(0.95);
+  return s;
 }
 
 } // namespace anatomesh

@@ -214,3 +214,51 @@ TEST(SimplexTopology, ElongationDrivenRefinementRoundsFaces) {
   const double after = share_above(2.5);
   EXPECT_LT(after, 0.5 * before) << before << " -> " << after;
 }
+
+TEST(SimplexTopology, CarriedAttributesFollowEveryOperation) {
+  // An attribute that is an affine image of the positions stays that image through splits
+  // (midpoints), merges (renumbering) and exchanges (centroids); a wrong size is refused.
+  SimplexMesh s = sphere_mesh(10.0, 2);
+  for (auto& p : s.points) p = Vec3d(3.0 * p.x(), p.y(), 0.5 * p.z()); // elongated faces
+  const std::int64_t chi = s.euler();
+  const Mat3d A = (Mat3d() << 2, 0.5, 0, 0, 1, -1, 0.3, 0, 3).finished();
+  const Vec3d t(5, -2, 1);
+  std::vector<Vec3d> same = s.points, affine;
+  for (const auto& p : s.points) affine.push_back(A * p + t);
+  double mean = 0;
+  for (std::size_t f = 0; f < s.face_count(); ++f) mean += face_area(s, f);
+  mean /= static_cast<double>(s.face_count());
+  std::vector<Vec3d>* carried[2] = {&same, &affine};
+  const auto res = adapt_simplex_mesh(
+      s, {.max_area_mm2 = 1.2 * mean, .min_area_mm2 = 0.25 * mean, .max_elongation = 2.5}, carried);
+  check_invariants(s, chi, "adapt with carried attributes");
+  EXPECT_GT(res.splits, 0);
+  EXPECT_GT(res.merges + res.exchanges, 0);
+  ASSERT_EQ(same.size(), s.vertex_count());
+  ASSERT_EQ(affine.size(), s.vertex_count());
+  for (std::size_t i = 0; i < s.vertex_count(); ++i) {
+    EXPECT_NEAR((same[i] - s.points[i]).norm(), 0.0, 1e-12);
+    EXPECT_NEAR((affine[i] - (A * s.points[i] + t)).norm(), 0.0, 1e-9);
+  }
+  std::vector<Vec3d> short_one(3);
+  std::vector<Vec3d>* bad[1] = {&short_one};
+  EXPECT_THROW(adapt_simplex_mesh(s, {.max_area_mm2 = mean}, bad), ParameterError);
+}
+
+TEST(SimplexTopology, EdgeLengthStatisticsOnTheDualIcosahedron) {
+  // The dual of an icosahedron is a regular dodecahedron: 30 equal edges.
+  SimplexMesh s = sphere_mesh(1.0, 0);
+  const auto e = edge_lengths(s);
+  ASSERT_EQ(e.size(), 30u);
+  const double edge = 4.0 / (std::sqrt(3.0) * (1.0 + std::sqrt(5.0))); // circumradius 1
+  const auto st = edge_length_stats(s);
+  EXPECT_NEAR(st.min, edge, 1e-12);
+  EXPECT_NEAR(st.max, edge, 1e-12);
+  EXPECT_NEAR(st.mean, edge, 1e-12);
+  EXPECT_NEAR(st.median, edge, 1e-12);
+  // adapt_options_for_edge: max/min areas are 2× and 0.5× the regular hexagon's.
+  const auto o = adapt_options_for_edge(2.0, 0.4);
+  EXPECT_NEAR(o.max_area_mm2, 2 * 1.5 * std::sqrt(3.0) * 4.0, 1e-12);
+  EXPECT_NEAR(o.min_area_mm2, 0.5 * 1.5 * std::sqrt(3.0) * 4.0, 1e-12);
+  EXPECT_EQ(o.max_curvature_angle, 0.4);
+}

@@ -32,6 +32,20 @@
 /// to relax. Degenerate cases: faces whose vertices coincide have zero area and are never split
 /// by area; a mesh too small for any legal operation is returned unchanged.
 ///
+/// A split is only made when the face's area is at least 2 × `min_area_mm2` (so that neither
+/// half is merged again in the next pass): the merge limit is also the floor of curvature- and
+/// elongation-driven refinement.
+///
+/// **Carried attributes.** The overload with `carried` edits per-vertex Vec3d arrays (previous
+/// positions, the reference shape of shape memory, …) exactly like the positions: new vertices
+/// get the mean of the two edge ends, exchanged vertices the same centroids, and merges remove
+/// and renumber the same entries, so an attribute stays one value per vertex of the new mesh.
+///
+/// **Target edge length.** For a mesh of regular hexagons of side e a face has the area
+/// 3√3/2 · e²; `adapt_options_for_edge` sets max_area and min_area to 2 × and 0.5 × that, so
+/// after relaxation the edges lie around [0.7, 1.4] e (measured in
+/// tests/deform/simplex_adapt_segment_test.cpp).
+///
 /// Parameter advice: take max_area ≈ 2 × and min_area ≈ 0.5 × the wanted mean face area (a
 /// ratio of at least 4 between them avoids split/merge oscillation); max_elongation 2.5–4;
 /// max_curvature_angle 0.3–0.6 rad.
@@ -39,6 +53,8 @@
 #include "anatomesh/deform/simplex_mesh.hpp"
 
 #include <cstdint>
+#include <span>
+#include <vector>
 
 namespace anatomesh {
 
@@ -83,5 +99,27 @@ struct SimplexAdaptResult {
 /// Adaptive refinement and decimation (see the file comment). Keeps χ and degree 3.
 /// \throw ParameterError for out-of-range options.
 SimplexAdaptResult adapt_simplex_mesh(SimplexMesh& mesh, const SimplexAdaptOptions& opt);
+/// The same, editing every array of `carried` (one Vec3d per vertex each) like the positions.
+/// \throw ParameterError for out-of-range options or an attribute of the wrong size.
+SimplexAdaptResult adapt_simplex_mesh(SimplexMesh& mesh, const SimplexAdaptOptions& opt,
+                                      std::span<std::vector<Vec3d>* const> carried);
+
+/// Area of a regular hexagon of side `edge` (mm²): 3√3/2 · edge².
+inline double regular_hexagon_area(double edge) { return 2.598076211353316 * edge * edge; }
+
+/// Adaptation options for a wanted edge length (mm, > 0): max_area = 2 ×, min_area = 0.5 × the
+/// regular hexagon's area, with the given curvature (rad, 0 = off) and elongation (0 = off, > 1)
+/// limits. \throw ParameterError naming `--target-edge` when edge_mm is not > 0.
+SimplexAdaptOptions adapt_options_for_edge(double edge_mm, double curvature_angle = 0.0,
+                                           double max_elongation = 3.0);
+
+/// Lengths of all edges (mm), each edge once.
+std::vector<double> edge_lengths(const SimplexMesh& mesh);
+
+/// Distribution of the edge lengths (mm); all zero for an empty mesh.
+struct EdgeLengthStats {
+  double min = 0, p05 = 0, median = 0, mean = 0, p95 = 0, max = 0;
+};
+EdgeLengthStats edge_length_stats(const SimplexMesh& mesh);
 
 } // namespace anatomesh
