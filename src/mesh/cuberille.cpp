@@ -42,9 +42,9 @@ std::int64_t cuberille_face_count(ImageView<const std::uint8_t> mask, int label)
       const std::uint64_t* rz = kp <= b.nz ? b.row(jp, kp + 1) : nullptr;
       for (std::int64_t w = 0; w < W; ++w) {
         const std::uint64_t next = w + 1 < W ? r[w + 1] << 63 : 0;
-        n += std::popcount(r[w] ^ ((r[w] >> 1) | next));
-        if (ry) n += std::popcount(r[w] ^ ry[w]);
-        if (rz) n += std::popcount(r[w] ^ rz[w]);
+        n += detail::popcount64(r[w] ^ ((r[w] >> 1) | next));
+        if (ry) n += detail::popcount64(r[w] ^ ry[w]);
+        if (rz) n += detail::popcount64(r[w] ^ rz[w]);
       }
     }
   return n;

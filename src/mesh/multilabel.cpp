@@ -60,9 +60,9 @@ inline unsigned bit_at(const std::uint64_t* r, std::int64_t p) {
 inline std::int64_t rank_below(const std::uint64_t* r, std::int64_t p) {
   std::int64_t n = 0;
   const std::int64_t w = p >> 6;
-  for (std::int64_t q = 0; q < w; ++q) n += std::popcount(r[q]);
+  for (std::int64_t q = 0; q < w; ++q) n += detail::popcount64(r[q]);
   const int s = static_cast<int>(p & 63);
-  if (s) n += std::popcount(r[w] << (64 - s));
+  if (s) n += detail::popcount64(r[w] << (64 - s));
   return n;
 }
 
@@ -171,9 +171,9 @@ MultiLabelSurfaces multilabel_surfaces(ImageView<const T> labels,
         if (r0 || rz) pack_differ(r0 ? r0 : rz, r0 ? rz : nullptr, nx, mz, W);
         std::int64_t* cnt = &row_faces[static_cast<std::size_t>((jp + RY * kp) * 3)];
         for (std::int64_t w = 0; w < W; ++w) {
-          cnt[0] += std::popcount(mx[w]);
-          cnt[1] += std::popcount(my[w]);
-          cnt[2] += std::popcount(mz[w]);
+          if (mx[w]) cnt[0] += detail::popcount64(mx[w]);
+          if (my[w]) cnt[1] += detail::popcount64(my[w]);
+          if (mz[w]) cnt[2] += detail::popcount64(mz[w]);
         }
       }
   });
@@ -214,7 +214,8 @@ MultiLabelSurfaces multilabel_surfaces(ImageView<const T> labels,
     for (std::int64_t kc = k0; kc < k1; ++kc) {
       std::int64_t n = 0;
       for (std::int64_t jc = 0; jc < cy; ++jc)
-        for (std::int64_t w = 0; w < W; ++w) n += std::popcount(used_word(jc, kc, w));
+        for (std::int64_t w = 0; w < W; ++w)
+          if (const std::uint64_t u = used_word(jc, kc, w)) n += detail::popcount64(u);
       voff[static_cast<std::size_t>(kc) + 1] = n;
     }
   });
@@ -341,33 +342,27 @@ MultiLabelSurfaces multilabel_surfaces(ImageView<const T> labels,
     const Vec3d box_origin = origin + m * Vec3d(double(lo[0]), double(lo[1]), double(lo[2]));
     TriMesh s = detail::block_surface(bits, conn != 6, m, box_origin, flip, &extras);
     const auto& quad = s.face_attributes.get<std::int32_t>("quad");
-    std::vector<std::int32_t> nb_label(static_cast<std::size_t>(extras.faces)),
-        iface(static_cast<std::size_t>(extras.faces));
-    parallel_for(0, extras.faces, 4096, [&](std::int64_t f0, std::int64_t f1) {
-      for (std::int64_t f = f0; f < f1; ++f) {
-        const std::int64_t key = extras.face_keys[static_cast<std::size_t>(f)];
-        const std::int64_t vox = key / 6, axis = (key % 6) / 2;
-        const bool plus = key % 2 != 0;
-        std::int64_t p[3] = {lo[0] + vox % size[0], lo[1] + (vox / size[0]) % size[1],
-                             lo[2] + vox / (size[0] * size[1])};
-        std::int64_t q[3] = {p[0], p[1], p[2]};
-        q[axis] += plus ? 1 : -1;
-        nb_label[static_cast<std::size_t>(f)] = static_cast<std::int32_t>(at(q[0], q[1], q[2]));
-        const std::int64_t* lower = plus ? p : q;
-        iface[static_cast<std::size_t>(f)] = static_cast<std::int32_t>(
-            complex_index(lower[0], lower[1], lower[2], static_cast<int>(axis)));
-      }
-    });
     auto& slab = s.face_attributes.add<std::int32_t>("labels", 2, s.triangles.size());
     auto& ifc = s.face_attributes.add<std::int32_t>("interface", 1, s.triangles.size());
+    // Per triangle: its voxel face → the neighbour's label and the complex quad.
     parallel_for(0, static_cast<std::int64_t>(s.triangles.size()), 1 << 14,
                  [&](std::int64_t t0, std::int64_t t1) {
                    for (std::int64_t t = t0; t < t1; ++t) {
                      const auto ti = static_cast<std::size_t>(t);
-                     const auto f = static_cast<std::size_t>(quad[ti]);
+                     const std::int64_t key =
+                         extras.face_keys[static_cast<std::size_t>(quad[ti])];
+                     const std::int64_t vox = key / 6, axis = (key % 6) / 2;
+                     const bool plus = key % 2 != 0;
+                     const std::int64_t p[3] = {lo[0] + vox % size[0],
+                                                lo[1] + (vox / size[0]) % size[1],
+                                                lo[2] + vox / (size[0] * size[1])};
+                     std::int64_t q[3] = {p[0], p[1], p[2]};
+                     q[axis] += plus ? 1 : -1;
+                     const std::int64_t* lower = plus ? p : q;
                      slab[2 * ti] = static_cast<std::int32_t>(l);
-                     slab[2 * ti + 1] = nb_label[f];
-                     ifc[ti] = iface[f];
+                     slab[2 * ti + 1] = static_cast<std::int32_t>(at(q[0], q[1], q[2]));
+                     ifc[ti] = static_cast<std::int32_t>(
+                         complex_index(lower[0], lower[1], lower[2], static_cast<int>(axis)));
                    }
                  });
     out.surfaces[w] = std::move(s);

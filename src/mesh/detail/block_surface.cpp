@@ -269,16 +269,19 @@ TriMesh block_surface(const VoxelBits& vb, bool background_pairs, const Mat3d& m
       // Faces owned by plane kc: z-faces at lattice z = kc; x- and y-faces of voxel slice kc.
       for (std::int64_t jp = 1; jp <= ny; ++jp) {
         const std::uint64_t *lo = vb.row(jp, kc), *hi = vb.row(jp, kc + 1);
-        for (std::int64_t w = 0; w < W; ++w) f += std::popcount(lo[w] ^ hi[w]);
+        for (std::int64_t w = 0; w < W; ++w)
+          if (const std::uint64_t x = lo[w] ^ hi[w]) f += popcount64(x);
       }
       if (kc < nz) {
         for (std::int64_t jp = 1; jp <= ny; ++jp) {
           const std::uint64_t* r = vb.row(jp, kc + 1);
-          for (std::int64_t w = 0; w < W; ++w) f += std::popcount(r[w] ^ shr1(r, w, W));
+          for (std::int64_t w = 0; w < W; ++w)
+            if (const std::uint64_t x = r[w] ^ shr1(r, w, W)) f += popcount64(x);
         }
         for (std::int64_t jp = 0; jp <= ny; ++jp) {
           const std::uint64_t *r0 = vb.row(jp, kc + 1), *r1 = vb.row(jp + 1, kc + 1);
-          for (std::int64_t w = 0; w < W; ++w) f += std::popcount(r0[w] ^ r1[w]);
+          for (std::int64_t w = 0; w < W; ++w)
+            if (const std::uint64_t x = r0[w] ^ r1[w]) f += popcount64(x);
         }
       }
       nvert[static_cast<std::size_t>(kc)] = v;

@@ -27,6 +27,18 @@
 
 namespace anatomesh::detail {
 
+/// Set bits of a word, inline (without -mpopcnt, std::popcount is a libgcc call).
+inline int popcount64(std::uint64_t x) {
+#if defined(__POPCNT__)
+  return __builtin_popcountll(x);
+#else
+  x = x - ((x >> 1) & 0x5555555555555555ull);
+  x = (x & 0x3333333333333333ull) + ((x >> 2) & 0x3333333333333333ull);
+  x = (x + (x >> 4)) & 0x0f0f0f0f0f0f0f0full;
+  return static_cast<int>((x * 0x0101010101010101ull) >> 56);
+#endif
+}
+
 /// Membership bits of a box of voxels (see the file comment for the layout).
 struct VoxelBits {
   std::int64_t nx = 0, ny = 0, nz = 0; ///< box size in voxels
