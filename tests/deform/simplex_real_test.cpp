@@ -2,6 +2,7 @@
 // against the shipped skull-strip mask.
 #include "anatomesh/deform/simplex_deformer.hpp"
 #include "anatomesh/deform/simplex_segment.hpp"
+#include "anatomesh/deform/simplex_topology.hpp"
 #include "anatomesh/image/filters.hpp"
 #include "anatomesh/io/image_io.hpp"
 #include "anatomesh/mesh/measures.hpp"
@@ -69,6 +70,70 @@ TEST(SimplexReal, BrainExtractionOnT1) {
   // moves the brain/CSF edge inwards. σ = 1.5 mm with a 10 mm range reaches 0.925 (the same at
   // 200 and 400 iterations; 0.91-0.92 for σ 1.5-2, range 8-12). What is left is the brainstem
   // (the mask cuts it at a plane, the mesh follows it down) and sulcal CSF.
+  EXPECT_GE(dsc, 0.90);
+}
+
+TEST(SimplexReal, BrainExtractionOnT1WithAdaptation) {
+  // The same brain extraction through simplex_segment with adaptive refinement / decimation to
+  // a 3 mm edge every 40 iterations, 4 rounds (the initial 5120-vertex sphere has 2.6 mm edges;
+  // the brain's surface is larger than the sphere's): χ and validate() after every change, the
+  // edges of the result around the target, and still Dice ≥ 0.90 against the skull-strip mask.
+  // Measured: Dice 0.910 (without adaptation 0.920), 5120 -> 6440 vertices, edges p05 2.37,
+  // median 3.08, p95 4.07 mm. Targets 2.5 / 3.5 mm give 0.900-0.902 / 0.914: the finer mesh
+  // follows the brainstem and sulcal CSF further (rigidity counts vertex rings, so a finer mesh
+  // is less stiff in mm), and the mesh keeps growing slowly after its last adaptation.
+  const auto dir = test::itk_examples_dir();
+  const auto t1_path = dir / "KmeansTest_T1UCharRaw.nii.gz";
+  const auto mask_path = dir / "KmeansTest_T1RawSkullStrip.nii.gz";
+  if (!std::filesystem::exists(t1_path)) GTEST_SKIP() << "insighttoolkit5-examples not installed";
+  const Image<float> t1 = to_float(read_image(t1_path));
+  const Image<float> ref = to_float(read_image(mask_path));
+  Vec3d c = Vec3d::Zero();
+  std::int64_t n = 0;
+  const auto& g = ref.geometry();
+  for (std::int64_t k = 0; k < g.size[2]; ++k)
+    for (std::int64_t j = 0; j < g.size[1]; ++j)
+      for (std::int64_t i = 0; i < g.size[0]; ++i)
+        if (ref(i, j, k) != 0) {
+          c += g.index_to_world(Vec3d(double(i), double(j), double(k)));
+          ++n;
+        }
+  c /= double(n);
+  SimplexMesh m = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 4));
+  for (auto& p : m.points) p = c + 60.0 * p.normalized();
+  SimplexSegmentOptions so;
+  so.sigma_mm = 1.5;
+  so.search = {.range_mm = 10.0, .threshold = 0.0, .polarity = Polarity::bright, .balloon_mm = 0.5};
+  so.deform.internal.regularity = Regularity::c2;
+  so.deform.rigidity = 4;
+  so.deform.alpha = 0.6;
+  so.deform.beta = 0.2;
+  so.deform.iterations = 200;
+  const double target = 3.0;
+  so.adapt = {.target_edge_mm = target, .every = 40, .rounds = 4};
+  int changes = 0;
+  so.on_topology = [&](const SimplexMesh& mesh, const SimplexTopologyEvent&) {
+    ++changes;
+    EXPECT_NO_THROW(mesh.validate());
+    EXPECT_EQ(mesh.euler(), 2);
+  };
+  const auto res = simplex_segment(t1, m, so);
+  const auto labels = voxelize(res.mesh.to_triangles(), g);
+  std::int64_t a = 0, b = 0, both = 0;
+  for (std::int64_t i = 0; i < labels.count(); ++i) {
+    a += labels[i] != 0;
+    b += ref[i] != 0;
+    both += labels[i] != 0 && ref[i] != 0;
+  }
+  const double dsc = 2.0 * double(both) / double(a + b);
+  const auto e = edge_length_stats(res.mesh);
+  std::printf("brain extraction with adaptation: Dice %.4f (%d iterations, %zu -> %zu vertices, "
+              "%d changes, edges p05 %.2f median %.2f p95 %.2f max %.2f mm)\n",
+              dsc, res.iterations, m.vertex_count(), res.mesh.vertex_count(), changes, e.p05,
+              e.median, e.p95, e.max);
+  EXPECT_GT(changes, 0);
+  EXPECT_GE(e.p05, 0.5 * target);
+  EXPECT_LE(e.p95, 1.7 * target);
   EXPECT_GE(dsc, 0.90);
 }
 
