@@ -31,14 +31,32 @@
 /// (`IntersectOptions::ignore_touching`) report none.
 ///
 /// **Output.** Triangles (two a quad, split on the diagonal from the quad's first corner; a fan of
-/// four to six around the quad centre where midpoints were added), with the face attribute "quad"
+/// four to eight around the quad centre where midpoints were added), with the face attribute "quad"
 /// (1 × i32: index of the voxel face each triangle comes from, so writers can rebuild quads).
 /// Points are in world mm
 /// (origin, spacing, direction applied); with det(direction) < 0 the winding is reversed so that
 /// normals still point out of the object.
 ///
-/// **Complexity.** O(N) in the number of voxels plus O(F log F) for pairing F faces; memory a
-/// few dozen bytes per face.
+/// **Passes** (flying-edges style, no sorting, no hash map, no union–find):
+/// 1. membership bits: every image row becomes 64-voxel words (SSE2 byte compares), padded by an
+///    empty voxel on each side, so the faces along x are the set bits of `row ^ (row >> 1)` and
+///    those along y and z the set bits of the XOR of neighbouring rows;
+/// 2. fans are local: whether two faces at a lattice corner share a vertex depends only on the
+///    2×2×2 voxels around the corner (the pairing around each of its six half-edges is decided by
+///    the four voxels of that edge), so a 256-entry table per connectivity gives each corner's
+///    number of vertices and the vertex of each of its up to 12 faces. The corners visited are the
+///    set bits of "the four rows around a corner row are not all equal" (word operations);
+/// 3. a count pass per lattice plane (vertices, faces, and the rare four-face edges whose sheets
+///    share both end vertices, which get the midpoints and fans described above) fixes every
+///    plane's first vertex, face and triangle, so the write pass fills the reserved output
+///    directly, in parallel over slabs of planes, with vertex ids from two per-plane arrays.
+/// Vertices come in lattice scan order (z, y, x; one per fan), then the midpoints and quad
+/// centres; faces per lattice plane (z-faces, then x- and y-faces of the voxel slice above it).
+/// The output is identical for any thread count.
+///
+/// **Complexity.** O(N) byte compares (16 an SSE2 instruction) and O(N / 64) word operations for
+/// N voxels, plus O(F) for F faces; memory: one bit
+/// per voxel, two planes of corner ids per thread, and the output.
 ///
 /// **Advice.** Use 6 for thin structures you want as separate pieces, 18 or 26 (the usual pair
 /// with a 6-connected background) for anatomy where diagonal contacts are one structure.

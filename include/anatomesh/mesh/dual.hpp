@@ -21,7 +21,13 @@
 /// **Output.** World mm (origin, spacing, direction; winding reversed when det < 0 so normals
 /// point out), face attribute "quad" (1 × i32) as in cuberille.
 ///
-/// **Complexity.** cuberille's O(N + F log F) plus O(iterations · V).
+/// **Passes.** The block form comes from cuberille's engine in index space (same vertex order as
+/// `cuberille`). The neighbours of each vertex are a CSR array built from the directed edges of
+/// the quads (each undirected edge of a closed oriented manifold is walked once in each
+/// direction, so no de-duplication is needed); the Jacobi steps run on flat float triples in
+/// parallel (identical for any thread count: every step reads only the previous one).
+///
+/// **Complexity.** cuberille's O(N / 64 + F) plus O(iterations · V).
 ///
 /// **Advice.** 10–20 iterations with λ = 0.5 give a smooth surface; 0 iterations returns the
 /// block form itself (vertices at the voxel corners). Thin one-voxel structures shrink towards

@@ -29,8 +29,18 @@
 /// same two vertices; that label's quads at the edge are then fans in its surface while the
 /// complex and the neighbour keep two triangles (same squares: still no gap and no overlap).
 ///
-/// **Complexity.** O(N) per label on the label's bounding box plus cuberille's cost per label,
-/// O(N + F log F) for the complex.
+/// **Passes.** One pass over the label map finds every label-changing face as bits per row
+/// (x: neighbouring voxels of a row, y / z: neighbouring rows; SSE2 byte compares for 8-bit
+/// labels) and the labels' bounding boxes from the runs of each row. The complex's faces are
+/// ordered by row (x-, y-, then z-faces), so the index of any face is its row's offset plus a
+/// popcount of the bits before it; a lattice corner is a vertex when one of its 12 faces changes
+/// label (word operations), numbered through per-plane id arrays in a parallel write pass. Each
+/// label's surface is cuberille's engine on that label's bits over its bounding box, and its
+/// "interface" attribute is that O(1) face index.
+///
+/// **Complexity.** O(N) for the complex (N voxels, word operations per 64 voxels for the faces
+/// and corners) plus O(N_L / 64 + F_L) per label L on its bounding box; memory: three bits per
+/// voxel and the output. Identical for any thread count.
 
 #include "anatomesh/image/image.hpp"
 #include "anatomesh/mesh/trimesh.hpp"
