@@ -17,15 +17,21 @@
 ///   is 0.95 × that bound. O(N) per iteration, but O(n²) iterations to the steady state of an
 ///   n-wide image (the capture range grows like sqrt(4 μ t)).
 /// - `conjugate_gradient`: Jacobi-preconditioned CG; O(n) iterations (at most `iterations`).
-/// - `multigrid`: geometric multigrid V(2,2)-cycles (at most `cycles`): red–black Gauss–Seidel,
-///   cell-centred full-weighting restriction and trilinear prolongation, coarse operators
-///   rediscretised with the restricted |∇f|², semi-coarsening of the finer axes of an anisotropic
-///   grid, a dense direct solve on the coarsest (≤ 512 cells) grid; any size (odd,
-///   non-power-of-two). The residual falls by a roughly size-independent factor per cycle, so the
-///   cost is O(N) to a given tolerance (see src/image/detail/multigrid.hpp).
-/// - `multigrid_cg`: CG preconditioned by one such V-cycle (symmetric), at most `cycles`
-///   iterations; a little more work per iteration, fewer iterations where b varies sharply.
-/// Measured (bench/filter_bench, BM_GvfSolvers) in the issue note.
+/// - `multigrid`: geometric multigrid W(2,2)-cycles (V where a level halves only one axis; at most
+///   `cycles`): red–black Gauss–Seidel, cell-centred full-weighting restriction and trilinear
+///   prolongation, coarse operators rediscretised with the restricted |∇f|², semi-coarsening of
+///   the finer axes of an anisotropic grid (1 × 1 × 2.5 mm coarsens x, y first), a dense direct
+///   solve on the coarsest (≤ 512 cells) grid; any size (odd, non-power-of-two). The residual
+///   falls by a size-independent factor per cycle (≈ 0.25 on shell-like edge maps, ≈ 0.07 where
+///   |∇f|² is smooth), so the work to a tolerance is O(N) (see src/image/detail/multigrid.hpp).
+///   V-cycles were measured too: their factor grew with the grid (0.35 at 32³, 0.57 at 128³)
+///   because the rediscretised coarse operators of a sharply varying |∇f|² are only close to
+///   Galerkin ones; the second coarse correction of the W-cycle removes that dependence.
+/// - `multigrid_cg`: CG preconditioned by one such cycle (symmetric: red–black before, black–red
+///   after, R = Pᵀ), at most `cycles` iterations: ≈ 0.05 per iteration, about 30% more work per
+///   iteration than a cycle. On the test grids (≈ 25k cells) tolerance 1e-9 takes 13–17 cycles,
+///   8–9 MG-CG iterations and 123–139 Jacobi-CG iterations. At 128³ and 256³ see the issue note
+///   (bench/filter_bench BM_GvfSolvers, BM_GvfVsItkSameResidual).
 ///
 /// **Units.** ∇f is computed by central differences in mm along the index axes (the edge map is
 /// first divided by its maximum when `normalize_edge_map`, the usual advice so that μ and Δt are
@@ -33,8 +39,9 @@
 /// coordinates unless `frame` says otherwise (the PDE is rotation invariant).
 ///
 /// **Parameters.** μ = 0.1–0.3 (larger for noisy images) in mm²-scaled units; explicit iterations
-/// ~ (capture range in mm)² / (4 μ Δt); for the steady state use `multigrid` (tolerance 1e-4 to
-/// 1e-6 is ample: the field is a force, not a measurement).
+/// ~ (capture range in mm)² / (4 μ Δt); for the steady state use `multigrid` or `multigrid_cg`
+/// (tolerance 1e-4 to 1e-6 is ample: the field is a force, not a measurement). Memory: multigrid
+/// ≈ 4 doubles per voxel (+1/7 for the coarse levels), MG-CG and CG ≈ 6–7.
 
 #include "anatomesh/core/progress.hpp"
 #include "anatomesh/image/filters.hpp"

@@ -40,6 +40,7 @@ struct Transfer {
 struct GvfMultigrid::Level {
   std::array<Axis, 3> ax;
   std::int64_t nx = 1, ny = 1, nz = 1;
+  bool uniform_x = false;             // equal widths and centre distances along x
   double mu_s = 0;                    // μ / (fine cell volume)
   std::vector<double> c, rhs, u, r;   // c, rhs, u unused at level 0 (external); r everywhere
   std::array<Transfer, 3> down;       // to the next coarser level
@@ -80,7 +81,8 @@ Row row_of(const Level& L, std::int64_t r) {
 }
 
 // Calls f(i, diag, off) for the cells i of row `w` with i ≡ first (mod step), where
-// (A u)_i = diag · u_i − off.
+// (A u)_i = diag · u_i − off. Where the x axis is uniform (equal widths and centre distances:
+// always on the finest level) the inner cells use constant coefficients.
 template <class CT, class F>
 inline void row_stencil(const Level& L, const Row& w, const CT* c, const double* u,
                         std::int64_t first, std::int64_t step, F&& f) {
@@ -95,14 +97,28 @@ inline void row_stencil(const Level& L, const Row& w, const CT* c, const double*
   const double* zp = u + w.ozp;
   const CT* cc = c + w.o;
   const std::int64_t nx = L.nx;
-  for (std::int64_t i = first; i < nx; i += step) {
+  auto generic = [&](std::int64_t i) {
     const double W = w.ax * idm[i], E = w.ax * idx[i];
     const double S = wx[i] * w.cym, N = wx[i] * w.cyp, D = wx[i] * w.czm, U = wx[i] * w.czp;
     const double um = uc[i > 0 ? i - 1 : i], up = uc[i + 1 < nx ? i + 1 : i];
     const double off = W * um + E * up + S * ym[i] + N * yp[i] + D * zm[i] + U * zp[i];
     const double diag = static_cast<double>(cc[i]) + W + E + S + N + D + U;
     f(i, diag, off);
+  };
+  if (!L.uniform_x || nx < 3) {
+    for (std::int64_t i = first; i < nx; i += step) generic(i);
+    return;
   }
+  std::int64_t i = first;
+  if (i == 0) generic(0), i += step;
+  const double Wc = w.ax * idx[0], S = wx[0] * w.cym, N = wx[0] * w.cyp, D = wx[0] * w.czm,
+               U = wx[0] * w.czp;
+  const double sum = 2 * Wc + S + N + D + U;
+  for (; i < nx - 1; i += step) {
+    const double off = Wc * (uc[i - 1] + uc[i + 1]) + S * ym[i] + N * yp[i] + D * zm[i] + U * zp[i];
+    f(i, static_cast<double>(cc[i]) + sum, off);
+  }
+  if (i == nx - 1) generic(i);
 }
 
 template <class CT>
@@ -308,6 +324,7 @@ GvfMultigrid::GvfMultigrid(const std::array<std::int64_t, 3>& size,
     L0->ax[static_cast<std::size_t>(a)] =
         fine_axis(size[static_cast<std::size_t>(a)], spacing[static_cast<std::size_t>(a)]);
   L0->nx = size[0], L0->ny = size[1], L0->nz = size[2];
+  L0->uniform_x = true;
   L0->mu_s = mu / (spacing[0] * spacing[1] * spacing[2]);
   L0->r.resize(static_cast<std::size_t>(L0->count()));
   levels_.push_back(std::move(L0));
@@ -322,6 +339,15 @@ GvfMultigrid::GvfMultigrid(const std::array<std::int64_t, 3>& size,
       coarsen_axis(F.ax[a], halve, C->ax[a], F.down[a]);
     }
     C->nx = C->ax[0].n, C->ny = C->ax[1].n, C->nz = C->ax[2].n;
+    {
+      const Axis& x = C->ax[0];
+      bool uni = true;
+      for (std::int64_t i = 0; i < x.n; ++i) {
+        const auto I = static_cast<std::size_t>(i);
+        uni = uni && x.w[I] == x.w[0] && (i + 1 == x.n || x.inv_d[I] == x.inv_d[0]);
+      }
+      C->uniform_x = uni;
+    }
     C->mu_s = F.mu_s;
     const auto m = static_cast<std::size_t>(C->count());
     C->c.resize(m), C->rhs.resize(m), C->u.resize(m), C->r.resize(m);

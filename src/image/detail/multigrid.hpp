@@ -18,12 +18,17 @@
 // - Coarse operator: rediscretisation of the diffusion on the coarse cells with the restricted
 //   (lumped Galerkin) reaction coefficient c_c = Pᵀ c, so that Pᵀ A P and A_c agree on constants.
 //   Every level is symmetric, R = Pᵀ, and the smoother is symmetric (red–black before, black–red
-//   after), so one V-cycle from zero is a symmetric positive definite preconditioner for CG.
+//   after), so one cycle from zero is a symmetric positive definite preconditioner for CG.
+// - Cycle: W (two coarse corrections) where the coarse level has ≤ 1/4 of the cells, V where
+//   only one axis was halved (so the work stays O(N)). With V-cycles the factor per cycle grew
+//   with the depth on shell-like |∇f|² (0.35 at 32³, 0.47 at 64³, 0.57 at 128³): the lumped,
+//   rediscretised coarse operators are not exactly Galerkin. W-cycles: ≈ 0.25 at 64³ and 128³.
 // - Smoother: red–black Gauss–Seidel by parity of i + j + k; each colour is a parallel_for over
 //   rows, whose updates are independent, so the result does not depend on the thread count.
 // - Coarsest level (≤ 512 cells, or nothing left to coarsen): dense LDLᵀ factorisation.
-// Cost: O(N) per V-cycle (≈ 8 passes over the fine grid); the error falls by a roughly constant
-// factor (≈ 0.1) per cycle independent of N, so tolerance 1e-6 takes about 6–10 cycles.
+// Cost: O(N) per cycle (≈ 8 passes over the fine grid, 4/3 of that for a 3D W-cycle); the
+// residual falls by ≈ 0.25 per cycle (≈ 0.07 for smooth |∇f|²) independent of N, about 10 cycles
+// for tolerance 1e-6; as a CG preconditioner ≈ 0.05 per iteration.
 // Degenerate case: c ≡ 0 (no edges) makes A singular (pure Neumann); callers handle it (the
 // solution is then u = 0 because the right-hand side c ∇f is 0).
 #include <array>
