@@ -266,6 +266,31 @@ void BM_Phases(benchmark::State& s) {
   s.counters["step_ms"] = 1e3 * median(ts);
 }
 
+/// Ours only: 200 steps from the initial sphere (restarted every 20 steps, as PerIteration), for
+/// profiling (`perf record`) without ITK's share of the samples; ours_cpu_ms_it as above.
+void BM_OursSteps(benchmark::State& s) {
+  const int f = static_cast<int>(s.range(0));
+  threads(static_cast<int>(s.range(1)));
+  const SimplexMesh init = initial_mesh(f);
+  std::vector<double> to, co;
+  for (auto _ : s) {
+    const double c0 = cpu_now();
+    const auto t0 = clock_type::now();
+    for (int rep = 0; rep < 10; ++rep) {
+      SimplexDeformer ours(init, scene().search.get(), our_options(20));
+      for (int k = 0; k < 20; ++k)
+        ours.step();
+    }
+    const auto t1 = clock_type::now();
+    to.push_back(secs(t0, t1) / 200);
+    co.push_back((cpu_now() - c0) / 200);
+    s.SetIterationTime(secs(t0, t1));
+  }
+  s.counters["vertices"] = double(init.vertex_count());
+  s.counters["ours_ms_it"] = 1e3 * median(to);
+  s.counters["ours_cpu_ms_it"] = 1e3 * median(co);
+}
+
 void BM_Convergence(benchmark::State& s) {
   const int f = static_cast<int>(s.range(0));
   threads(static_cast<int>(s.range(1)));
@@ -325,5 +350,6 @@ BENCHMARK(BM_PerIteration)->Apply(args)->Iterations(3);
 BENCHMARK(BM_PerIterationShortRange)->Apply(args)->Iterations(3);
 BENCHMARK(BM_Convergence)->Apply(args)->Iterations(3);
 BENCHMARK(BM_Phases)->Apply(args)->Iterations(3);
+BENCHMARK(BM_OursSteps)->Apply(args)->Iterations(5);
 
 BENCHMARK_MAIN();

@@ -230,39 +230,51 @@ GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz
   const std::int64_t cx = std::max<std::int64_t>(s[0] - 1, 1), cy = std::max<std::int64_t>(s[1] - 1, 1),
                      cz = std::max<std::int64_t>(s[2] - 1, 1);
   const std::int64_t dx = s[0] > 1 ? 1 : 0, dy = s[1] > 1 ? s[0] : 0, dz = s[2] > 1 ? s[0] * s[1] : 0;
-  hot_words_ = (cx + 63) / 64;
-  hot_.assign(static_cast<std::size_t>(hot_words_ * cy * cz), 0);
+  std::vector<std::uint8_t> hot_cell(static_cast<std::size_t>(cx * cy * cz));
   parallel_for(0, cy * cz, 64, [&](std::int64_t r0, std::int64_t r1) {
     for (auto row = r0; row < r1; ++row) {
       const std::int64_t j = row % cy, k = row / cy;
       const std::uint8_t* p = hot_voxel.data() + (k * s[1] + j) * s[0];
-      std::uint64_t* w = hot_.data() + row * hot_words_;
+      std::uint8_t* out = hot_cell.data() + row * cx;
       for (std::int64_t i = 0; i < cx; ++i) {
         const std::uint8_t* q = p + i;
-        const bool h = q[0] | q[dx] | q[dy] | q[dy + dx] | q[dz] | q[dz + dx] | q[dz + dy] |
-                       q[dz + dy + dx];
-        if (h) w[i >> 6] |= std::uint64_t{1} << (i & 63);
+        out[i] = q[0] | q[dx] | q[dy] | q[dy + dx] | q[dz] | q[dz + dx] | q[dz + dy] | q[dz + dy + dx];
       }
     }
   });
+  hot_voxel = {};
+  cells_ = {cx, cy, cz};
+  blocks_ = {(cx + 7) / 8, (cy + 7) / 8, (cz + 7) / 8};
+  const auto pack = [&](const std::vector<std::uint8_t>& cell) {
+    std::vector<std::uint64_t> words(static_cast<std::size_t>(8 * blocks_[0] * blocks_[1] * blocks_[2]), 0);
+    // One z-slab of blocks per task: the slabs' words are disjoint.
+    parallel_for(0, blocks_[2], 1, [&](std::int64_t b0, std::int64_t b1) {
+      for (auto kz = 8 * b0; kz < std::min(8 * b1, cz); ++kz)
+        for (std::int64_t j = 0; j < cy; ++j) {
+          const std::uint8_t* row = cell.data() + (kz * cy + j) * cx;
+          for (std::int64_t i = 0; i < cx; ++i)
+            if (row[i]) {
+              const auto [w, bit] = cell_word(i, j, kz);
+              words[w] |= std::uint64_t{1} << bit;
+            }
+        }
+    });
+    return words;
+  };
+  hot_ = pack(hot_cell);
+
+  // Brick bits (4³ cells) dilated by the bricks a whole search line can reach: the samples of a
+  // line lie within T = K·step/min spacing (+1 for the cell of the floor) cells of its vertex
+  // per axis, hence within ceil(T/4) bricks.
   bricks_ = {(cx + 3) / 4, (cy + 3) / 4, (cz + 3) / 4};
   std::vector<std::uint8_t> brick(static_cast<std::size_t>(bricks_[0] * bricks_[1] * bricks_[2]), 0);
-  parallel_for(0, bricks_[2], 1, [&](std::int64_t b0, std::int64_t b1) {
-    for (auto kb = b0; kb < b1; ++kb)
-      for (auto k = 4 * kb; k < std::min(4 * kb + 4, cz); ++k)
-        for (std::int64_t j = 0; j < cy; ++j) {
-          const std::uint64_t* w = hot_.data() + (k * cy + j) * hot_words_;
-          std::uint8_t* out = brick.data() + (kb * bricks_[1] + (j >> 2)) * bricks_[0];
-          for (std::int64_t ib = 0; ib < bricks_[0]; ++ib)
-            if ((w[ib >> 4] >> (4 * (ib & 15))) & 0xFu) out[ib] = 1;
-        }
-  });
-  hot_brick_.assign((brick.size() + 63) / 64, 0);
-  for (std::size_t q = 0; q < brick.size(); ++q)
-    if (brick[q]) hot_brick_[q >> 6] |= std::uint64_t{1} << (q & 63);
-  // Separable dilation (radius R bricks per axis) for the whole-line test in compute(): the
-  // samples of a line lie within T = K·step/min spacing (+1 for the cell of the floor) cells of
-  // its vertex per axis, hence within ceil(T/4) bricks.
+  for (std::int64_t kb = 0; kb < bricks_[2]; ++kb)
+    for (std::int64_t jb = 0; jb < bricks_[1]; ++jb)
+      for (std::int64_t ib = 0; ib < bricks_[0]; ++ib) {
+        const auto [w, bit] = cell_word(4 * ib, 4 * jb, 4 * kb); // a brick is one 64-bit word
+        (void)bit;
+        brick[static_cast<std::size_t>((kb * bricks_[1] + jb) * bricks_[0] + ib)] = hot_[w] != 0;
+      }
   const int K = static_cast<int>(std::ceil(opt_.range_mm / opt_.step_mm));
   const double T = K * opt_.step_mm / grid_.spacing.minCoeff() + 1.0;
   const auto R = static_cast<std::int64_t>(std::ceil(std::ceil(T) / 4.0));
@@ -283,64 +295,35 @@ GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz
   for (std::size_t q = 0; q < brick.size(); ++q)
     if (brick[q]) near_hot_[q >> 6] |= std::uint64_t{1} << (q & 63);
 
-  // The same reach at cell resolution: separable dilation of the cell bits by Rc cells per axis
-  // (x by shifts within and across the words of a row, y and z by OR-ing whole rows).
-  const auto Rc = static_cast<int>(std::ceil(T));
-  const auto W = hot_words_;
-  std::vector<std::uint64_t> dil(hot_.size(), 0);
-  parallel_for(0, cy * cz, 256, [&](std::int64_t r0, std::int64_t r1) {
-    for (auto row = r0; row < r1; ++row) {
-      const std::uint64_t* in = hot_.data() + row * W;
-      std::uint64_t* out = dil.data() + row * W;
-      for (std::int64_t q = 0; q < W; ++q) {
-        std::uint64_t v = in[q];
-        for (int d = 1; d <= Rc; ++d) {
-          // Shifts by up to Rc bits, carrying from the neighbouring words (Rc < 64 here; a
-          // larger reach saturates the row).
-          if (d >= 64) {
-            v = ~std::uint64_t{0};
-            break;
-          }
-          v |= in[q] << d | in[q] >> d;
-          if (q > 0) v |= in[q - 1] >> (64 - d);
-          if (q + 1 < W) v |= in[q + 1] << (64 - d);
-        }
-        out[q] = v;
-      }
-      // Bits beyond the last cell of the row stay clear (they are never looked up).
-    }
-  });
-  {
-    // y: rows (j, k) at (k·cy + j)·W; z: at (k·cy + j)·W too, stride cy·W.
-    std::vector<std::uint64_t> src = dil;
-    parallel_for(0, cz, 4, [&](std::int64_t k0, std::int64_t k1) {
-      for (auto k = k0; k < k1; ++k)
-        for (std::int64_t j = 0; j < cy; ++j) {
-          const std::int64_t lo = std::max<std::int64_t>(j - Rc, 0), hi = std::min<std::int64_t>(j + Rc, cy - 1);
-          std::uint64_t* out = dil.data() + (k * cy + j) * W;
-          for (std::int64_t q = 0; q < W; ++q) {
-            std::uint64_t v = 0;
-            for (std::int64_t jj = lo; jj <= hi; ++jj) v |= src[static_cast<std::size_t>((k * cy + jj) * W + q)];
-            out[q] = v;
-          }
-        }
-    });
-    src = dil;
-    parallel_for(0, cz, 4, [&](std::int64_t k0, std::int64_t k1) {
-      for (auto k = k0; k < k1; ++k) {
-        const std::int64_t lo = std::max<std::int64_t>(k - Rc, 0), hi = std::min<std::int64_t>(k + Rc, cz - 1);
-        for (std::int64_t j = 0; j < cy; ++j) {
-          std::uint64_t* out = dil.data() + (k * cy + j) * W;
-          for (std::int64_t q = 0; q < W; ++q) {
-            std::uint64_t v = 0;
-            for (std::int64_t kk = lo; kk <= hi; ++kk) v |= src[static_cast<std::size_t>((kk * cy + j) * W + q)];
-            out[q] = v;
-          }
+  // The same reach at cell resolution: hot cells dilated by Rc = ceil(T) cells per axis (a
+  // cube), by running counts along x, then y, then z (O(cells) each, independent rows).
+  const auto Rc = static_cast<std::int64_t>(std::ceil(T));
+  std::vector<std::uint8_t>& dil = hot_cell; // dilated in place, row by row from a copy
+  const auto dilate = [&](std::int64_t lines, std::int64_t len, auto base_of, std::int64_t stride,
+                          std::int64_t inner) {
+    std::vector<std::uint8_t> src = dil;
+    parallel_for(0, lines, 16, [&](std::int64_t l0, std::int64_t l1) {
+      std::vector<std::int32_t> cnt(static_cast<std::size_t>(inner));
+      for (auto l = l0; l < l1; ++l) {
+        const std::int64_t base = base_of(l);
+        std::fill(cnt.begin(), cnt.end(), 0);
+        for (std::int64_t p = 0; p < std::min(Rc, len); ++p)
+          for (std::int64_t x = 0; x < inner; ++x) cnt[static_cast<std::size_t>(x)] += src[static_cast<std::size_t>(base + p * stride + x)];
+        for (std::int64_t p = 0; p < len; ++p) {
+          if (p + Rc < len)
+            for (std::int64_t x = 0; x < inner; ++x) cnt[static_cast<std::size_t>(x)] += src[static_cast<std::size_t>(base + (p + Rc) * stride + x)];
+          if (p - Rc - 1 >= 0)
+            for (std::int64_t x = 0; x < inner; ++x) cnt[static_cast<std::size_t>(x)] -= src[static_cast<std::size_t>(base + (p - Rc - 1) * stride + x)];
+          for (std::int64_t x = 0; x < inner; ++x)
+            dil[static_cast<std::size_t>(base + p * stride + x)] = cnt[static_cast<std::size_t>(x)] > 0;
         }
       }
     });
-  }
-  near_hot_cell_ = std::move(dil);
+  };
+  dilate(cy * cz, cx, [&](std::int64_t l) { return l * cx; }, 1, 1);              // x
+  dilate(cz, cy, [&](std::int64_t l) { return l * cy * cx; }, cx, cx);            // y
+  dilate(cy, cz, [&](std::int64_t l) { return l * cx; }, cy * cx, cx);            // z
+  near_hot_cell_ = pack(dil);
 }
 
 bool GradientSearch::may_pass_threshold(const Vec3d& x) const {
@@ -349,14 +332,7 @@ bool GradientSearch::may_pass_threshold(const Vec3d& x) const {
         x[1] <= static_cast<double>(s[1] - 1)))
     return false;
   if (s[2] > 1 && !(x[2] >= 0 && x[2] <= static_cast<double>(s[2] - 1))) return false;
-  const auto i0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[0]), std::max<std::int64_t>(s[0] - 2, 0));
-  const auto j0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[1]), std::max<std::int64_t>(s[1] - 2, 0));
-  const auto k0 = s[2] == 1 ? 0 : std::min<std::int64_t>(static_cast<std::int64_t>(x[2]), std::max<std::int64_t>(s[2] - 2, 0));
-  const auto qb = static_cast<std::size_t>(((k0 >> 2) * bricks_[1] + (j0 >> 2)) * bricks_[0] + (i0 >> 2));
-  if (!((hot_brick_[qb >> 6] >> (qb & 63)) & 1u)) return false;
-  const auto cy = std::max<std::int64_t>(s[1] - 1, 1);
-  const std::uint64_t w = hot_[static_cast<std::size_t>((k0 * cy + j0) * hot_words_ + (i0 >> 6))];
-  return (w >> (i0 & 63)) & 1u;
+  return cell_bit(hot_, x);
 }
 
 bool GradientSearch::sample_index(const Vec3d& x, Vec3d& grad) const {
@@ -398,14 +374,8 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
   const auto in_grid = [&](const Vec3d& x) {
     return x[0] >= 0 && x[1] >= 0 && x[2] >= 0 && x[0] <= hx && x[1] <= hy && x[2] <= hz;
   };
-  const auto cy = std::max<std::int64_t>(s[1] - 1, 1);
-  // Cell word of an in-grid index (the cell sample_index interpolates in: clamped at the upper
-  // faces) and the bit within it.
   const auto cell_bit = [&](const std::vector<std::uint64_t>& bits, const Vec3d& x) {
-    const auto i0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[0]), std::max<std::int64_t>(s[0] - 2, 0));
-    const auto j0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[1]), std::max<std::int64_t>(s[1] - 2, 0));
-    const auto k0 = s[2] == 1 ? 0 : std::min<std::int64_t>(static_cast<std::int64_t>(x[2]), std::max<std::int64_t>(s[2] - 2, 0));
-    return ((bits[static_cast<std::size_t>((k0 * cy + j0) * hot_words_ + (i0 >> 6))] >> (i0 & 63)) & 1u) != 0;
+    return this->cell_bit(bits, x);
   };
   parallel_for(0, n, 256, [&](std::int64_t b, std::int64_t e) {
     // Samples k = −K−1 .. K+1 of the current vertex's line, taken lazily in the nearest-first

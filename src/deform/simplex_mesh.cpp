@@ -228,18 +228,16 @@ void compute_geometry(const SimplexMesh& m, SimplexGeometry& g) {
   const auto n = static_cast<std::int64_t>(m.vertex_count());
   g.resize(static_cast<std::size_t>(n));
   parallel_for(0, n, 1024, [&](std::int64_t b, std::int64_t e) {
-    const Vec3d* pts = m.points.data();
     for (std::int64_t ii = b; ii < e; ++ii) {
       const auto i = static_cast<std::size_t>(ii);
       const auto& nb = m.neighbors[i];
-      const Vec3d& P = pts[i];
-      const Vec3d& a = pts[static_cast<std::size_t>(nb[0])];
-      const Vec3d& bb = pts[static_cast<std::size_t>(nb[1])];
-      const Vec3d& c = pts[static_cast<std::size_t>(nb[2])];
+      const Vec3d& P = m.points[i];
+      const Vec3d& a = m.points[static_cast<std::size_t>(nb[0])];
+      const Vec3d& bb = m.points[static_cast<std::size_t>(nb[1])];
+      const Vec3d& c = m.points[static_cast<std::size_t>(nb[2])];
       const Vec3d u = bb - a, v = c - a, w = u.cross(v);
       const double w2 = w.squaredNorm();
-      const double d00 = u.squaredNorm(), d11 = v.squaredNorm();
-      const double scale2 = std::max(d00, d11);
+      const double scale2 = std::max(u.squaredNorm(), v.squaredNorm());
       if (!(w2 > 1e-24 * scale2 * scale2)) { // collinear neighbours
         g.normal[i] = Vec3d::Zero();
         g.eps[i] = Vec3d::Constant(1.0 / 3.0);
@@ -248,33 +246,32 @@ void compute_geometry(const SimplexMesh& m, SimplexGeometry& g) {
         g.r[i] = g.h[i] = g.d[i] = g.phi[i] = g.H[i] = 0.0;
         continue;
       }
-      // Everything in the neighbours' frame (u, v): the circumcentre C = a + s u + t v solves
-      // (C − a)·u = |u|²/2, (C − a)·v = |v|²/2, and the foot's barycentric coordinates solve
-      // (P − a)·u = ε2 |u|² + ε3 u·v, (P − a)·v = ε2 u·v + ε3 |v|² (the normal component of
-      // P − a is orthogonal to both); the Gram determinant |u|²|v|² − (u·v)² is |w|².
-      const double inv = 1.0 / w2;
-      const Vec3d nrm = w * (1.0 / std::sqrt(w2));
-      const double d01 = u.dot(v);
-      const double s = 0.5 * d11 * (d00 - d01) * inv, t = 0.5 * d00 * (d11 - d01) * inv;
-      const Vec3d Ca = s * u + t * v; // C − a
-      const Vec3d q = P - a;
-      const double d20 = q.dot(u), d21 = q.dot(v);
-      const double e2 = (d11 * d20 - d01 * d21) * inv, e3 = (d00 * d21 - d01 * d20) * inv;
-      const double h = q.dot(nrm);
+      // The circumcentre and the metric parameters from cross products (signed areas). The
+      // cheaper Gram system of (u, v) was tried: it rounds differently (it cancels on skinny
+      // neighbour triangles), and the adaptive segmentation of the real T1 then took other
+      // refinement decisions (Dice 0.900 instead of 0.910), so the robust form stays.
+      const double wn = std::sqrt(w2);
+      const Vec3d nrm = w / wn;
+      const Vec3d C = a + (u.squaredNorm() * v.cross(w) + v.squaredNorm() * w.cross(u)) / (2.0 * w2);
+      const double r = (C - a).norm();
+      const double h = (P - a).dot(nrm);
       const Vec3d F = P - h * nrm;
-      const double r = Ca.norm();
-      const double dd = (q - h * nrm - Ca).norm(); // |F − C|
-      const double Y = 2.0 * r * h, X = r * r - dd * dd - h * h;
+      const double d = (F - C).norm();
+      const double e1 = nrm.dot((c - bb).cross(F - bb)) / wn;
+      const double e2 = nrm.dot((a - c).cross(F - c)) / wn;
+      const double e3 = 1.0 - e1 - e2;
+      const double Y = 2.0 * r * h, X = r * r - d * d - h * h;
+      const double phi = detail::simplex_atan2(Y, X); // series for small angles
       const double len = std::sqrt(X * X + Y * Y); // sin φ = Y / len: no sin() call
       g.normal[i] = nrm;
-      g.center[i] = a + Ca;
+      g.center[i] = C;
       g.foot[i] = F;
-      g.eps[i] = Vec3d(1.0 - e2 - e3, e2, e3);
+      g.eps[i] = Vec3d(e1, e2, e3);
       g.r[i] = r;
       g.h[i] = h;
-      g.d[i] = dd;
-      g.phi[i] = detail::simplex_atan2(Y, X);
-      g.H[i] = len > 0 ? Y / (len * r) : 0.0;
+      g.d[i] = d;
+      g.phi[i] = phi;
+      g.H[i] = len > 0 ? Y / len / r : 0.0;
     }
   });
 }

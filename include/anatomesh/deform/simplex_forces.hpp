@@ -134,24 +134,43 @@ private:
   ImageGeometry grid_;
   Mat3d world_to_index_; ///< (D·S)⁻¹
   std::vector<Eigen::Vector3f> g_; ///< interleaved gradient, one cache line per voxel corner read
-  /// One bit per interpolation cell (rows of `hot_words_` 64-bit words along x): set where some
-  /// corner has |∇I| above the threshold (less a 1e-5 relative margin for rounding). A trilinear
-  /// sample is a convex combination of its corners, so its magnitude cannot exceed the largest
-  /// corner's: a sample in a clear cell fails the threshold test, and the line search skips its
-  /// eight gradient reads (2 MB of bits for 256³ against 200 MB of gradient, so it stays cached).
+  /// One bit per interpolation cell: set where some corner has |∇I| above the threshold (less
+  /// a 1e-5 relative margin for rounding). A trilinear sample is a convex combination of its
+  /// corners, so its magnitude cannot exceed the largest corner's: a sample in a clear cell
+  /// fails the threshold test, and the line search skips its eight gradient reads. Blocked
+  /// layout: one 64-bit word per brick of 4×4×4 cells (bit (i&3) + 4(j&3) + 16(k&3)), the eight
+  /// bricks of a block of 8×8×8 cells in one 64-byte run, blocks in x-fastest order. A search
+  /// line of ±3 mm then touches one or two cache lines of bits where rows of bits along x would
+  /// take one per row crossed (2 MB of bits for 256³ against 200 MB of gradient).
   std::vector<std::uint64_t> hot_;
-  std::int64_t hot_words_ = 0; ///< words per cell row
-  /// The same per brick of 4×4×4 cells (bit set where one of its cells is hot): 32 KB for 256³,
-  /// so the first test of a sample far from any edge hits the L1 cache.
-  std::vector<std::uint64_t> hot_brick_;
-  std::array<std::int64_t, 3> bricks_{}; ///< bricks per axis
-  /// hot_brick_ dilated by the bricks a whole search line can reach (ceil((range/min spacing +
-  /// 1)/4) per axis): a vertex inside the grid whose brick is clear here has no candidate on its
-  /// line, and gets the balloon force after one lookup instead of one per sample.
+  std::array<std::int64_t, 3> cells_{};  ///< cells per axis (size − 1, at least 1)
+  std::array<std::int64_t, 3> blocks_{}; ///< blocks of 8³ cells per axis
+  /// Word and bit of cell (i, j, k) in the blocked layout.
+  std::pair<std::size_t, unsigned> cell_word(std::int64_t i, std::int64_t j, std::int64_t k) const {
+    const std::int64_t blk = ((k >> 3) * blocks_[1] + (j >> 3)) * blocks_[0] + (i >> 3);
+    const std::int64_t sub = ((i >> 2) & 1) | (((j >> 2) & 1) << 1) | (((k >> 2) & 1) << 2);
+    return {static_cast<std::size_t>(8 * blk + sub),
+            static_cast<unsigned>((i & 3) | ((j & 3) << 2) | ((k & 3) << 4))};
+  }
+  /// The bit of `bits` (blocked layout) for the cell that sample_index interpolates in at an
+  /// in-grid continuous index `x` (clamped at the upper faces).
+  bool cell_bit(const std::vector<std::uint64_t>& bits, const Vec3d& x) const {
+    const auto& s = grid_.size;
+    const auto i0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[0]), std::max<std::int64_t>(s[0] - 2, 0));
+    const auto j0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[1]), std::max<std::int64_t>(s[1] - 2, 0));
+    const auto k0 = s[2] == 1 ? 0 : std::min<std::int64_t>(static_cast<std::int64_t>(x[2]), std::max<std::int64_t>(s[2] - 2, 0));
+    const auto [w, bit] = cell_word(i0, j0, k0);
+    return ((bits[w] >> bit) & 1u) != 0;
+  }
+  std::array<std::int64_t, 3> bricks_{}; ///< bricks of 4³ cells per axis
+  /// Brick bits dilated by the bricks a whole search line can reach (ceil((range/min spacing +
+  /// 1)/4) per axis, one bit per brick, 32 KB for 256³ so it stays in the L1 cache): a vertex
+  /// inside the grid whose brick is clear here has no candidate on its line, and gets the
+  /// balloon force after one lookup instead of one per sample.
   std::vector<std::uint64_t> near_hot_;
-  /// hot_ dilated by the cells a whole search line can reach (ceil(range/min spacing + 1) per
-  /// axis, a cube): the exact whole-line test behind near_hot_'s coarse one (same layout as
-  /// hot_). A line whose vertex cell is clear here has no sample in a hot cell.
+  /// The hot cells dilated by the cells a whole search line can reach (ceil(range/min spacing +
+  /// 1) per axis, a cube; blocked layout as hot_): the exact whole-line test behind near_hot_'s
+  /// coarse one. A line whose vertex cell is clear here has no sample in a hot cell.
   std::vector<std::uint64_t> near_hot_cell_;
   GradientSearchOptions opt_;
   Image<float> intensity_; ///< empty unless a window is set
