@@ -4,6 +4,7 @@
 // explicit iteration converging towards the multigrid steady state.
 #include "anatomesh/core/parallel.hpp"
 #include "anatomesh/image/gvf.hpp"
+#include "image/detail/multigrid.hpp"
 #include "image/filter_fixtures.hpp"
 #include "support/itk_bridge.hpp"
 
@@ -14,7 +15,10 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <numeric>
+#include <random>
 #include <utility>
+#include <vector>
 
 using namespace anatomesh;
 using namespace anatomesh::test;
@@ -419,4 +423,52 @@ TEST(GvfMultigrid, TinyAndOneDimensionalGrids) {
     const auto [d, gmax] = field_diff(mg, cg, grad);
     EXPECT_LT(d, 1e-4 * gmax) << sz[0] << "x" << sz[1];
   }
+}
+
+TEST(GvfMultigrid, SemiCoarsensAndItsCycleIsASymmetricPreconditioner) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  struct Case {
+    std::array<std::int64_t, 3> n;
+    std::array<double, 3> h;
+    std::vector<std::array<std::int64_t, 3>> expect; // level sizes
+  };
+  const Case cases[] = {
+      {{64, 64, 32}, {1.0, 1.0, 2.5}, {{64, 64, 32}, {32, 32, 32}, {16, 16, 16}, {8, 8, 8}}},
+      {{37, 29, 23}, {1.0, 1.0, 2.5}, {{37, 29, 23}, {19, 15, 23}, {10, 8, 12}, {5, 4, 6}}},
+      {{61, 47, 1}, {0.7, 1.3, 1.0}, {{61, 47, 1}, {31, 47, 1}, {16, 24, 1}}},
+  };
+  for (const Case& k : cases) {
+    const std::int64_t n = k.n[0] * k.n[1] * k.n[2];
+    std::vector<float> c(static_cast<std::size_t>(n));
+    for (auto& x : c) x = U(rng) < 0.2 ? static_cast<float>(U(rng)) : 0.0f; // sparse edges
+    detail::GvfMultigrid mg(k.n, k.h, c.data(), 0.2, 2);
+    ASSERT_EQ(mg.levels(), static_cast<int>(k.expect.size()));
+    for (int l = 0; l < mg.levels(); ++l) EXPECT_EQ(mg.level_size(l), k.expect[l]) << l;
+    // <r2, M r1> = <r1, M r2> for the cycle from zero, M ≈ A⁻¹ (what MG-CG relies on)
+    std::vector<double> r1(static_cast<std::size_t>(n)), r2(r1.size()), z1(r1.size(), 0.0),
+        z2(r1.size(), 0.0), az(r1.size());
+    for (auto& x : r1) x = U(rng) - 0.5;
+    for (auto& x : r2) x = U(rng) - 0.5;
+    mg.cycle(r1.data(), z1.data());
+    mg.cycle(r2.data(), z2.data());
+    double a = 0, b = 0, scale = 0, zr = 0;
+    for (std::size_t i = 0; i < r1.size(); ++i)
+      a += r2[i] * z1[i], b += r1[i] * z2[i], scale += std::abs(r2[i] * z1[i]), zr += r1[i] * z1[i];
+    EXPECT_LT(std::abs(a - b), 1e-10 * scale);
+    EXPECT_GT(zr, 0); // positive definite
+    // one cycle is a good approximate inverse: ‖r1 − A z1‖ < 0.5 ‖r1‖
+    const double rn = std::sqrt(std::inner_product(r1.begin(), r1.end(), r1.begin(), 0.0));
+    EXPECT_LT(mg.residual_norm(r1.data(), z1.data()), 0.5 * rn);
+  }
+  // at or below the direct-solve size a cycle solves exactly
+  const std::array<std::int64_t, 3> n{7, 6, 5};
+  std::vector<float> c(210);
+  for (auto& x : c) x = static_cast<float>(U(rng));
+  detail::GvfMultigrid mg(n, {0.5, 1.0, 3.0}, c.data(), 0.3, 2);
+  EXPECT_EQ(mg.levels(), 1);
+  std::vector<double> r(210), z(210, 0.0);
+  for (auto& x : r) x = U(rng);
+  mg.cycle(r.data(), z.data());
+  EXPECT_LT(mg.residual_norm(r.data(), z.data()), 1e-12 * std::sqrt(210.0));
 }
