@@ -2,6 +2,7 @@
 
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/parallel.hpp"
+#include "deform/detail/internal_forces.hpp"
 
 #include <Eigen/IterativeLinearSolvers>
 #include <Eigen/SparseCore>
@@ -128,70 +129,121 @@ DeformIteration SimplexDeformer::step() {
   InternalForceOptions iopt = opt_.internal;
   const bool semi = opt_.scheme == Scheme::semi_implicit;
   if (semi && iopt.regularity == Regularity::shape) iopt.shape_memory = true;
-  internal_forces(mesh_, geom_, nbh_, iopt, &reference_, f_int_);
+  detail::check_internal_options(mesh_, iopt, &reference_);
   if (search_ != nullptr) {
     search_->compute(mesh_, geom_, f_ext_, found_);
   } else {
     f_ext_.assign(n, Vec3d::Zero());
     found_.assign(n, 0);
   }
+  f_int_.resize(n);
 
   DeformIteration rec;
   rec.iteration = static_cast<int>(trace_.size());
   rec.stage = static_cast<int>(stage_);
-  const ChunkSums found = parallel_reduce(
-      0, ni, kGrain, ChunkSums{},
-      [&](std::int64_t b, std::int64_t e) {
-        ChunkSums c;
-        for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i)
-          if (found_[i]) {
-            ++c.count;
-            c.a += f_ext_[i].squaredNorm();
-          }
-        return c;
-      },
-      [](ChunkSums x, const ChunkSums& y) {
-        x.a += y.a;
-        x.count += y.count;
-        return x;
-      });
-  const auto nfound = static_cast<std::size_t>(found.count);
-  rec.found_fraction = n ? static_cast<double>(nfound) / static_cast<double>(n) : 0.0;
-  rec.external_energy = nfound ? found.a / static_cast<double>(nfound) : 0.0;
+  // Sums over the vertices that found a boundary, for one chunk (merged in chunk order).
+  const auto found_sums = [&](std::int64_t b, std::int64_t e, ChunkSums& c) {
+    for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i)
+      if (found_[i]) {
+        ++c.count;
+        c.a += f_ext_[i].squaredNorm();
+      }
+  };
 
   // Global fit on the vertices that found a boundary (targets c_i = p_i + f_ext,i).
   double residual = 0;
   const double lambda = st.transform ? st.locality : 1.0;
   const bool global = st.transform.has_value();
   if (global) {
-    f_glob_.assign(n, Vec3d::Zero());
-    if (nfound >= 4) {
-      from_.clear();
-      to_.clear();
-      for (std::size_t i = 0; i < n; ++i)
-        if (found_[i]) {
-          from_.push_back(mesh_.points[i]);
-          to_.push_back(mesh_.points[i] + f_ext_[i]);
-        }
+    from_.clear();
+    to_.clear();
+    for (std::size_t i = 0; i < n; ++i)
+      if (found_[i]) {
+        from_.push_back(mesh_.points[i]);
+        to_.push_back(mesh_.points[i] + f_ext_[i]);
+      }
+    if (from_.size() >= 4) {
       try {
         rec.transform = fit_transform(*st.transform, from_, to_);
       } catch (const InputError&) {
         rec.transform = Mat4d::Identity();
       }
-      for (std::size_t i = 0; i < n; ++i)
-        f_glob_[i] = apply_transform(rec.transform, mesh_.points[i]) - mesh_.points[i];
       for (std::size_t k = 0; k < from_.size(); ++k)
         residual += (apply_transform(rec.transform, from_[k]) - to_[k]).squaredNorm();
     }
   }
+  // With fewer than 4 found vertices the transform stays the identity: T(p) − p = 0.
+  const Mat4d T = rec.transform;
   auto force_of = [&](std::size_t i) -> Vec3d {
     const Vec3d local = opt_.alpha * f_int_[i] + opt_.beta * f_ext_[i];
-    return global ? Vec3d(lambda * local + (1 - lambda) * f_glob_[i]) : local;
+    if (!global) return local;
+    const Vec3d glob = apply_transform(T, mesh_.points[i]) - mesh_.points[i];
+    return Vec3d(lambda * local + (1 - lambda) * glob);
   };
 
   const double c = opt_.damping;
+  const bool expl = opt_.scheme == Scheme::explicit_euler;
+  const double gamma = 1 - c;
+  const double mstep = opt_.max_step_mm;
   next_.resize(n);
-  if (semi) {
+  // Clamps the displacement of vertex i to the max step; returns its length.
+  const auto clamp_step = [&](std::size_t i, const Vec3d& nx, Vec3d& out) {
+    const Vec3d& p = mesh_.points[i];
+    Vec3d dp = nx - p;
+    const double len = dp.norm();
+    if (len > mstep) dp *= mstep / len;
+    out = p + dp;
+    return std::min(len, mstep);
+  };
+  ChunkSums found, moved;
+  if (!semi) {
+    // One sweep: internal forces of a chunk, then its update into next_ (the internal force
+    // reads the neighbours' current positions, so nothing is overwritten before the sweep ends:
+    // synchronous, Jacobi). The sums of the trace are merged in chunk order.
+    struct Both {
+      ChunkSums found, moved;
+    };
+    const Both both = parallel_reduce(
+        0, ni, kGrain, Both{},
+        [&](std::int64_t b, std::int64_t e) {
+          Both s;
+          found_sums(b, e, s.found);
+          detail::internal_forces_range(mesh_, geom_, nbh_, iopt, &reference_, b, e, f_int_.data());
+          for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i) {
+            const Vec3d& p = mesh_.points[i];
+            const Vec3d nx = expl ? Vec3d(p + (1 - c) * (p - prev_[i]) + force_of(i))
+                                  : Vec3d(((3 - gamma) * p - prev_[i] + force_of(i)) / (2 - gamma));
+            const double l = clamp_step(i, nx, next_[i]);
+            s.moved.a += l;
+            s.moved.b = std::max(s.moved.b, l);
+          }
+          return s;
+        },
+        [](Both x, const Both& y) {
+          x.found.a += y.found.a;
+          x.found.count += y.found.count;
+          x.moved.a += y.moved.a;
+          x.moved.b = std::max(x.moved.b, y.moved.b);
+          return x;
+        });
+    found = both.found;
+    moved = both.moved;
+    prev_.swap(mesh_.points); // prev_ = the positions of this iteration
+    mesh_.points.swap(next_); // points = the new ones; next_ is scratch again
+  } else {
+    internal_forces(mesh_, geom_, nbh_, iopt, &reference_, f_int_);
+    found = parallel_reduce(
+        0, ni, kGrain, ChunkSums{},
+        [&](std::int64_t b, std::int64_t e) {
+          ChunkSums cs;
+          found_sums(b, e, cs);
+          return cs;
+        },
+        [](ChunkSums x, const ChunkSums& y) {
+          x.a += y.a;
+          x.count += y.count;
+          return x;
+        });
     // f_int = (W − I)p + L* n: the linear part goes to the left-hand side.
     const bool memory = iopt.shape_memory || iopt.regularity == Regularity::shape;
     rhs_.resize(n);
@@ -204,44 +256,38 @@ DeformIteration SimplexDeformer::step() {
                          w[2] * mesh_.points[static_cast<std::size_t>(nb[2])];
         const Vec3d g_nl = f_int_[i] - (Wp - mesh_.points[i]);
         const Vec3d local = opt_.alpha * g_nl + opt_.beta * f_ext_[i];
+        const Vec3d glob = global ? Vec3d(apply_transform(T, mesh_.points[i]) - mesh_.points[i])
+                                  : Vec3d::Zero();
         rhs_[i] = mesh_.points[i] + (1 - c) * (mesh_.points[i] - prev_[i]) +
-                  (global ? Vec3d(lambda * local + (1 - lambda) * f_glob_[i]) : local);
+                  (global ? Vec3d(lambda * local + (1 - lambda) * glob) : local);
       }
     });
     std::copy(mesh_.points.begin(), mesh_.points.end(), next_.begin()); // warm start
     solve_semi_implicit(rhs_, lambda * opt_.alpha, next_);
+    // Clamp the displacement and commit: every vertex reads only its own position and solution.
+    moved = parallel_reduce(
+        0, ni, kGrain, ChunkSums{},
+        [&](std::int64_t b, std::int64_t e) {
+          ChunkSums cs;
+          for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i) {
+            Vec3d nx;
+            const double l = clamp_step(i, next_[i], nx);
+            prev_[i] = mesh_.points[i];
+            mesh_.points[i] = nx;
+            cs.a += l;
+            cs.b = std::max(cs.b, l);
+          }
+          return cs;
+        },
+        [](ChunkSums x, const ChunkSums& y) {
+          x.a += y.a;
+          x.b = std::max(x.b, y.b);
+          return x;
+        });
   }
-  // Update (explicit schemes), clamp the displacement and commit: every vertex reads only its
-  // own position, previous position and forces, so the in-place commit is synchronous (Jacobi).
-  const bool expl = opt_.scheme == Scheme::explicit_euler;
-  const double gamma = 1 - c;
-  const double mstep = opt_.max_step_mm;
-  const ChunkSums moved = parallel_reduce(
-      0, ni, kGrain, ChunkSums{},
-      [&](std::int64_t b, std::int64_t e) {
-        ChunkSums cs;
-        for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i) {
-          const Vec3d& p = mesh_.points[i];
-          Vec3d nx;
-          if (semi) nx = next_[i];
-          else if (expl) nx = p + (1 - c) * (p - prev_[i]) + force_of(i);
-          else nx = ((3 - gamma) * p - prev_[i] + force_of(i)) / (2 - gamma);
-          Vec3d dp = nx - p;
-          const double len = dp.norm();
-          if (len > mstep) dp *= mstep / len;
-          prev_[i] = p;
-          mesh_.points[i] += dp;
-          const double l = std::min(len, mstep);
-          cs.a += l;
-          cs.b = std::max(cs.b, l);
-        }
-        return cs;
-      },
-      [](ChunkSums x, const ChunkSums& y) {
-        x.a += y.a;
-        x.b = std::max(x.b, y.b);
-        return x;
-      });
+  const auto nfound = static_cast<std::size_t>(found.count);
+  rec.found_fraction = n ? static_cast<double>(nfound) / static_cast<double>(n) : 0.0;
+  rec.external_energy = nfound ? found.a / static_cast<double>(nfound) : 0.0;
   const double mx = moved.b;
   rec.mean_displacement_mm = n ? moved.a / static_cast<double>(n) : 0.0;
   rec.max_displacement_mm = mx;

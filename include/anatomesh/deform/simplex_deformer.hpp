@@ -107,7 +107,7 @@ private:
   std::vector<Vec3d> prev_;
   SimplexGeometry geom_;
   std::vector<Vec3d> f_int_, f_ext_;
-  std::vector<Vec3d> f_glob_, next_, rhs_, from_, to_; ///< per-iteration buffers, allocated once
+  std::vector<Vec3d> next_, rhs_, from_, to_; ///< per-iteration buffers, allocated once
   std::vector<std::uint8_t> found_;
   std::vector<DeformIteration> trace_;
   std::size_t stage_ = 0;
