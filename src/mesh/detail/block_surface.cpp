@@ -179,7 +179,8 @@ void VoxelBits::reset(std::int64_t sx, std::int64_t sy, std::int64_t sz) {
   ny = sy;
   nz = sz;
   words = (nx + 2 + 63) / 64;
-  bits.assign(static_cast<std::size_t>((ny + 2) * (nz + 2) * words), 0);
+  bits.clear();
+  huge_resize(bits, static_cast<std::size_t>((ny + 2) * (nz + 2) * words));
 }
 
 template <class T>
@@ -384,10 +385,14 @@ TriMesh block_surface(const VoxelBits& vb, bool background_pairs, const Mat3d& m
                                              2 * nface[static_cast<std::size_t>(kc)] +
                                              extra_tris[static_cast<std::size_t>(kc)];
 
-  mesh.points.resize(static_cast<std::size_t>(corner_vertices) + extra_points.size());
-  mesh.triangles.resize(static_cast<std::size_t>(2 * faces + extra_tris_total));
-  auto& quad = mesh.face_attributes.add<std::int32_t>("quad", 1, mesh.triangles.size());
-  if (extras) extras->face_keys.assign(static_cast<std::size_t>(faces), 0);
+  huge_resize(mesh.points, static_cast<std::size_t>(corner_vertices) + extra_points.size());
+  huge_resize(mesh.triangles, static_cast<std::size_t>(2 * faces + extra_tris_total));
+  auto& quad = mesh.face_attributes.add<std::int32_t>("quad", 1, 0);
+  huge_resize(quad, mesh.triangles.size());
+  if (extras) {
+    extras->face_keys.clear();
+    huge_resize(extras->face_keys, static_cast<std::size_t>(faces));
+  }
   for (std::size_t e = 0; e < extra_points.size(); ++e)
     mesh.points[static_cast<std::size_t>(corner_vertices) + e] = origin + m * extra_points[e];
 
