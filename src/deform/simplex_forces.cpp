@@ -9,6 +9,9 @@
 #include "deform/detail/simplex_math.hpp"
 
 #include <algorithm>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 #include <array>
 #include <cmath>
 #include <limits>
@@ -207,7 +210,9 @@ GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz
     throw ParameterError("--window: needs the smoothed intensity image on the gradient's grid");
   if (!window) intensity_ = Image<float>();
   world_to_index_ = grid_.spacing.cwiseInverse().asDiagonal() * grid_.direction.transpose();
-  g_.resize(static_cast<std::size_t>(gx.count()));
+  // One padding element: sample_index loads each corner as four floats (SSE), the fourth
+  // lane being the next voxel's (or the padding's) and ignored.
+  g_.assign(static_cast<std::size_t>(gx.count()) + 1, Eigen::Vector3f::Zero());
   double mx = 0;
   for (std::int64_t i = 0; i < gx.count(); ++i) {
     g_[static_cast<std::size_t>(i)] = Eigen::Vector3f(gx[i], gy[i], gz[i]);
@@ -350,12 +355,31 @@ bool GradientSearch::sample_index(const Vec3d& x, Vec3d& grad) const {
   const float fz = flat ? 0.f : static_cast<float>(x[2] - static_cast<double>(k0));
   const std::int64_t dx = s[0] > 1 ? 1 : 0, dy = s[1] > 1 ? s[0] : 0, dz = flat ? 0 : s[0] * s[1];
   const auto* p = g_.data() + (k0 * s[1] + j0) * s[0] + i0;
+#if defined(__SSE2__)
+  // The same single-precision products and sums as the scalar form below, three lanes at once
+  // (no fused multiply-add on this target, so the result is bit-identical).
+  const auto ld = [p](std::int64_t o) { return _mm_loadu_ps(p[o].data()); };
+  const auto lerp = [](__m128 a, __m128 b, __m128 wa, __m128 wb) {
+    return _mm_add_ps(_mm_mul_ps(a, wa), _mm_mul_ps(b, wb));
+  };
+  const __m128 ax = _mm_set1_ps(1 - fx), bx = _mm_set1_ps(fx);
+  const __m128 ay = _mm_set1_ps(1 - fy), by = _mm_set1_ps(fy);
+  const __m128 az = _mm_set1_ps(1 - fz), bz = _mm_set1_ps(fz);
+  const __m128 c00 = lerp(ld(0), ld(dx), ax, bx), c10 = lerp(ld(dy), ld(dy + dx), ax, bx);
+  const __m128 c01 = lerp(ld(dz), ld(dz + dx), ax, bx);
+  const __m128 c11 = lerp(ld(dz + dy), ld(dz + dy + dx), ax, bx);
+  const __m128 v = lerp(lerp(c00, c10, ay, by), lerp(c01, c11, ay, by), az, bz);
+  alignas(16) float out[4];
+  _mm_store_ps(out, v);
+  grad = Vec3d(out[0], out[1], out[2]);
+#else
   const Eigen::Vector3f c00 = p[0] * (1 - fx) + p[dx] * fx;
   const Eigen::Vector3f c10 = p[dy] * (1 - fx) + p[dy + dx] * fx;
   const Eigen::Vector3f c01 = p[dz] * (1 - fx) + p[dz + dx] * fx;
   const Eigen::Vector3f c11 = p[dz + dy] * (1 - fx) + p[dz + dy + dx] * fx;
   const Eigen::Vector3f v = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz;
   grad = v.cast<double>();
+#endif
   return true;
 }
 
