@@ -401,7 +401,9 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
   const auto cell_bit = [&](const std::vector<std::uint64_t>& bits, const Vec3d& x) {
     return this->cell_bit(bits, x);
   };
-  parallel_for(0, n, 256, [&](std::int64_t b, std::int64_t e) {
+  // Chunks of 128 vertices: the cost per vertex varies (a line near an edge samples, one far
+  // from it does not), so small chunks let the threads balance; no reduction depends on them.
+  parallel_for(0, n, 128, [&](std::int64_t b, std::int64_t e) {
     // Samples k = −K−1 .. K+1 of the current vertex's line, taken lazily in the nearest-first
     // scan order (a candidate needs its two neighbours for the maximum test), so a mesh that
     // sits on its boundary samples a handful of points instead of the whole line. `stamp`
