@@ -6,11 +6,15 @@
 //
 //   build/release/bench/surface_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only
 //   SURFACE_BENCH_512=0 to skip the 512³ field (it needs ~2.5 GB).
+//   paired/…: ours then vtkFlyingEdges3D in every iteration (interleaved, so that load from other
+//   work on a shared machine hits both alike); counters ratio (wall) and cpu_ratio (process CPU
+//   time, the steadier figure for one thread), peer ÷ ours.
 //   surface_bench --memory: peak memory instead of time. Each (method, field) runs once in a
 //   fresh child process; the growth of the peak resident set (getrusage ru_maxrss) from after the
 //   input is loaded to after the extraction is printed next to the size of the output arrays.
 #include "anatomesh/core/parallel.hpp"
 #include "anatomesh/mesh/marching.hpp"
+#include "bench_support.hpp"
 #include "support/itk_bridge.hpp"
 
 #include <benchmark/benchmark.h>
@@ -164,6 +168,35 @@ void vtk_fe(benchmark::State& state, const std::string& name, int threads, bool 
   state.counters["triangles"] = double(tris);
 }
 
+/// Ours and vtkFlyingEdges3D interleaved in each iteration (bench::paired), same thread count.
+void paired_fe(benchmark::State& state, const std::string& name, int threads, bool normals) {
+  Input& in = input(name);
+  if (skip(state, in)) return;
+  anatomesh::bench::threads(threads);
+  vtkSMPTools::Initialize(threads);
+  std::size_t ours_tris = 0, fe_tris = 0;
+  anatomesh::bench::paired(
+      state,
+      [&] {
+        auto mesh = anatomesh::marching_cubes(in.image.cview(), in.iso,
+                                              {.compute_normals = normals, .slab_layers = 8});
+        ours_tris = mesh.triangle_count();
+        benchmark::DoNotOptimize(mesh.points.data());
+      },
+      [&] {
+        auto fe = vtkSmartPointer<vtkFlyingEdges3D>::New();
+        fe->SetInputData(in.vtk);
+        fe->SetValue(0, in.iso);
+        fe->SetComputeNormals(normals);
+        fe->SetComputeScalars(false);
+        fe->Update();
+        fe_tris = std::size_t(fe->GetOutput()->GetNumberOfCells());
+      });
+  state.counters["triangles"] = double(ours_tris);
+  state.counters["fe_triangles"] = double(fe_tris);
+  anatomesh::bench::threads(0);
+}
+
 void vtk_mc(benchmark::State& state, const std::string& name, bool normals) {
   Input& in = input(name);
   if (skip(state, in)) return;
@@ -197,6 +230,11 @@ void register_all() {
             ->Unit(benchmark::kMillisecond)
             ->UseRealTime();
       }
+      for (int t : {1, 2})
+        benchmark::RegisterBenchmark(("paired_vs_fe/" + suffix + "/threads:" + std::to_string(t)).c_str(),
+                                     [=](benchmark::State& s) { paired_fe(s, f, t, normals); })
+            ->Unit(benchmark::kMillisecond)
+            ->UseManualTime();
       benchmark::RegisterBenchmark(("vtkMarchingCubes/" + suffix + "/threads:1").c_str(),
                                    [=](benchmark::State& s) { vtk_mc(s, f, normals); })
           ->Unit(benchmark::kMillisecond)
@@ -263,8 +301,8 @@ void measure_memory(const std::string& method, const std::string& field, bool no
   const double before = peak_rss_mb();
   double out_mb = 0;
   std::size_t tris = 0;
-  if (method == "ours_mc33") {
-    anatomesh::set_threads(1);
+  if (method == "ours_mc33" || method == "ours_mc33_t2") {
+    anatomesh::set_threads(method == "ours_mc33" ? 1 : 2);
     const auto mesh = anatomesh::marching_cubes(in.image.cview(), in.iso, {.compute_normals = normals});
     tris = mesh.triangle_count();
     out_mb = (double(mesh.points.size()) * (24 + (normals ? 12 : 0)) + double(tris) * 12) / 1048576.0;
@@ -303,11 +341,11 @@ int memory_report() {
   std::vector<std::string> fields = {"256", "mr"};
   const char* big = std::getenv("SURFACE_BENCH_512");
   if (!big || std::string(big) != "0") fields.insert(fields.begin() + 1, "512");
-  std::printf("peak memory, one thread, each in a fresh process (ru_maxrss growth during the "
+  std::printf("peak memory, one thread (ours_mc33_t2: two), each in a fresh process (ru_maxrss growth during the "
               "extraction; the input is loaded before):\n");
   for (const auto& f : fields)
     for (bool normals : {false, true})
-      for (const char* m : {"ours_mc33", "vtkFlyingEdges3D", "vtkMarchingCubes"}) {
+      for (const char* m : {"ours_mc33", "ours_mc33_t2", "vtkFlyingEdges3D", "vtkMarchingCubes"}) {
         std::fflush(stdout);
         const pid_t pid = fork();
         if (pid == 0) {

@@ -11,7 +11,10 @@
 #include <atomic>
 #include <bit>
 #include <cmath>
+#include <cstring>
+#include <new>
 #include <string>
+#include <utility>
 
 #if defined(__SSE2__)
 #include <immintrin.h>
@@ -39,6 +42,130 @@ void check_iso_input(const ImageGeometry& g, double iso, bool cap, const char* w
                          std::to_string(g.size[1]) + "x" + std::to_string(g.size[2]) + ")");
 }
 
+WorkBuffer::WorkBuffer(std::size_t bytes) : size_(bytes) {
+  if (bytes == 0) return;
+#if defined(__linux__)
+  constexpr std::size_t huge = std::size_t{2} << 20;
+  if (bytes >= (std::size_t{256} << 10)) {
+    // map one huge page more than needed and trim the ends, so that the block is 2 MiB aligned
+    const std::size_t len = (bytes + huge - 1) / huge * huge;
+    void* p = mmap(nullptr, len + huge, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (p == MAP_FAILED) throw std::bad_alloc();
+    const auto a = reinterpret_cast<std::uintptr_t>(p);
+    const std::uintptr_t b = (a + huge - 1) & ~std::uintptr_t{huge - 1};
+    if (b > a) munmap(p, b - a);
+    if (b + len < a + len + huge) munmap(reinterpret_cast<void*>(b + len), a + huge - b);
+    data_ = reinterpret_cast<std::byte*>(b);
+    mapped_ = len;
+#if defined(MADV_HUGEPAGE)
+    (void)madvise(data_, len, MADV_HUGEPAGE); // a hint only
+#endif
+    return;
+  }
+#endif
+  data_ = static_cast<std::byte*>(::operator new(bytes));
+}
+
+WorkBuffer::WorkBuffer(WorkBuffer&& o) noexcept
+    : data_(std::exchange(o.data_, nullptr)), size_(std::exchange(o.size_, 0)),
+      mapped_(std::exchange(o.mapped_, 0)) {}
+
+WorkBuffer& WorkBuffer::operator=(WorkBuffer&& o) noexcept {
+  if (this != &o) {
+    release();
+    data_ = std::exchange(o.data_, nullptr);
+    size_ = std::exchange(o.size_, 0);
+    mapped_ = std::exchange(o.mapped_, 0);
+  }
+  return *this;
+}
+
+WorkBuffer::~WorkBuffer() { release(); }
+
+void WorkBuffer::release() {
+  if (!data_) return;
+#if defined(__linux__)
+  if (mapped_) {
+    munmap(data_, mapped_);
+    data_ = nullptr;
+    return;
+  }
+#endif
+  ::operator delete(data_);
+  data_ = nullptr;
+}
+
+namespace {
+/// Two work blocks kept per thread between calls (at most a few slices each), so that repeated
+/// extractions (one per label, per slab of a label map, per benchmark iteration) reuse memory
+/// that is already faulted in.
+std::array<WorkBuffer, 2>& work_cache() {
+  thread_local std::array<WorkBuffer, 2> cache;
+  return cache;
+}
+} // namespace
+
+WorkBuffer WorkBuffer::take(std::size_t bytes) {
+  for (WorkBuffer& b : work_cache())
+    if (b.data_ && b.size_ >= bytes && (b.size_ <= 4 * bytes + (std::size_t{2} << 20)))
+      return std::move(b);
+  return WorkBuffer(bytes);
+}
+
+void WorkBuffer::give_back(WorkBuffer&& b) {
+  if (!b.data_) return;
+  auto& cache = work_cache();
+  WorkBuffer* slot = &cache[0];
+  for (WorkBuffer& c : cache)
+    if (!c.data_ || c.size_ < slot->size_) slot = &c;
+  if (!slot->data_ || slot->size_ <= b.size_) *slot = std::move(b);
+}
+
+namespace {
+#if defined(__linux__) && defined(__GLIBC__) && defined(MADV_HUGEPAGE) && defined(MREMAP_FIXED)
+/// When [a, a + bytes) is the user part of a glibc chunk of at least 2 MiB that has a mapping of
+/// its own starting at a 2 MiB boundary (header of 16 bytes: prev_size 0, size with IS_MMAPPED),
+/// the first 2 MiB block of that mapping is replaced by a huge page holding the same first page
+/// (the header, written by malloc, has already faulted a 4 KiB page there, which would keep the
+/// whole block on 4 KiB pages: 511 more faults). Returns whether it did.
+bool huge_first_block(std::uintptr_t a, std::size_t bytes) {
+  constexpr std::uintptr_t huge = std::uintptr_t{2} << 20;
+  const std::uintptr_t base = a - 16;
+  if ((base & (huge - 1)) != 0 || bytes + 16 < huge) return false;
+  std::size_t head[2];
+  std::memcpy(head, reinterpret_cast<const void*>(base), sizeof head);
+  if (head[0] != 0 || (head[1] & 2) == 0 || (head[1] & ~std::size_t{7}) < huge) return false;
+  void* r = mmap(nullptr, 2 * huge, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (r == MAP_FAILED) return false;
+  const auto ra = reinterpret_cast<std::uintptr_t>(r);
+  const std::uintptr_t b = (ra + huge - 1) & ~(huge - 1);
+  bool moved = false;
+  if (madvise(reinterpret_cast<void*>(b), huge, MADV_HUGEPAGE) == 0) {
+    std::memcpy(reinterpret_cast<void*>(b), reinterpret_cast<const void*>(base), 4096);
+    moved = mremap(reinterpret_cast<void*>(b), huge, huge, MREMAP_MAYMOVE | MREMAP_FIXED,
+                   reinterpret_cast<void*>(base)) != MAP_FAILED;
+  }
+  if (b > ra) munmap(r, b - ra);
+  if (!moved) munmap(reinterpret_cast<void*>(b), huge);
+  munmap(reinterpret_cast<void*>(b + huge), ra + huge - b);
+  return moved;
+}
+#endif
+} // namespace
+
+void advise_huge_pages([[maybe_unused]] void* p, [[maybe_unused]] std::size_t bytes) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  constexpr std::uintptr_t huge = std::uintptr_t{2} << 20;
+  const auto a = reinterpret_cast<std::uintptr_t>(p);
+  std::uintptr_t begin = (a + huge - 1) & ~(huge - 1);
+#if defined(__GLIBC__) && defined(MREMAP_FIXED)
+  if (huge_first_block(a, bytes)) begin = a - 16 + huge;
+#endif
+  const std::uintptr_t end = (a + bytes) & ~(huge - 1);
+  if (end > begin) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+#endif
+}
+
 SliceSource::SliceSource(ImageView<const float> image, float iso, bool cap)
     : image_(image), iso_(iso), pad_(cap ? 1 : 0) {
   const auto& g = image.geometry;
@@ -49,10 +176,15 @@ SliceSource::SliceSource(ImageView<const float> image, float iso, bool cap)
   ny = iny_ + 2 * pad_;
   nz = inz_ + 2 * pad_;
   if (pad_) {
-    for (auto& r : ring_) r.assign(static_cast<std::size_t>(nx * ny), iso);
+    // every sample of a ring slice is written when the slice is made: no initialisation
+    const auto n = static_cast<std::size_t>(nx * ny);
+    ring_buffer_ = WorkBuffer::take(4 * n * sizeof(float));
+    for (std::size_t r = 0; r < 4; ++r) ring_[r] = reinterpret_cast<float*>(ring_buffer_.data()) + r * n;
     for (auto& t : tag_) t = -1;
   }
 }
+
+SliceSource::~SliceSource() { WorkBuffer::give_back(std::move(ring_buffer_)); }
 
 float SliceSource::pad_value(float inside_neighbour) const {
   // makes the crossing between a border sample above iso and the pad sit half-way
@@ -62,27 +194,28 @@ float SliceSource::pad_value(float inside_neighbour) const {
 const float* SliceSource::slice(std::int64_t s) {
   if (!pad_) return image_.data + s * nx * ny;
   const auto slot = static_cast<std::size_t>(s & 3);
-  auto& buf = ring_[slot];
-  if (tag_[slot] == s) return buf.data();
+  float* const buf = ring_[slot];
+  const std::int64_t n = nx * ny;
+  if (tag_[slot] == s) return buf;
   tag_[slot] = s;
   const std::int64_t z = s - 1;
   const float* img = image_.data;
   if (z < 0 || z >= inz_) {
     // face layer below/above the image: one in-image neighbour along z
     const std::int64_t zn = z < 0 ? 0 : inz_ - 1;
-    std::fill(buf.begin(), buf.end(), iso_);
+    std::fill(buf, buf + n, iso_);
     for (std::int64_t j = 0; j < iny_; ++j) {
       const float* row = img + (zn * iny_ + j) * inx_;
-      float* out = buf.data() + (j + 1) * nx + 1;
+      float* out = buf + (j + 1) * nx + 1;
       for (std::int64_t i = 0; i < inx_; ++i) out[i] = pad_value(row[i]);
     }
-    return buf.data();
+    return buf;
   }
-  std::fill(buf.begin(), buf.begin() + nx, iso_);
-  std::fill(buf.end() - nx, buf.end(), iso_);
+  std::fill(buf, buf + nx, iso_);
+  std::fill(buf + n - nx, buf + n, iso_);
   for (std::int64_t j = 0; j < iny_; ++j) {
     const float* row = img + (z * iny_ + j) * inx_;
-    float* out = buf.data() + (j + 1) * nx;
+    float* out = buf + (j + 1) * nx;
     out[0] = pad_value(row[0]);
     std::copy(row, row + inx_, out + 1);
     out[nx - 1] = pad_value(row[inx_ - 1]);
@@ -90,14 +223,14 @@ const float* SliceSource::slice(std::int64_t s) {
   {
     const float* row0 = img + (z * iny_) * inx_;
     const float* row1 = img + (z * iny_ + iny_ - 1) * inx_;
-    float* out0 = buf.data() + 1;
-    float* out1 = buf.data() + (ny - 1) * nx + 1;
+    float* out0 = buf + 1;
+    float* out1 = buf + (ny - 1) * nx + 1;
     for (std::int64_t i = 0; i < inx_; ++i) {
       out0[i] = pad_value(row0[i]);
       out1[i] = pad_value(row1[i]);
     }
   }
-  return buf.data();
+  return buf;
 }
 
 WorldMap::WorldMap(const ImageGeometry& g, int pad) {
@@ -109,36 +242,86 @@ WorldMap::WorldMap(const ImageGeometry& g, int pad) {
   gradient = g.direction * inv_s;
 }
 
+void release_unused_pages([[maybe_unused]] void* p, [[maybe_unused]] std::size_t used,
+                          [[maybe_unused]] std::size_t capacity) {
+#if defined(__linux__)
+  if (capacity < (std::size_t{1} << 20)) return;
+  const auto a = reinterpret_cast<std::uintptr_t>(p);
+  const std::uintptr_t begin = (a + used + 4095) & ~std::uintptr_t{4095};
+  const std::uintptr_t end = (a + capacity) & ~std::uintptr_t{4095};
+  if (end > begin) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_DONTNEED);
+#endif
+}
+
 void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh) {
-  std::vector<std::int64_t> offset(slabs.size() + 1, 0);
-  for (std::size_t s = 0; s < slabs.size(); ++s)
+  if (slabs.empty()) {
+    if (normals) mesh.vertex_attributes.add<float>("normals", 3, 0);
+    return;
+  }
+  std::vector<std::int64_t> offset(slabs.size() + 1, 0), toff(slabs.size() + 1, 0);
+  for (std::size_t s = 0; s < slabs.size(); ++s) {
     offset[s + 1] = offset[s] + static_cast<std::int64_t>(slabs[s].points.size());
-  std::vector<std::int64_t> toff(slabs.size() + 1, 0);
-  for (std::size_t s = 0; s < slabs.size(); ++s)
     toff[s + 1] = toff[s] + static_cast<std::int64_t>(slabs[s].tris.size());
+  }
   if (offset.back() > std::int64_t{0x7fffffff})
     throw ParameterError("marching: more than 2^31 vertices; crop or downsample the image");
-  mesh.points.resize(static_cast<std::size_t>(offset.back()));
-  mesh.triangles.resize(static_cast<std::size_t>(toff.back()));
-  float* nrm = nullptr;
-  if (normals)
-    nrm = mesh.vertex_attributes.add<float>("normals", 3, mesh.points.size()).data();
-  parallel_for(0, static_cast<std::int64_t>(slabs.size()), 1, [&](std::int64_t b, std::int64_t e) {
-    for (std::int64_t s = b; s < e; ++s) {
-      auto& slab = slabs[static_cast<std::size_t>(s)];
-      const auto base = static_cast<std::int32_t>(offset[static_cast<std::size_t>(s)]);
-      const auto next = static_cast<std::int32_t>(offset[static_cast<std::size_t>(s) + 1]);
-      std::copy(slab.points.begin(), slab.points.end(), mesh.points.begin() + base);
-      if (nrm) std::copy(slab.normals.begin(), slab.normals.end(), nrm + 3 * std::int64_t{base});
-      Tri* out = mesh.triangles.data() + toff[static_cast<std::size_t>(s)];
-      for (const Tri& t : slab.tris) {
-        Tri r;
-        for (int k = 0; k < 3; ++k) r[k] = t[k] >= 0 ? t[k] + base : next + (-t[k] - 1);
-        *out++ = r;
-      }
-      slab = SlabMesh{};
+  // the first slab's arrays become the mesh's: only its foreign ids (last layer) are resolved
+  SlabMesh& first = slabs[0];
+  for (std::size_t t = first.foreign_from; t < first.tris.size(); ++t)
+    for (std::int32_t& id : first.tris[t])
+      if (id < 0) id = static_cast<std::int32_t>(offset[1] + (-std::int64_t{id} - 1));
+  if (slabs.size() > 1) {
+    first.points.resize(static_cast<std::size_t>(offset.back()));
+    first.tris.resize(static_cast<std::size_t>(toff.back()));
+    if (normals) first.normals.resize(3 * static_cast<std::size_t>(offset.back()));
+    // the others are copied behind it in pieces of 32 Ki elements, in parallel
+    struct Piece {
+      std::size_t slab;
+      bool tris;
+      std::size_t begin, end;
+    };
+    constexpr std::size_t kPiece = std::size_t{1} << 15;
+    std::vector<Piece> pieces;
+    for (std::size_t s = 1; s < slabs.size(); ++s) {
+      for (std::size_t b = 0; b < slabs[s].points.size(); b += kPiece)
+        pieces.push_back({s, false, b, std::min(b + kPiece, slabs[s].points.size())});
+      for (std::size_t b = 0; b < slabs[s].tris.size(); b += kPiece)
+        pieces.push_back({s, true, b, std::min(b + kPiece, slabs[s].tris.size())});
     }
-  });
+    parallel_for(0, static_cast<std::int64_t>(pieces.size()), 1, [&](std::int64_t b, std::int64_t e) {
+      for (std::int64_t q = b; q < e; ++q) {
+        const Piece& pc = pieces[static_cast<std::size_t>(q)];
+        const SlabMesh& slab = slabs[pc.slab];
+        const auto base = static_cast<std::int32_t>(offset[pc.slab]);
+        const auto next = static_cast<std::int32_t>(offset[pc.slab + 1]);
+        if (!pc.tris) {
+          std::copy(slab.points.begin() + static_cast<std::ptrdiff_t>(pc.begin),
+                    slab.points.begin() + static_cast<std::ptrdiff_t>(pc.end),
+                    first.points.begin() + base + static_cast<std::ptrdiff_t>(pc.begin));
+          if (normals)
+            std::copy(slab.normals.begin() + static_cast<std::ptrdiff_t>(3 * pc.begin),
+                      slab.normals.begin() + static_cast<std::ptrdiff_t>(3 * pc.end),
+                      first.normals.begin() + 3 * std::ptrdiff_t{base} + static_cast<std::ptrdiff_t>(3 * pc.begin));
+          continue;
+        }
+        Tri* out = first.tris.data() + toff[pc.slab] + static_cast<std::ptrdiff_t>(pc.begin);
+        for (std::size_t t = pc.begin; t < pc.end; ++t) {
+          const Tri& in = slab.tris[t];
+          Tri r;
+          for (int k = 0; k < 3; ++k) r[k] = in[k] >= 0 ? in[k] + base : next + (-in[k] - 1);
+          *out++ = r;
+        }
+      }
+    });
+    for (std::size_t s = 1; s < slabs.size(); ++s) slabs[s] = SlabMesh{};
+  }
+  release_unused_capacity(first.points);
+  release_unused_capacity(first.tris);
+  release_unused_capacity(first.normals);
+  mesh.points = std::move(first.points);
+  mesh.triangles = std::move(first.tris);
+  if (normals) mesh.vertex_attributes.add<float>("normals", 3, 0).swap(first.normals);
+  first = SlabMesh{};
 }
 
 } // namespace detail
@@ -189,114 +372,101 @@ template <class F> inline void for_bits(std::uint64_t word, std::int64_t w, F&& 
   }
 }
 
+/// A raw view of a slice-sized work array (storage in the extractor's WorkBuffer).
+template <class T> struct WorkArray {
+  T* p = nullptr;
+  T* data() const { return p; }
+  T& operator[](std::size_t i) const { return p[i]; }
+};
+
+/// Grows an output array through reserve_huge (so that a regrown array is still backed by huge
+/// pages) when fewer than `headroom` elements are left.
+template <class T> void ensure_headroom(std::vector<T>& v, std::size_t headroom) {
+  if (v.capacity() - v.size() >= headroom) return;
+  std::vector<T> bigger;
+  detail::reserve_huge(bigger, std::max(2 * v.capacity(), v.size() + headroom));
+  bigger.insert(bigger.end(), v.begin(), v.end());
+  v.swap(bigger);
+}
+
 class SlabExtractor {
 public:
-  SlabExtractor(SliceSource& src, float iso, const WorldMap& world, bool normals, bool owns_top)
-      : src_(src), iso_(iso), world_(world), normals_(normals), owns_top_(owns_top),
-        nx_(src.nx), ny_(src.ny), nz_(src.nz), words_((src.nx + 63) / 64) {
+  SlabExtractor(SliceSource& src, float iso, const WorldMap& world, bool normals)
+      : src_(src), iso_(iso), world_(world), normals_(normals), nx_(src.nx), ny_(src.ny),
+        nz_(src.nz), words_((src.nx + 63) / 64) {
+    // the five edge-id caches and the two sign-bit slices in one block (huge pages when large);
+    // entries are only read where the same slice wrote them, so nothing is initialised
     const auto n = static_cast<std::size_t>(nx_ * ny_);
+    const auto nw = static_cast<std::size_t>(ny_ * words_);
+    work_ = detail::WorkBuffer::take(2 * nw * sizeof(std::uint64_t) + 5 * n * sizeof(std::int32_t));
+    auto* sg = reinterpret_cast<std::uint64_t*>(work_.data());
+    auto* id = reinterpret_cast<std::int32_t*>(sg + 2 * nw);
     for (int a = 0; a < 2; ++a) {
-      xid_[a].resize(n);
-      yid_[a].resize(n);
-      signs_[a].resize(static_cast<std::size_t>(ny_ * words_));
+      signs_[a].p = sg + static_cast<std::size_t>(a) * nw;
+      xid_[a].p = id + static_cast<std::size_t>(2 * a) * n;
+      yid_[a].p = id + static_cast<std::size_t>(2 * a + 1) * n;
     }
-    zid_.resize(n);
+    zid_.p = id + 4 * n;
     // valid cell / x-edge bits (i < nx − 1) of the last word
     const std::int64_t rem = (nx_ - 1) - 64 * (words_ - 1);
     last_cells_ = rem >= 64 ? ~std::uint64_t{0} : (std::uint64_t{1} << rem) - 1;
   }
+  ~SlabExtractor() { detail::WorkBuffer::give_back(std::move(work_)); }
+  SlabExtractor(const SlabExtractor&) = delete;
+  SlabExtractor& operator=(const SlabExtractor&) = delete;
 
-  /// Extracts cell layers [k0, k1) (a slab of the parallel path).
-  SlabMesh run(std::int64_t k0, std::int64_t k1) {
-    int bot = 0, top = 1;
-    signs(k0, bot);
-    xy_vertices(k0, bot, true);
-    // estimate: the first slice's crossings are about 2/3 of a layer's vertices, about 2
-    // triangles a vertex; twice that, so that the arrays rarely regrow (pages that are reserved
-    // but never written cost no memory)
-    reserve(2 * static_cast<std::size_t>(out_.points.size() * 3 / 2 + 16) *
-            static_cast<std::size_t>(k1 - k0));
-    for (std::int64_t k = k0; k < k1; ++k) {
-      signs(k + 1, top);
-      xy_vertices(k + 1, top, k + 1 < k1 || owns_top_);
-      scan_z(k, bot, top);
-      cells(k, bot, top);
-      std::swap(bot, top);
-    }
-    return std::move(out_);
-  }
-
-  /// All `layers` cell layers in one output, slab by slab exactly as the parallel path does
-  /// (each slab's first slice makes its vertices, the previous slab's last layer refers to them
-  /// by foreign ids that are resolved in place), so the result is the same as the merge of the
-  /// parallel slabs, without the copy. `reserve_points` sizes the arrays up front.
-  SlabMesh run_all(std::int64_t layers, std::int64_t slab, std::size_t reserve_points) {
+  /// Cell layers [k0, k1) into one output, slab by slab (slabs [m·slab, (m + 1)·slab), k0 a
+  /// multiple of `slab`). Within a slab the vertices of slice k + 1 are made before the z-edges
+  /// and cells of layer k; the first slice of a slab is made at the slab's start, and the
+  /// previous slab's last layer refers to it by foreign ids, resolved in place. So the vertex
+  /// order depends on the slab size only, never on how the slabs are grouped into calls; with
+  /// `owns_top` false the top slice k1 stays foreign (id −(f+1): the f-th vertex of the call
+  /// that starts at k1, resolved by merge_slabs). The arrays are reserved for `reserve_points`
+  /// vertices (2 triangles a vertex) and regrown through huge pages when a layer nears the end.
+  template <class OnSlab>
+  SlabMesh run(std::int64_t k0, std::int64_t k1, std::int64_t slab, bool owns_top,
+               std::size_t reserve_points, OnSlab&& on_slab) {
     reserve(reserve_points);
     int bot = 0, top = 1;
-    signs(0, bot);
+    signs(k0, bot);
     std::size_t fix_from = 0; // first triangle of the previous slab's last layer
-    for (std::int64_t k0 = 0; k0 < layers; k0 += slab) {
-      const std::int64_t k1 = std::min(k0 + slab, layers);
+    std::size_t layer_points = 1024, layer_tris = 2048; // most a layer added so far, at least
+    for (std::int64_t s0 = k0; s0 < k1; s0 += slab) {
+      const std::int64_t s1 = std::min(s0 + slab, k1);
       const auto base = static_cast<std::int64_t>(out_.points.size());
-      xy_vertices(k0, bot, true);
-      if (k0 > 0) {
+      xy_vertices(s0, bot, true);
+      if (s0 > k0) {
         for (std::size_t t = fix_from; t < out_.tris.size(); ++t)
           for (std::int32_t& id : out_.tris[t])
             if (id < 0) id = static_cast<std::int32_t>(base + (-std::int64_t{id} - 1));
-        foreign_ = 0;
       }
-      for (std::int64_t k = k0; k < k1; ++k) {
+      foreign_ = 0;
+      for (std::int64_t k = s0; k < s1; ++k) {
+        const std::size_t p0 = out_.points.size(), t0 = out_.tris.size();
+        ensure_headroom(out_.points, 2 * layer_points);
+        ensure_headroom(out_.tris, 2 * layer_tris);
+        if (normals_) ensure_headroom(out_.normals, 6 * layer_points);
         signs(k + 1, top);
-        xy_vertices(k + 1, top, k + 1 < k1 || k1 == layers);
+        xy_vertices(k + 1, top, k + 1 < s1 || (s1 == k1 && owns_top));
         scan_z(k, bot, top);
-        if (k + 1 == k1) fix_from = out_.tris.size();
+        if (k + 1 == s1) fix_from = out_.tris.size();
         cells(k, bot, top);
         std::swap(bot, top);
+        layer_points = std::max(layer_points, out_.points.size() - p0);
+        layer_tris = std::max(layer_tris, out_.tris.size() - t0);
       }
       if (out_.points.size() > std::size_t{0x7fffffff})
         throw ParameterError("marching: more than 2^31 vertices; crop or downsample the image");
+      on_slab(s1 - s0);
     }
+    out_.foreign_from = owns_top ? out_.tris.size() : fix_from;
     return std::move(out_);
   }
 
   void reserve(std::size_t points) {
-    out_.points.reserve(points);
-    out_.tris.reserve(2 * points);
-    if (normals_) out_.normals.reserve(3 * points);
-    advise_huge_pages(out_.points.data(), out_.points.capacity() * sizeof(Vec3d));
-    advise_huge_pages(out_.tris.data(), out_.tris.capacity() * sizeof(Tri));
-    if (normals_) advise_huge_pages(out_.normals.data(), out_.normals.capacity() * sizeof(float));
-  }
-
-  // Large output arrays are first touched page by page; on Linux with transparent huge pages in
-  // "madvise" mode, asking for 2 MiB pages on the whole 2 MiB blocks of the reserved range saves
-  // most of those page faults (at most one partly used huge page of resident memory per array).
-  static void advise_huge_pages([[maybe_unused]] void* p, [[maybe_unused]] std::size_t bytes) {
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-    constexpr std::uintptr_t huge = std::uintptr_t{2} << 20;
-    const auto begin = (reinterpret_cast<std::uintptr_t>(p) + huge - 1) & ~(huge - 1);
-    const auto end = (reinterpret_cast<std::uintptr_t>(p) + bytes) & ~(huge - 1);
-    if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
-#endif
-  }
-
-  /// About how many vertices the whole surface has, from the x- and y-crossings of every
-  /// `stride`-th slice (sign bits only, no vertex is made).
-  std::size_t estimate_vertices(std::int64_t stride) {
-    std::uint64_t crossings = 0;
-    std::int64_t sampled = 0;
-    for (std::int64_t s = 0; s < nz_; s += stride, ++sampled) {
-      signs(s, 0);
-      const std::uint64_t* sg = signs_[0].data();
-      for (std::int64_t j = 0; j < ny_; ++j) {
-        const std::uint64_t* row = sg + j * words_;
-        for (std::int64_t w = 0; w < words_; ++w) {
-          crossings += std::uint64_t(std::popcount(x_crossings(row, w)));
-          if (j + 1 < ny_) crossings += std::uint64_t(std::popcount(row[w] ^ row[w + words_]));
-        }
-      }
-    }
-    return static_cast<std::size_t>(double(crossings) * 1.5 * double(nz_) / double(sampled));
+    detail::reserve_huge(out_.points, points);
+    detail::reserve_huge(out_.tris, 2 * points);
+    if (normals_) detail::reserve_huge(out_.normals, 3 * points);
   }
 
   bool saw_nan() const { return nan_; }
@@ -540,12 +710,13 @@ private:
   SliceSource& src_;
   float iso_;
   const WorldMap& world_;
-  bool normals_, owns_top_;
+  bool normals_;
   std::int64_t nx_, ny_, nz_;
   std::int64_t words_;           // 64-bit words of sign bits per row
   std::uint64_t last_cells_ = 0; // valid cell bits of a row's last word
-  std::vector<std::int32_t> xid_[2], yid_[2], zid_;
-  std::vector<std::uint64_t> signs_[2]; // sign bits of the bottom / top slice, per row
+  detail::WorkBuffer work_;            // storage of the edge-id caches and sign bits
+  WorkArray<std::int32_t> xid_[2], yid_[2], zid_;
+  WorkArray<std::uint64_t> signs_[2]; // sign bits of the bottom / top slice, per row
   std::vector<LocalTri> scratch_;
   detail::mc33::Derived derived_{};
   std::int32_t derived_ids_[detail::mc33::kMaxDerived] = {};
@@ -553,6 +724,76 @@ private:
   std::int32_t foreign_ = 0;
   bool nan_ = false;
 };
+
+/// Estimated vertices of each cell layer of the effective grid: 1.5 × the x- and y-crossings of
+/// the nearest sampled image slice below (about 33 slices, sign bits only; runs in parallel).
+std::vector<double> layer_vertex_estimate(ImageView<const float> image, float iso, int pad,
+                                          std::int64_t layers) {
+  const auto& g = image.geometry;
+  const std::int64_t nx = g.size[0], ny = g.size[1], nz = g.size[2];
+  const std::int64_t stride = std::max<std::int64_t>(4, nz / 32);
+  const std::int64_t samples = (nz + stride - 1) / stride;
+  const std::int64_t words = (nx + 63) / 64;
+  const std::int64_t rem = (nx - 1) - 64 * (words - 1); // valid x-edge bits of a row's last word
+  const std::uint64_t last = rem >= 64 ? ~std::uint64_t{0} : (std::uint64_t{1} << rem) - 1;
+  const auto counts = parallel_map_chunks<std::uint64_t>(0, samples, 1, [&](std::int64_t c, std::int64_t) {
+    std::vector<std::uint64_t> rows(static_cast<std::size_t>(2 * words) + 1, 0);
+    std::uint64_t* prev = rows.data();
+    std::uint64_t* cur = prev + words;
+    const float* slice = image.data + c * stride * nx * ny;
+    bool nan = false;
+    std::uint64_t n = 0;
+    for (std::int64_t j = 0; j < ny; ++j) {
+      row_signs(slice + j * nx, nx, iso, cur, nan);
+      for (std::int64_t w = 0; w < words; ++w) {
+        const std::uint64_t next = w + 1 < words ? cur[w + 1] : 0;
+        std::uint64_t x = cur[w] ^ ((cur[w] >> 1) | (next << 63));
+        if (w + 1 == words) x &= last;
+        n += std::uint64_t(std::popcount(x));
+        if (j > 0) n += std::uint64_t(std::popcount(cur[w] ^ prev[w]));
+      }
+      std::swap(prev, cur);
+    }
+    return n;
+  });
+  std::vector<double> est(static_cast<std::size_t>(layers));
+  for (std::int64_t k = 0; k < layers; ++k) {
+    const std::int64_t z = std::clamp<std::int64_t>(k - pad, 0, nz - 1);
+    est[static_cast<std::size_t>(k)] = 1.5 * double(counts[static_cast<std::size_t>(z / stride)]);
+  }
+  return est;
+}
+
+/// Cuts the slabs [m·slab, (m + 1)·slab) of `layers` cell layers into `parts` (≤ slabs) runs of
+/// whole slabs of about equal estimated cost (a cost per voxel of a layer plus one per estimated
+/// vertex); returns the parts + 1 layer boundaries.
+std::vector<std::int64_t> balanced_parts(const std::vector<double>& est, std::int64_t slab,
+                                         std::int64_t parts, std::int64_t voxels_per_layer) {
+  constexpr double kVoxelCost = 1.0, kVertexCost = 100.0; // relative, measured (see the header)
+  const auto layers = static_cast<std::int64_t>(est.size());
+  std::vector<double> cum(1, 0.0); // cost before each slab boundary
+  for (std::int64_t k0 = 0; k0 < layers; k0 += slab) {
+    double c = 0;
+    for (std::int64_t k = k0; k < std::min(k0 + slab, layers); ++k)
+      c += kVoxelCost * double(voxels_per_layer) + kVertexCost * est[static_cast<std::size_t>(k)];
+    cum.push_back(cum.back() + c);
+  }
+  const auto slabs = static_cast<std::int64_t>(cum.size()) - 1;
+  std::vector<std::int64_t> bounds(1, 0);
+  std::int64_t m = 0;
+  for (std::int64_t p = 1; p < parts; ++p) {
+    // the slab boundary nearest the target, after the previous one and leaving one slab for
+    // every later part
+    const double target = cum.back() * double(p) / double(parts);
+    const std::int64_t hi = slabs - (parts - p);
+    ++m;
+    while (m + 1 <= hi && cum[static_cast<std::size_t>(m + 1)] <= target) ++m;
+    if (m + 1 <= hi && cum[static_cast<std::size_t>(m + 1)] - target < target - cum[static_cast<std::size_t>(m)]) ++m;
+    bounds.push_back(std::min(m * slab, layers));
+  }
+  bounds.push_back(layers);
+  return bounds;
+}
 
 } // namespace
 
@@ -564,40 +805,40 @@ TriMesh marching_cubes(ImageView<const float> image, float iso, const MarchingCu
   const int pad = opt.cap ? 1 : 0;
   const WorldMap world(image.geometry, pad);
   const std::int64_t layers = image.geometry.size[2] + 2 * pad - 1;
+  const std::int64_t slab = opt.slab_layers;
+  const std::int64_t voxels_per_layer = (image.geometry.size[0] + 2 * pad) * (image.geometry.size[1] + 2 * pad);
   Progress& progress = opt.progress ? *opt.progress : Progress::none();
+  progress.check();
+  TriMesh mesh;
+  // One part per thread, each a run of whole slabs of about equal estimated cost, extracted by
+  // one extractor into one output (part 0 straight into the arrays that become the mesh's,
+  // reserved for the whole surface); the other parts are then copied behind it in parallel.
+  const std::int64_t slabs = (layers + slab - 1) / slab;
+  const std::int64_t parts = std::clamp<std::int64_t>(thread_count(), 1, slabs);
+  const std::vector<double> est = layer_vertex_estimate(image, iso, pad, layers);
+  const std::vector<std::int64_t> bounds = balanced_parts(est, slab, parts, voxels_per_layer);
+  auto reserve_for = [&](std::int64_t k0, std::int64_t k1) {
+    double v = 0;
+    for (std::int64_t k = k0; k < k1; ++k) v += est[static_cast<std::size_t>(k)];
+    return static_cast<std::size_t>(1.25 * v) + 4096;
+  };
+  std::vector<SlabMesh> out(static_cast<std::size_t>(parts));
   std::atomic<std::int64_t> done{0};
   std::atomic<bool> nan{false};
-  TriMesh mesh;
-  if (thread_count() <= 1) {
-    // one thread: the slabs in sequence into one output, its arrays sized from a sample of
-    // every 8th slice and moved into the mesh (no merge copy, the same result)
-    progress.check();
-    SliceSource src(image, iso, opt.cap);
-    SlabExtractor ex(src, iso, world, opt.compute_normals, true);
-    const std::size_t estimate = ex.estimate_vertices(8);
-    SlabMesh m = ex.run_all(layers, opt.slab_layers, estimate + estimate / 2 + 1024);
-    if (ex.saw_nan()) throw InputError("marching_cubes: the image contains NaN samples");
-    mesh.points = std::move(m.points);
-    mesh.triangles = std::move(m.tris);
-    if (opt.compute_normals) {
-      auto& nrm = mesh.vertex_attributes.add<float>("normals", 3, mesh.points.size());
-      nrm.swap(m.normals);
+  parallel_for(0, parts, 1, [&](std::int64_t p0, std::int64_t p1) {
+    for (std::int64_t p = p0; p < p1; ++p) {
+      progress.check();
+      const std::int64_t k0 = bounds[static_cast<std::size_t>(p)], k1 = bounds[static_cast<std::size_t>(p) + 1];
+      SliceSource src(image, iso, opt.cap);
+      SlabExtractor ex(src, iso, world, opt.compute_normals);
+      out[static_cast<std::size_t>(p)] =
+          ex.run(k0, k1, slab, k1 == layers, p == 0 ? reserve_for(0, layers) : reserve_for(k0, k1),
+                 [&](std::int64_t n) { progress.report(double(done += n) / double(layers), "marching cubes"); });
+      if (ex.saw_nan()) nan = true;
     }
-    progress.report(1.0, "marching cubes");
-    return mesh;
-  }
-  auto slabs = parallel_map_chunks<SlabMesh>(
-      0, layers, opt.slab_layers, [&](std::int64_t k0, std::int64_t k1) {
-        progress.check();
-        SliceSource src(image, iso, opt.cap);
-        SlabExtractor ex(src, iso, world, opt.compute_normals, k1 == layers);
-        SlabMesh m = ex.run(k0, k1);
-        if (ex.saw_nan()) nan = true;
-        progress.report(double(done += k1 - k0) / double(layers), "marching cubes");
-        return m;
-      });
+  });
   if (nan) throw InputError("marching_cubes: the image contains NaN samples");
-  detail::merge_slabs(slabs, opt.compute_normals, mesh);
+  detail::merge_slabs(out, opt.compute_normals, mesh);
   return mesh;
 }
 

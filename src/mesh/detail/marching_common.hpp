@@ -5,7 +5,9 @@
 #include "anatomesh/image/image.hpp"
 #include "anatomesh/mesh/trimesh.hpp"
 
+#include <algorithm>
 #include <array>
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
@@ -15,14 +17,83 @@ namespace anatomesh::detail {
 /// axis with fewer than 2 samples.
 void check_iso_input(const ImageGeometry& g, double iso, bool cap, const char* what);
 
+/// Fresh memory for large work arrays. In this kind of pass a first touch of a 4 KiB page costs
+/// more than the work done on it (measured on the project's VM: 15–30 µs a fault, i.e. a 1 MiB
+/// edge cache costs about 5 ms before the first vertex is written), so blocks of 256 KiB or more
+/// are mapped directly, aligned to 2 MiB and advised for transparent huge pages (Linux "madvise"
+/// mode; one fault and one 2 MiB clear per huge page). Smaller blocks come from the heap. The
+/// contents are unspecified; not copyable. `take` / `give_back` reuse a per-thread cache of two
+/// blocks, so that repeated calls do not fault their work arrays in again.
+class WorkBuffer {
+public:
+  WorkBuffer() = default;
+  explicit WorkBuffer(std::size_t bytes);
+  /// A cached block of this thread of at least `bytes` (and not much more), else a new one.
+  static WorkBuffer take(std::size_t bytes);
+  /// Keeps `b` in this thread's cache (replacing a smaller block) or frees it.
+  static void give_back(WorkBuffer&& b);
+  WorkBuffer(WorkBuffer&& o) noexcept;
+  WorkBuffer& operator=(WorkBuffer&& o) noexcept;
+  WorkBuffer(const WorkBuffer&) = delete;
+  WorkBuffer& operator=(const WorkBuffer&) = delete;
+  ~WorkBuffer();
+  std::byte* data() const { return data_; }
+  std::size_t size() const { return size_; }
+
+private:
+  void release();
+  std::byte* data_ = nullptr;
+  std::size_t size_ = 0;
+  std::size_t mapped_ = 0; ///< length of the mapping (0: heap block)
+};
+
+/// Hints the kernel to back the whole 2 MiB blocks of [p, p + bytes) with huge pages (Linux; a
+/// no-op elsewhere). When the range is a fresh glibc chunk mapped on its own at a 2 MiB boundary
+/// (what reserve_huge asks for), its first block, where malloc's header already sits on a 4 KiB
+/// page, is swapped for a huge page with the same contents (mremap), so that it too is faulted
+/// once instead of 512 times.
+void advise_huge_pages(void* p, std::size_t bytes);
+
+/// `v.reserve(n)` for a vector that is still empty. A reservation of 1 MiB or more is rounded up
+/// so that glibc maps it on its own as a whole number of 2 MiB blocks (which the kernel aligns)
+/// and at least 34 MiB (above glibc's largest dynamic mmap threshold, so that it is never carved
+/// from a heap that free() trims and the next call faults in again); it is advised for huge
+/// pages, so its first touch costs one fault per 2 MiB instead of 512. Only address space is
+/// reserved: pages that are never written cost no memory.
+template <class T> void reserve_huge(std::vector<T>& v, std::size_t n) {
+  constexpr std::size_t huge = std::size_t{2} << 20;
+  std::size_t bytes = n * sizeof(T);
+  if (bytes >= (std::size_t{1} << 20)) {
+    bytes = std::max(bytes + 4096, std::size_t{17} * huge);
+    bytes = (bytes + huge - 1) / huge * huge - 4096; // + malloc header → k · 2 MiB
+    n = bytes / sizeof(T);
+  }
+  v.reserve(n);
+  if (v.capacity() * sizeof(T) >= (std::size_t{1} << 20))
+    advise_huge_pages(v.data(), v.capacity() * sizeof(T));
+}
+
+/// Gives the whole pages of [p + used, p + capacity) back to the system (Linux, blocks of 1 MiB or
+/// more; a no-op elsewhere): the unused tail of the last huge page of an output reserved through
+/// reserve_huge would otherwise stay resident (up to 2 MiB an array). The range reads as zeros
+/// afterwards and faults in again if it is written.
+void release_unused_pages(void* p, std::size_t used, std::size_t capacity);
+template <class T> void release_unused_capacity(std::vector<T>& v) {
+  release_unused_pages(v.data(), v.size() * sizeof(T), v.capacity() * sizeof(T));
+}
+
 /// Slices of the effective grid: the image itself, or (cap) the image with one virtual voxel of
 /// padding on every side. A pad sample next to an in-image sample v takes 2·iso − v when v > iso
 /// (so the crossing lies half a voxel outside) and iso otherwise; pad samples with no in-image
 /// neighbour take iso. Values equal to iso count as below, so the pad is always outside.
-/// With cap, slices are materialised in a ring of 4 (s−1 … s+2 may be live at once).
+/// With cap, slices are materialised in a ring of 4 (s−1 … s+2 may be live at once) held in one
+/// WorkBuffer.
 class SliceSource {
 public:
   SliceSource(ImageView<const float> image, float iso, bool cap);
+  ~SliceSource();
+  SliceSource(const SliceSource&) = delete;
+  SliceSource& operator=(const SliceSource&) = delete;
   /// Effective slice s (0 ≤ s < nz), nx·ny samples, x fastest.
   const float* slice(std::int64_t s);
   std::int64_t nx = 0, ny = 0, nz = 0;
@@ -33,7 +104,8 @@ private:
   float iso_;
   int pad_;
   std::int64_t inx_ = 0, iny_ = 0, inz_ = 0;
-  std::array<std::vector<float>, 4> ring_;
+  WorkBuffer ring_buffer_;
+  std::array<float*, 4> ring_{};
   std::array<std::int64_t, 4> tag_{-1, -1, -1, -1};
 };
 
@@ -52,9 +124,13 @@ struct SlabMesh {
   std::vector<Vec3d> points;
   std::vector<float> normals; ///< 3 per point when normals are computed
   std::vector<Tri> tris;
+  std::size_t foreign_from = 0; ///< triangles before this one hold no foreign id
 };
 
-/// Concatenates slabs in order into `mesh` (ids remapped), adding "normals" when asked.
+/// Concatenates slabs in order into `mesh` (ids remapped), adding "normals" when asked. The
+/// first slab's arrays are moved into the mesh (reserve them for the whole surface, through
+/// reserve_huge, to make the merge a parallel copy of the others behind them); `slabs` is left
+/// empty.
 void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh);
 
 } // namespace anatomesh::detail
