@@ -79,6 +79,7 @@ TEST(FilterCli, BadParametersNameTheParameter) {
       {"filter gvf " + in + " " + out + " --tolerance 1e-4", "--tolerance"},
       {"filter gvf " + in + " " + out + " --solver cg --cycles 5", "--cycles"},
       {"filter gvf " + in + " " + out + " --solver multigrid --time-step 0.1", "--time-step"},
+      {"filter gvf " + in + " " + out + " --solver mgcg --iterations 50", "--cycles"},
       {"filter gaussian " + in + " " + out + " --cycles 3", "--cycles"},
       {"filter resample " + in + " " + out, "--spacing"},
       {"filter resample " + in + " " + out + " --spacing 1,0,1", "spacing"},

@@ -136,6 +136,9 @@ private:
         throw ParameterError("--cycles needs --solver multigrid or mgcg");
       if (time_step_ && steady)
         throw ParameterError("--time-step applies to --solver explicit only");
+      if (iterations_ && (solver_ == "multigrid" || solver_ == "mgcg"))
+        throw ParameterError("--iterations does not apply to --solver " + solver_ +
+                             "; its cap is --cycles");
     }
     only(!spacing_.empty(), "--spacing", {"resample"});
     only(nearest_, "--nearest", {"resample"});
