@@ -6,11 +6,14 @@
 #include "support/paths.hpp"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <Eigen/Geometry>
 
 #include <algorithm>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <string>
 
 using namespace anatomesh;
@@ -92,6 +95,80 @@ TEST(SegmentSimplexForceCli, BadForceOptionsExitOneWithOneLineErrors) {
       {"--external-force gradient --edges " + q(small), "--edges"},
       {"--external-force distance --edges " + q(small), "small.nii.gz"},
       {"--external-force distance --edges " + q(c.dir / "missing.nii.gz"), "missing.nii.gz"},
+  };
+  for (const auto& [args, names] : cases) {
+    const auto r = run_cli("segment simplex " + q(c.image) + " " + q(out) + " --init " + c.init +
+                           " " + args + " --quiet");
+    EXPECT_EQ(r.exit_code, 1) << args << ": " << r.err;
+    EXPECT_NE(r.err.find(names), std::string::npos) << args << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << args << ": " << r.err;
+    EXPECT_FALSE(fs::exists(out)) << args;
+  }
+}
+
+TEST(SegmentSimplexAdaptCli, AdaptiveMeshLevelsReportVerticesPerLevelAndTopologyEvents) {
+  // --adapt with two levels on the oblique, anisotropic ellipsoid: the coarse level runs on a
+  // mesh adapted to 2 × the target edge, the fine one on the target; the JSON summary gives
+  // vertices and adaptation counts per level, the trace notes every topology change in place,
+  // and the result still matches the exact labels.
+  const Case c = write_case("simplex_adapt_cli");
+  const fs::path out = c.dir / "adapt.vtp", lab = c.dir / "adapt.nii.gz", tr = c.dir / "trace.json";
+  const double target = 1.5;
+  const auto r = run_cli("segment simplex " + q(c.image) + " " + q(out) + " --init " + c.init +
+                         " --range 3 --levels 2 --vertices 2000 --adapt --target-edge " +
+                         std::to_string(target) + " --adapt-every 20 --adapt-rounds 2" +
+                         " --labels-out " + q(lab) + " --trace " + q(tr) + " --json --force");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["mesh_levels"].size(), 2u);
+  const auto& coarse = j["mesh_levels"][0];
+  const auto& fine = j["mesh_levels"][1];
+  EXPECT_EQ(coarse["level"], 1);
+  EXPECT_EQ(fine["level"], 0);
+  EXPECT_LT(2 * coarse["vertices_end"].get<int>(), fine["vertices_end"].get<int>());
+  EXPECT_EQ(fine["vertices_end"], j["vertices"]);
+  const auto& ad = j["adaptation"];
+  EXPECT_EQ(ad["enabled"], true);
+  EXPECT_EQ(ad["refine_levels"], "adapt");
+  EXPECT_EQ(ad["global_refinements"], 0);
+  EXPECT_EQ(ad["adaptations"].get<int>(),
+            coarse["adaptations"].get<int>() + fine["adaptations"].get<int>());
+  EXPECT_GE(ad["adaptations"].get<int>(), 2); // at least the two level starts
+  EXPECT_NEAR(j["edge_mm"]["median"].get<double>(), target, 0.3 * target);
+  EXPECT_NEAR(coarse["edge_mm"]["median"].get<double>(), 2 * target, 0.35 * 2 * target);
+  std::ifstream in(tr);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const auto trace = nlohmann::json::parse(ss.str());
+  int events = 0, iterations = 0;
+  for (const auto& e : trace) {
+    if (e.contains("event")) {
+      ++events;
+      EXPECT_EQ(e["event"], "adapt");
+      EXPECT_EQ(e["after_trace_records"].get<int>(), iterations);
+      EXPECT_GT(e["vertices_after"].get<int>(), 0);
+    } else {
+      ++iterations;
+    }
+  }
+  EXPECT_EQ(events, ad["adaptations"].get<int>());
+  EXPECT_EQ(iterations, j["iterations"].get<int>());
+  const Image<float> labels = to_float(read_image(lab.string()));
+  EXPECT_GE(dice(labels, c.ph.labels), 0.95);
+}
+
+TEST(SegmentSimplexAdaptCli, BadAdaptOptionsExitOneWithOneLineErrors) {
+  const Case c = write_case("simplex_adapt_cli_bad", 20);
+  const fs::path out = c.dir / "bad.vtp";
+  const std::pair<std::string, std::string> cases[] = {
+      {"--target-edge -1", "--target-edge"},
+      {"--target-edge nan", "--target-edge"},
+      {"--adapt --adapt-every -3", "--adapt-every"},
+      {"--adapt --adapt-rounds 5000", "--adapt-rounds"},
+      {"--adapt --adapt-curvature 4", "--adapt-curvature"},
+      {"--adapt --adapt-elongation 0.5", "--adapt-elongation"},
+      {"--refine-levels sometimes", "--refine-levels"},
+      {"--refine-levels adapt", "--refine-levels"},
   };
   for (const auto& [args, names] : cases) {
     const auto r = run_cli("segment simplex " + q(c.image) + " " + q(out) + " --init " + c.init +

@@ -2,6 +2,7 @@
 
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/deform/simplex_segment.hpp"
+#include "anatomesh/deform/simplex_topology.hpp"
 #include "anatomesh/image/filters.hpp"
 #include "anatomesh/io/image_io.hpp"
 #include "anatomesh/io/mesh_io.hpp"
@@ -117,6 +118,29 @@ void add_simplex_options(CLI::App* s, SimplexArgs& a) {
       ->check(CLI::Range(1, 4))->default_val(1);
   s->add_option("--iterations", a.iterations, "iterations of the local stage per level")
       ->default_val(200);
+  s->add_flag("--adapt", a.adapt,
+             "adapt the mesh during the deformation (TO1 splits of large, elongated or curved "
+             "faces, TO1^-1 merges of small ones, TO2 degree balancing) to --target-edge");
+  s->add_option("--target-edge", a.target_edge,
+                "wanted edge length at the finest level, mm (> 0; implies --adapt; default with "
+                "--adapt: the initial mesh's mean edge at the vertex count of --vertices)");
+  s->add_option("--adapt-every", a.adapt_every,
+                "adapt after every N iterations of the local stage (0..100000; 0 = only at the "
+                "start of each level)")
+      ->default_val(20);
+  s->add_option("--adapt-rounds", a.adapt_rounds, "adaptations per level at most (0..1000)")
+      ->default_val(3);
+  s->add_option("--adapt-curvature", a.adapt_curvature,
+                "also split faces whose size relative to the curvature radius (sqrt(area)*|H|) "
+                "exceeds this angle, rad (0 = off, up to pi; 0.3-0.6 refines tips)")
+      ->default_val(0.0);
+  s->add_option("--adapt-elongation", a.adapt_elongation,
+                "also split faces more elongated than this (0 = off, else > 1)")
+      ->default_val(3.0);
+  s->add_option("--refine-levels", a.refine_levels,
+                "mesh levels of coarse-to-fine: global (dual, 1-to-4 subdivision, dual: x4 "
+                "vertices per level up to --vertices), adapt (adapt to 2^l x the target edge at "
+                "the start of level l) or off; default adapt with --adapt, else global");
   s->add_option("--labels-out", a.labels_out, "voxelise the result on the image grid");
   s->add_option("--trace", a.trace, "per-iteration trace (JSON)");
 }
@@ -151,6 +175,22 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
   const auto inside = model(a.inside, "--inside"), outside = model(a.outside, "--outside");
   if (!(a.band >= 0) || !std::isfinite(a.band))
     throw ParameterError("--band: must be >= 0 mm");
+  const bool adapt = a.adapt || a.target_edge != 0;
+  if (!(a.target_edge >= 0) || !std::isfinite(a.target_edge))
+    throw ParameterError("--target-edge: must be > 0 mm");
+  if (a.adapt_every < 0 || a.adapt_every > 100000)
+    throw ParameterError("--adapt-every: must be in [0, 100000] iterations");
+  if (a.adapt_rounds < 0 || a.adapt_rounds > 1000)
+    throw ParameterError("--adapt-rounds: must be in [0, 1000]");
+  if (!(a.adapt_curvature >= 0 && a.adapt_curvature <= 3.14159265358979))
+    throw ParameterError("--adapt-curvature: must be in [0, pi] rad (0 = off)");
+  if (!(a.adapt_elongation == 0 || (a.adapt_elongation > 1 && std::isfinite(a.adapt_elongation))))
+    throw ParameterError("--adapt-elongation: must be 0 (off) or > 1");
+  const std::string refine = a.refine_levels.empty() ? (adapt ? "adapt" : "global") : a.refine_levels;
+  if (refine != "global" && refine != "adapt" && refine != "off")
+    throw ParameterError("--refine-levels: '" + a.refine_levels + "' (allowed: global, adapt, off)");
+  if (refine == "adapt" && !adapt)
+    throw ParameterError("--refine-levels: 'adapt' needs --adapt or --target-edge");
   SimplexDeformOptions opt;
   opt.scheme = parse_scheme(a.scheme);
   opt.internal.regularity = parse_regularity(a.regularity);
@@ -188,6 +228,17 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
     auto t = ctx.time(Phase::read);
     mesh = initial_mesh(a, img.geometry(), coarse);
   }
+  // Default target edge: the mean edge of the initial mesh at the vertex count of --vertices
+  // (the coarse mesh's edges halve with each icosphere level up to the fine one).
+  double target_edge = a.target_edge;
+  if (adapt && target_edge == 0) {
+    const auto e = edge_lengths(mesh);
+    double s = 0;
+    for (double x : e) s += x;
+    target_edge = (e.empty() ? 1.0 : s / static_cast<double>(e.size())) /
+                  std::pow(2.0, a.init.empty() ? 0 : fine_level - coarse);
+  }
+  const std::size_t vertices_initial = mesh.vertex_count();
   SimplexSegmentResult res;
   {
     auto t = ctx.time(Phase::compute);
@@ -206,11 +257,40 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
     so.region = {.inside = inside, .outside = outside, .band_mm = a.band};
     so.distance.edges = a.edges.empty() ? nullptr : &edges;
     so.deform = opt;
-    so.target_vertices = static_cast<std::size_t>(a.vertices);
+    so.target_vertices = refine == "global" ? static_cast<std::size_t>(a.vertices) : 0;
+    if (adapt)
+      so.adapt = {.target_edge_mm = target_edge,
+                  .every = a.adapt_every,
+                  .rounds = a.adapt_rounds,
+                  .at_levels = refine == "adapt",
+                  .curvature_angle = a.adapt_curvature,
+                  .max_elongation = a.adapt_elongation};
     res = simplex_segment(img, std::move(mesh), so, ctx.progress());
   }
+  auto edge_json = [](const EdgeLengthStats& e) {
+    return nlohmann::json{{"min", e.min},       {"p05", e.p05}, {"median", e.median},
+                          {"mean", e.mean},     {"p95", e.p95}, {"max", e.max}};
+  };
+  auto event_json = [&](const SimplexTopologyEvent& e) {
+    return nlohmann::json{{"level", e.level},
+                          {"event", e.global_refinement ? "global-refinement" : "adapt"},
+                          {"at_level_start", e.level_start},
+                          {"after_trace_records", e.trace_index},
+                          {"vertices_before", e.vertices_before},
+                          {"vertices_after", e.vertices_after},
+                          {"splits", e.ops.splits},
+                          {"merges", e.ops.merges},
+                          {"exchanges", e.ops.exchanges},
+                          {"target_edge_mm", e.target_edge_mm},
+                          {"edge_mm", edge_json(e.edges)}};
+  };
   nlohmann::json trace = nlohmann::json::array();
-  for (std::size_t k = 0; k < res.trace.size(); ++k) {
+  std::size_t next_event = 0;
+  for (std::size_t k = 0; k <= res.trace.size(); ++k) {
+    // Topology changes appear in the trace where they happened, as {"event": ...} records.
+    while (next_event < res.topology.size() && res.topology[next_event].trace_index == k)
+      trace.push_back(event_json(res.topology[next_event++]));
+    if (k == res.trace.size()) break;
     const auto& r = res.trace[k];
     nlohmann::json T = nlohmann::json::array();
     for (int i = 0; i < 4; ++i)
@@ -228,12 +308,44 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
   ctx.progress().finish_line();
   const TriMesh out = mesh.to_triangles();
   const auto topo = mesh_topology(out);
+  nlohmann::json levels = nlohmann::json::array();
+  int adaptations = 0, splits = 0, merges = 0, exchanges = 0;
+  for (const auto& l : res.levels) {
+    levels.push_back({{"level", l.level},
+                      {"vertices_start", l.vertices_start},
+                      {"vertices_end", l.vertices_end},
+                      {"iterations", l.iterations},
+                      {"converged", l.converged},
+                      {"adaptations", l.adaptations},
+                      {"splits", l.splits},
+                      {"merges", l.merges},
+                      {"exchanges", l.exchanges},
+                      {"edge_mm", edge_json(l.edges)}});
+    adaptations += l.adaptations;
+    splits += l.splits;
+    merges += l.merges;
+    exchanges += l.exchanges;
+  }
+  int global_refinements = 0;
+  for (const auto& e : res.topology) global_refinements += e.global_refinement;
   nlohmann::json metrics = {{"vertices", mesh.vertex_count()},
+                            {"vertices_initial", vertices_initial},
                             {"iterations", iterations},
                             {"converged", converged},
                             {"area_mm2", mesh_area(out)},
                             {"volume_mm3", mesh_volume(out)},
-                            {"genus", topo.genus}};
+                            {"genus", topo.genus},
+                            {"mesh_levels", levels},
+                            {"adaptation",
+                             {{"enabled", adapt},
+                              {"target_edge_mm", adapt ? target_edge : 0.0},
+                              {"refine_levels", refine},
+                              {"adaptations", adaptations},
+                              {"splits", splits},
+                              {"merges", merges},
+                              {"exchanges", exchanges},
+                              {"global_refinements", global_refinements}}},
+                            {"edge_mm", edge_json(edge_length_stats(mesh))}};
   {
     auto t = ctx.time(Phase::write);
     write_mesh(out, a.out_mesh, {.force = ctx.force()});
@@ -245,7 +357,15 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
                              {"damping", a.damping}, {"rigidity", a.rigidity},
                              {"sigma_mm", a.sigma},  {"range_mm", a.range},
                              {"levels", a.levels},   {"iterations", a.iterations},
-                             {"polarity", a.polarity}, {"external_force", a.external}};
+                             {"polarity", a.polarity}, {"external_force", a.external},
+                             {"adapt", adapt},       {"refine_levels", refine}};
+    if (adapt) {
+      params["target_edge_mm"] = target_edge;
+      params["adapt_every"] = a.adapt_every;
+      params["adapt_rounds"] = a.adapt_rounds;
+      params["adapt_curvature_rad"] = a.adapt_curvature;
+      params["adapt_elongation"] = a.adapt_elongation;
+    }
     ctx.write_sidecar(a.out_mesh, {a.image}, params, metrics);
   }
   nlohmann::json j = ctx.summary();

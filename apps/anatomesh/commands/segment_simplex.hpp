@@ -17,6 +17,12 @@ struct SimplexArgs {
   // External-force options (engineer D): --window LO,HI, --inside/--outside MEAN,SD, --edges, --band.
   std::string window, inside, outside, edges;
   double band = 0;
+  // Adaptive refinement / mesh levels (engineer E): --adapt, --target-edge, --adapt-every,
+  // --adapt-rounds, --adapt-curvature, --adapt-elongation, --refine-levels.
+  bool adapt = false;
+  double target_edge = 0, adapt_curvature = 0, adapt_elongation = 3.0;
+  int adapt_every = 20, adapt_rounds = 3;
+  std::string refine_levels;
 };
 
 void add_simplex_options(CLI::App* sub, SimplexArgs& a);
