@@ -27,6 +27,14 @@ void set_log_moments(EmClass& c) {
   c.sigma_log = c.sigma / c.mean;
 }
 
+void check_mrf(double lambda, int sweeps) {
+  if (!(lambda >= 0) || !(lambda <= 10))
+    throw ParameterError("--mrf: " + std::to_string(lambda) + " is out of range (allowed 0..10)");
+  if (sweeps < 0 || sweeps > 100)
+    throw ParameterError("--mrf-iterations: " + std::to_string(sweeps) +
+                         " is out of range (allowed 0..100)");
+}
+
 } // namespace
 
 EmSegmenter::EmSegmenter(const Image<float>& image, const Image<std::uint8_t>* mask,
@@ -46,6 +54,7 @@ EmSegmenter::EmSegmenter(const Image<float>& image, const Image<std::uint8_t>* m
   if (!(o.bias_smoothness_mm > 0) || !(o.bias_smoothness_mm <= 1e4))
     throw ParameterError("--bias-smoothness: " + std::to_string(o.bias_smoothness_mm) +
                          " mm is out of range (allowed 0 < sigma <= 10000)");
+  check_mrf(o.mrf_strength, o.mrf_iterations);
   if (image.empty()) throw InputError("EM: the image is empty");
   if (geometry_.size[3] != 1) throw InputError("EM: 4D images are not supported (one frame at a time)");
   if (mask && mask->count() != image.count())
@@ -317,29 +326,151 @@ EmResult EmSegmenter::run(Progress& progress) {
   return result();
 }
 
-EmResult EmSegmenter::result() const {
+std::vector<std::uint8_t> EmSegmenter::hard_labels(EmLabelRule rule, double lambda,
+                                                    int sweeps) const {
   const auto K = static_cast<std::size_t>(options_.classes);
-  EmResult r;
+  const auto M = static_cast<std::int64_t>(y_.size());
+  // Data term D_nj (log-likelihood up to a constant) of the label rule.
+  std::vector<double> bias(K), inv(K), mu(K);
+  double pooled = 0, total = 0;
+  for (const auto& c : classes_) {
+    pooled += c.prior * c.sigma * c.sigma;
+    total += c.prior;
+  }
+  const double sp = std::max(std::sqrt(pooled / total), sigma_floor_);
+  for (std::size_t j = 0; j < K; ++j) {
+    const auto& c = classes_[j];
+    mu[j] = c.mean;
+    if (rule == EmLabelRule::posterior) {
+      inv[j] = 1.0 / c.sigma;
+      bias[j] = std::log(c.prior) - std::log(c.sigma);
+    } else {
+      inv[j] = 1.0 / sp;
+      bias[j] = 0;
+    }
+  }
+  std::vector<float> data(static_cast<std::size_t>(M) * K), q(data.size());
+  const auto normalise = [K](const double* l, float* out) {
+    double mx = -1e300;
+    for (std::size_t j = 0; j < K; ++j) mx = std::max(mx, l[j]);
+    double s = 0;
+    double e[16];
+    for (std::size_t j = 0; j < K; ++j) s += (e[j] = std::exp(l[j] - mx));
+    for (std::size_t j = 0; j < K; ++j) out[j] = static_cast<float>(e[j] / s);
+  };
+  parallel_for(0, M, grain, [&](std::int64_t a, std::int64_t b) {
+    double l[16];
+    for (std::int64_t n = a; n < b; ++n) {
+      const auto u = static_cast<std::size_t>(n);
+      const double x = std::exp(y_[u] - beta_[u]); // corrected by the current gain
+      for (std::size_t j = 0; j < K; ++j) {
+        const double z = (x - mu[j]) * inv[j];
+        l[j] = bias[j] - 0.5 * z * z;
+        data[u * K + j] = static_cast<float>(l[j]);
+      }
+      normalise(l, &q[u * K]);
+    }
+  });
+  if (lambda > 0 && sweeps > 0) {
+    // Slot of each grid voxel in the masked arrays (−1 outside the mask).
+    const auto& g = geometry_;
+    const std::int64_t nx = g.size[0], ny = g.size[1], nz = g.size[2];
+    std::vector<std::int32_t> slot(static_cast<std::size_t>(nx * ny * nz), -1);
+    for (std::int64_t n = 0; n < M; ++n)
+      slot[static_cast<std::size_t>(index_[static_cast<std::size_t>(n)])] =
+          static_cast<std::int32_t>(n);
+    // Neighbour weights ∝ 1/spacing over the axes the image has, normalised to mean 1.
+    const std::int64_t extent[3] = {nx, ny, nz}, stride[3] = {1, nx, nx * ny};
+    double wsum = 0;
+    int axes = 0;
+    double cw[3] = {0, 0, 0};
+    for (int a = 0; a < 3; ++a)
+      if (extent[a] > 1) {
+        cw[a] = 1.0 / g.spacing[a];
+        wsum += cw[a];
+        ++axes;
+      }
+    for (double& c : cw) c = wsum > 0 ? c * axes / wsum : 0;
+    std::vector<float> prev(q.size());
+    for (int it = 0; it < sweeps; ++it) {
+      prev.swap(q);
+      // Jacobi sweep: every voxel reads only `prev`, so the result is thread-count independent.
+      parallel_for(0, M, grain, [&](std::int64_t a, std::int64_t b) {
+        double l[16];
+        for (std::int64_t n = a; n < b; ++n) {
+          const auto u = static_cast<std::size_t>(n);
+          const std::int64_t off = index_[u];
+          const std::int64_t c[3] = {off % nx, (off / nx) % ny, off / (nx * ny)};
+          for (std::size_t j = 0; j < K; ++j) l[j] = data[u * K + j];
+          for (int ax = 0; ax < 3; ++ax) {
+            if (cw[ax] == 0) continue;
+            const double wb = lambda * cw[ax];
+            if (c[ax] > 0) {
+              const std::int32_t s = slot[static_cast<std::size_t>(off - stride[ax])];
+              if (s >= 0)
+                for (std::size_t j = 0; j < K; ++j) l[j] += wb * prev[std::size_t(s) * K + j];
+            }
+            if (c[ax] + 1 < extent[ax]) {
+              const std::int32_t s = slot[static_cast<std::size_t>(off + stride[ax])];
+              if (s >= 0)
+                for (std::size_t j = 0; j < K; ++j) l[j] += wb * prev[std::size_t(s) * K + j];
+            }
+          }
+          normalise(l, &q[u * K]);
+        }
+      });
+    }
+  }
+  std::vector<std::uint8_t> out(static_cast<std::size_t>(M));
+  parallel_for(0, M, grain, [&](std::int64_t a, std::int64_t b) {
+    for (std::int64_t n = a; n < b; ++n) {
+      const float* w = &q[static_cast<std::size_t>(n) * K];
+      std::size_t best = 0;
+      for (std::size_t j = 1; j < K; ++j)
+        if (w[j] > w[best]) best = j;
+      out[static_cast<std::size_t>(n)] = static_cast<std::uint8_t>(best);
+    }
+  });
+  return out;
+}
+
+std::vector<std::uint8_t> EmSegmenter::rank() const {
   // Class order by increasing mean.
+  const std::size_t K = classes_.size();
   std::vector<std::size_t> order(K);
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
     return classes_[a].mean_log < classes_[b].mean_log;
   });
   std::vector<std::uint8_t> rank(K);
-  for (std::size_t k = 0; k < K; ++k) {
-    rank[order[k]] = static_cast<std::uint8_t>(k + 1);
-    r.classes.push_back(classes_[order[k]]);
-  }
+  for (std::size_t k = 0; k < K; ++k) rank[order[k]] = static_cast<std::uint8_t>(k + 1);
+  return rank;
+}
+
+Image<std::uint8_t> EmSegmenter::labels(EmLabelRule rule, double mrf_strength,
+                                        int mrf_iterations) const {
+  check_mrf(mrf_strength, mrf_iterations);
+  const std::vector<std::uint8_t> rank = this->rank();
+  const std::vector<std::uint8_t> hard = hard_labels(rule, mrf_strength, mrf_iterations);
+  Image<std::uint8_t> out(geometry_, 0);
+  for (std::size_t n = 0; n < index_.size(); ++n) out[index_[n]] = rank[hard[n]];
+  return out;
+}
+
+EmResult EmSegmenter::result() const {
+  const auto K = static_cast<std::size_t>(options_.classes);
+  EmResult r;
+  const std::vector<std::uint8_t> rank = this->rank();
+  r.classes.resize(K);
+  for (std::size_t j = 0; j < K; ++j) r.classes[rank[j] - 1u] = classes_[j];
   r.labels = Image<std::uint8_t>(geometry_, 0);
   if (options_.probabilities)
     for (std::size_t k = 0; k < K; ++k) r.probabilities.emplace_back(geometry_, 0.0f);
+  const std::vector<std::uint8_t> hard =
+      hard_labels(options_.label_rule, options_.mrf_strength, options_.mrf_iterations);
   for (std::size_t n = 0; n < y_.size(); ++n) {
     const float* w = &w_[n * K];
-    std::size_t best = 0;
-    for (std::size_t j = 1; j < K; ++j)
-      if (w[j] > w[best]) best = j;
-    r.labels[index_[n]] = rank[best];
+    r.labels[index_[n]] = rank[hard[n]];
     if (options_.probabilities)
       for (std::size_t j = 0; j < K; ++j) r.probabilities[rank[j] - 1u][index_[n]] = w[j];
   }

@@ -121,6 +121,12 @@ TEST(SegmentCli, BadInputGivesOneLineErrors) {
   expect_fail(run_cli("segment em " + q(b.image) + " " + q(out) + " --mask " + q(b.mask) +
                       " --classes 40"),
               "--classes");
+  expect_fail(run_cli("segment em " + q(b.image) + " " + q(out) + " --mask " + q(b.mask) +
+                      " --mrf 11"),
+              "--mrf");
+  expect_fail(run_cli("segment em " + q(b.image) + " " + q(out) + " --mask " + q(b.mask) +
+                      " --label-rule median"),
+              "--label-rule");
   expect_fail(run_cli("components " + q(b.mask) + " " + q(out) + " --connectivity 7"),
               "--connectivity");
   EXPECT_FALSE(fs::exists(out));

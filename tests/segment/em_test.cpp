@@ -10,7 +10,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <vector>
 
 using namespace anatomesh;
 using anatomesh::test::dice;
@@ -72,7 +75,7 @@ TEST(Em, Brain3WithBiasAndPartialVolumeRecoversClassesAndGain) {
   const double f = r.classes[1].mean / 70.0;
   EXPECT_NEAR(r.classes[0].mean / f, 30, 3);
   EXPECT_NEAR(r.classes[2].mean / f, 100, 5);
-  // Probabilities sum to one inside the mask; labels are their argmax.
+  // Probabilities sum to one inside the mask.
   ASSERT_EQ(r.probabilities.size(), 3u);
   for (std::int64_t i = 0; i < mask.count(); i += 97)
     if (mask[i]) {
@@ -160,6 +163,107 @@ TEST(Em, PiecewiseConstantLogBiasFromAlgorithmsNotes) {
   EXPECT_LT(gain_rms(r.bias_field, gain, mask), 0.02);
 }
 
+/// Mean Dice over the three brain3 classes.
+double mean_dice(const Image<std::uint8_t>& l, const Image<std::uint8_t>& truth) {
+  double d = 0;
+  for (int c = 1; c <= 3; ++c) d += dice(l, truth, c, c) / 3;
+  return d;
+}
+
+TEST(Em, FinalLabelsBeatNearestMeanKmeansWithTheTrueGain) {
+  // The partial-volume phantom (PSF σ 0.9 mm: most boundary voxels mix two classes). Reference:
+  // the TRUE gain divided out, then 1D k-means (Lloyd) and nearest-mean labels — what N4 +
+  // k-means would reach with a perfect bias estimate.
+  const Phantom ph = anatomesh::test::em_test_brain3();
+  const auto mask = brain_mask(ph);
+  std::vector<double> v;
+  for (std::int64_t i = 0; i < mask.count(); ++i)
+    if (mask[i]) v.push_back(ph.image[i] / ph.bias_field[i]);
+  std::vector<double> sorted = v;
+  std::sort(sorted.begin(), sorted.end());
+  double c[3];
+  for (int j = 0; j < 3; ++j)
+    c[j] = sorted[static_cast<std::size_t>((j + 0.5) / 3 * double(sorted.size() - 1))];
+  const auto nearest = [&](double x) {
+    int b = 0;
+    for (int j = 1; j < 3; ++j)
+      if (std::abs(x - c[j]) < std::abs(x - c[b])) b = j;
+    return b;
+  };
+  for (int it = 0; it < 200; ++it) {
+    double s[3] = {0, 0, 0}, n[3] = {0, 0, 0};
+    for (double x : v) {
+      const int b = nearest(x);
+      s[b] += x;
+      n[b] += 1;
+    }
+    for (int j = 0; j < 3; ++j) c[j] = s[j] / n[j];
+  }
+  Image<std::uint8_t> km(mask.geometry(), 0);
+  for (std::int64_t i = 0, k = 0; i < mask.count(); ++i)
+    if (mask[i]) km[i] = static_cast<std::uint8_t>(nearest(v[static_cast<std::size_t>(k++)]) + 1);
+  const double d_km = mean_dice(km, ph.labels);
+
+  // One fit, read with each label rule, with and without the spatial prior.
+  const EmOptions o{.classes = 3, .max_iterations = 40, .bias_smoothness_mm = 6};
+  EmSegmenter em(ph.image, &mask, o);
+  const EmResult r = em.run();
+  const double d_default = mean_dice(r.labels, ph.labels);
+  const auto d = [&](EmLabelRule rule, double beta) {
+    return mean_dice(em.labels(rule, beta, o.mrf_iterations), ph.labels);
+  };
+  EXPECT_EQ(d(o.label_rule, o.mrf_strength), d_default);
+  const double d_plain = d(EmLabelRule::nearest_mean, 0);
+  const double d_post = d(EmLabelRule::posterior, o.mrf_strength);
+  const double d_post_plain = d(EmLabelRule::posterior, 0);
+  std::printf("mean Dice: default %.4f, no MRF %.4f, posterior rule %.4f, posterior no MRF %.4f; "
+              "true gain + k-means %.4f\n",
+              d_default, d_plain, d_post, d_post_plain, d_km);
+  RecordProperty("dice_default", std::to_string(d_default));
+  RecordProperty("dice_true_gain_kmeans", std::to_string(d_km));
+  // Our own gain, with the default rule, beats k-means given the true gain ...
+  EXPECT_GE(d_default, d_km + 0.003);
+  // ... the midpoint (nearest-mean) rule beats the per-class posterior on partial volume, with
+  // and without the spatial prior ...
+  EXPECT_GT(d_plain, d_post_plain);
+  EXPECT_GT(d_default, d_post);
+  // ... and the Potts prior removes most isolated noise errors.
+  EXPECT_GT(d_default, d_plain + 0.005);
+}
+
+TEST(Em, SpatialPriorOn2dAnisotropicImage) {
+  // Two half-planes (40 | 100) with noise σ 15 (2 σ to the midpoint: ~2.3 % voxelwise errors),
+  // a 2D image with anisotropic oblique geometry: the MRF must use only the in-plane neighbours
+  // and remove most errors.
+  constexpr int nx = 120, ny = 90;
+  std::vector<float> rows(static_cast<std::size_t>(nx * ny));
+  std::uint64_t state = 99;
+  auto normal = [&] {
+    auto u = [&] {
+      state = state * 6364136223846793005ull + 1442695040888963407ull;
+      return (double(state >> 11) + 0.5) * 0x1.0p-53;
+    };
+    return std::sqrt(-2 * std::log(u())) * std::cos(2 * 3.141592653589793 * u());
+  };
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < nx; ++i)
+      rows[static_cast<std::size_t>(j * nx + i)] =
+          static_cast<float>((i < nx / 2 ? 40 : 100) + 15 * normal());
+  const Image<float> img = anatomesh::test::image_2d(nx, ny, rows);
+  const Image<std::uint8_t> all(img.geometry(), 1);
+  const auto errors = [&](double beta) {
+    const EmResult r = em_segment(img, &all, {.classes = 2, .estimate_bias = false,
+                                              .mrf_strength = beta});
+    int e = 0;
+    for (int j = 0; j < ny; ++j)
+      for (int i = 0; i < nx; ++i) e += r.labels(i, j) != (i < nx / 2 ? 1 : 2);
+    return e;
+  };
+  const int plain = errors(0), mrf = errors(1.0);
+  EXPECT_GT(plain, 100); // the noise makes errors without the prior ...
+  EXPECT_LT(mrf, plain / 5) << "no MRF " << plain << ", MRF " << mrf; // ... which it removes
+}
+
 TEST(Em, ResultDoesNotDependOnThreadCount) {
   const Phantom ph = make_phantom(PhantomKind::brain3, {.size = 32, .noise_sigma = 3, .bias = 0.2});
   const auto mask = brain_mask(ph);
@@ -172,6 +276,16 @@ TEST(Em, ResultDoesNotDependOnThreadCount) {
   set_threads(0);
   EXPECT_EQ(a.labels.buffer(), b.labels.buffer());
   EXPECT_EQ(a.bias_field.buffer(), b.bias_field.buffer());
+  // Several chunks of masked voxels (the MRF sweeps read neighbours across chunk borders).
+  const Phantom big = anatomesh::test::em_test_brain3();
+  const auto big_mask = brain_mask(big);
+  const EmOptions o{.classes = 3, .max_iterations = 3, .bias_smoothness_mm = 6};
+  set_threads(1);
+  const EmResult c = em_segment(big.image, &big_mask, o);
+  set_threads(2);
+  const EmResult d = em_segment(big.image, &big_mask, o);
+  set_threads(0);
+  EXPECT_EQ(c.labels.buffer(), d.labels.buffer());
 }
 
 TEST(Em, BadInput) {
@@ -207,6 +321,16 @@ TEST(Em, BadInput) {
   EXPECT_THROW(em_segment(img, &all, {.classes = 2, .bias_smoothness_mm = NAN}), ParameterError);
   EXPECT_THROW(em_segment(img, &all, {.classes = 2, .tied_variance_iterations = -1}),
                ParameterError);
+  for (double beta : {-0.5, 10.5, double(NAN)}) {
+    try {
+      (void)em_segment(img, &all, {.classes = 2, .mrf_strength = beta});
+      ADD_FAILURE() << "mrf_strength " << beta << " accepted";
+    } catch (const ParameterError& e) {
+      EXPECT_NE(std::string(e.what()).find("--mrf"), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_THROW(em_segment(img, &all, {.classes = 2, .mrf_iterations = -1}), ParameterError);
+  EXPECT_THROW(em_segment(img, &all, {.classes = 2, .mrf_iterations = 101}), ParameterError);
   Image<std::uint8_t> small(ImageGeometry{}, 1);
   EXPECT_THROW(em_segment(img, &small, {.classes = 2}), InputError);
 }

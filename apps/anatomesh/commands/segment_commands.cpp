@@ -110,6 +110,14 @@ public:
         ->default_val(30.0);
     em_->add_option("--init", init_, "kmeans or otsu")->default_val("kmeans");
     em_->add_flag("--no-bias", no_bias_, "plain Gaussian mixture (no gain field)");
+    em_->add_option("--label-rule", label_rule_,
+                    "final labels: nearest-mean (pooled sigma, equal priors: midpoint "
+                    "boundaries) or posterior (per-class sigma and priors)")
+        ->default_val("nearest-mean");
+    em_->add_option("--mrf", mrf_, "Potts prior strength on the final labels (0 = off, 0..10)")
+        ->default_val(1.0);
+    em_->add_option("--mrf-iterations", mrf_iterations_, "mean-field sweeps (0..100)")
+        ->default_val(3);
 
     simplex_ = app.add_subcommand("simplex", "deformable 2-simplex mesh (Delingette 1999)");
     add_simplex_options(simplex_, simplex_args_);
@@ -214,6 +222,9 @@ private:
               nlohmann::json& params, nlohmann::json& metrics, std::vector<fs::path>& inputs) {
     if (init_ != "kmeans" && init_ != "otsu")
       throw ParameterError("--init: '" + init_ + "' (allowed: kmeans, otsu)");
+    if (label_rule_ != "nearest-mean" && label_rule_ != "posterior")
+      throw ParameterError("--label-rule: '" + label_rule_ +
+                           "' (allowed: nearest-mean, posterior)");
     Image<std::uint8_t> mask;
     if (!mask_.empty()) {
       auto t = ctx.time(Phase::read);
@@ -227,11 +238,15 @@ private:
                      {.classes = classes_, .max_iterations = em_iterations_,
                       .bias_smoothness_mm = smoothness_, .estimate_bias = !no_bias_,
                       .init = init_ == "otsu" ? EmInit::otsu : EmInit::kmeans,
-                      .probabilities = !prob_prefix_.empty()},
+                      .probabilities = !prob_prefix_.empty(),
+                      .label_rule = label_rule_ == "posterior" ? EmLabelRule::posterior
+                                                               : EmLabelRule::nearest_mean,
+                      .mrf_strength = mrf_, .mrf_iterations = mrf_iterations_},
                      ctx.progress());
     }
     params = {{"method", "em"}, {"classes", classes_}, {"iterations", em_iterations_},
-              {"bias_smoothness_mm", smoothness_}, {"init", init_}, {"bias", !no_bias_}};
+              {"bias_smoothness_mm", smoothness_}, {"init", init_}, {"bias", !no_bias_},
+              {"label_rule", label_rule_}, {"mrf", mrf_}, {"mrf_iterations", mrf_iterations_}};
     nlohmann::json cls = nlohmann::json::array();
     for (std::size_t k = 0; k < r.classes.size(); ++k) {
       std::int64_t n = 0;
@@ -256,12 +271,14 @@ private:
   CLI::App *threshold_ = nullptr, *grow_ = nullptr, *confidence_ = nullptr, *em_ = nullptr,
            *simplex_ = nullptr;
   SimplexArgs simplex_args_;
-  std::string in_, out_, mask_, bias_out_, corrected_out_, prob_prefix_, init_ = "kmeans";
+  std::string in_, out_, mask_, bias_out_, corrected_out_, prob_prefix_, init_ = "kmeans",
+      label_rule_ = "nearest-mean";
   std::vector<std::string> seeds_;
   double lower_ = NAN, upper_ = NAN, multiplier_ = 2.5, smoothness_ = 30;
   bool otsu_ = false, seed_world_ = false, no_bias_ = false;
   int multi_otsu_ = 0, bins_ = 128, connectivity_ = 6, iterations_ = 4, radius_ = 1;
-  int classes_ = 3, em_iterations_ = 30;
+  int classes_ = 3, em_iterations_ = 30, mrf_iterations_ = 3;
+  double mrf_ = 1.0;
 };
 
 const Registrar reg{{
