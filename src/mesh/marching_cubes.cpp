@@ -769,7 +769,9 @@ std::vector<double> layer_vertex_estimate(ImageView<const float> image, float is
 /// vertex); returns the parts + 1 layer boundaries.
 std::vector<std::int64_t> balanced_parts(const std::vector<double>& est, std::int64_t slab,
                                          std::int64_t parts, std::int64_t voxels_per_layer) {
-  constexpr double kVoxelCost = 1.0, kVertexCost = 100.0; // relative, measured (see the header)
+  // relative costs fitted to the per-part CPU times of 2-part runs on the smooth 256³ and 512³
+  // benchmark fields (about 0.3 ns a voxel for the sign pass, 70–120 ns a vertex for the rest)
+  constexpr double kVoxelCost = 1.0, kVertexCost = 250.0;
   const auto layers = static_cast<std::int64_t>(est.size());
   std::vector<double> cum(1, 0.0); // cost before each slab boundary
   for (std::int64_t k0 = 0; k0 < layers; k0 += slab) {
