@@ -656,7 +656,7 @@ private:
         if (b[k] == 0) b[k] = -kTiny;
       }
       scratch_.clear();
-      const bool interior = detail::mc33::cell_triangles(b, cc, scratch_, derived_);
+      const bool interior = detail::mc33::cell_triangles(b, cc, scratch_, interior_);
       tb = scratch_.data();
       te = tb + scratch_.size();
       if (interior) std::fill(std::begin(derived_ids_), std::end(derived_ids_), -1);
@@ -669,7 +669,7 @@ private:
           out[k] = ebase[e][i];
         } else {
           std::int32_t& id = derived_ids_[e - 12];
-          if (id < 0) id = derived_vertex(derived_[static_cast<std::size_t>(e - 12)], v, i, j, s);
+          if (id < 0) id = derived_vertex(interior_.at[static_cast<std::size_t>(e - 12)], v, i, j, s);
           out[k] = id;
         }
       }
@@ -678,22 +678,11 @@ private:
     }
   }
 
-  // an interior vertex: mean of the crossings on the edges in `edges`, normal from the
+  // an interior vertex at local cell position `at` (placed by the MC33 logic), normal from the
   // trilinear gradient there
-  std::int32_t derived_vertex(std::uint32_t edges, const float v[8], std::int64_t i,
+  std::int32_t derived_vertex(const std::array<double, 3>& at, const float v[8], std::int64_t i,
                               std::int64_t j, std::int64_t s) {
-    Vec3d sum = Vec3d::Zero();
-    int n = 0;
-    for (int e = 0; e < 12; ++e) {
-      if (!((edges >> e) & 1)) continue;
-      const int a = detail::mc33::edge_corners[e][0], b = detail::mc33::edge_corners[e][1];
-      const double t = (double(iso_) - v[a]) / (double(v[b]) - v[a]);
-      Vec3d pa(detail::mc33::corner_x[a], detail::mc33::corner_y[a], detail::mc33::corner_z[a]);
-      Vec3d pb(detail::mc33::corner_x[b], detail::mc33::corner_y[b], detail::mc33::corner_z[b]);
-      sum += pa + t * (pb - pa);
-      ++n;
-    }
-    const Vec3d u = sum / std::max(n, 1);
+    const Vec3d u(at[0], at[1], at[2]);
     Vec3d g = Vec3d::Zero();
     for (int c = 0; c < 8; ++c) {
       const double wx = detail::mc33::corner_x[c] ? u[0] : 1 - u[0];
@@ -718,7 +707,7 @@ private:
   WorkArray<std::int32_t> xid_[2], yid_[2], zid_;
   WorkArray<std::uint64_t> signs_[2]; // sign bits of the bottom / top slice, per row
   std::vector<LocalTri> scratch_;
-  detail::mc33::Derived derived_{};
+  detail::mc33::Interior interior_{};
   std::int32_t derived_ids_[detail::mc33::kMaxDerived] = {};
   SlabMesh out_;
   std::int32_t foreign_ = 0;
@@ -862,8 +851,8 @@ std::vector<std::array<int, 3>> mc33_cell_triangles(const std::array<float, 8>& 
     if (b[k] > 0) cc |= 1 << k;
   }
   std::vector<mc33::LocalTri> tris;
-  mc33::Derived derived{};
-  mc33::cell_triangles(b, cc, tris, derived);
+  mc33::Interior interior{};
+  mc33::cell_triangles(b, cc, tris, interior);
   std::vector<std::array<int, 3>> out;
   for (const auto& t : tris) out.push_back({t[0], t[1], t[2]});
   return out;

@@ -403,6 +403,56 @@ TEST(MarchingCubes, TunnelBandDoesNotFoldOntoItself) {
   EXPECT_EQ(tris.size(), 7u);
 }
 
+/// Cells in a row along x (cell c spans x = c + 1 .. c + 2; neighbours must agree on their
+/// shared corners), all other samples −1.
+Image<float> embed_row(const std::vector<std::array<float, 8>>& cells) {
+  ImageGeometry g;
+  g.size = {static_cast<std::int64_t>(cells.size()) + 3, 4, 4, 1};
+  Image<float> img(g, -1.0f);
+  static const int cx[8] = {0, 1, 1, 0, 0, 1, 1, 0}, cy[8] = {0, 0, 1, 1, 0, 0, 1, 1},
+                   cz[8] = {0, 0, 0, 0, 1, 1, 1, 1};
+  for (std::size_t k = 0; k < cells.size(); ++k)
+    for (int c = 0; c < 8; ++c)
+      img(static_cast<std::int64_t>(k) + 1 + cx[c], 1 + cy[c], 1 + cz[c]) = cells[k][static_cast<std::size_t>(c)];
+  return img;
+}
+
+TEST(MarchingCubes, TubeCellsCrossNeitherThemselvesNorTheirNeighbours) {
+  // Tube cells from random fields that self-intersected with the tabled tubes (exact test, every
+  // contact counts; the pair counts are those of the previous triangulation):
+  //  - a 6.1.2 cell whose direct tube needs a chord on a lower face (7 pairs);
+  //  - two neighbouring ring-tube cells (7.4.2 next to 10.1.2/12.1.2) whose ring vertices, at the
+  //    mean of two crossings on one face, lay on their shared face (44 pairs, most across it);
+  //  - a 6.1.2-like cell with crossings near three corners (8 pairs);
+  //  - a cell where no direct zipper and no 3-vertex ring with the shortest bands was simple
+  //    (an earlier version of the candidate search left a hole there).
+  const std::vector<std::vector<std::array<float, 8>>> cases = {
+      {{-0.9109f, 0.8328f, 0.3086f, 0.1194f, 0.3385f, -0.0757f, -0.8515f, 0.2594f}},
+      {{-0.8317f, -0.1997f, 0.4324f, 0.7572f, -0.2292f, 0.2718f, -0.5317f, 0.6893f},
+       {-0.1997f, 0.2626f, -0.3105f, 0.4324f, 0.2718f, -0.2913f, -0.2524f, -0.5317f}},
+      {{0.0189654827f, -0.00875103474f, 0.0807241201f, -0.236653388f, 0.997812986f,
+        -0.00924855471f, -0.464334249f, -0.264675796f}},
+      {{0.0275956392f, -0.0672476888f, -0.607627332f, -0.076793611f, -0.205613852f, 0.982676029f,
+        0.473933697f, 0.611061811f}}};
+  for (std::size_t k = 0; k < cases.size(); ++k) {
+    const Image<float> img = embed_row(cases[k]);
+    const TriMesh m = marching_cubes(img.cview(), 0.0f, {.compute_normals = false});
+    const MeshTopology t = mesh_topology(m);
+    EXPECT_TRUE(t.closed && t.oriented) << "case " << k;
+    EXPECT_EQ(t.nonmanifold_edges, 0) << "case " << k;
+    const auto ref = trilinear_reference(img, 0.0f, 24);
+    EXPECT_EQ(t.components, ref.surfaces) << "case " << k;
+    EXPECT_EQ(t.euler, ref.euler) << "case " << k;
+    EXPECT_EQ(self_intersections(m).count, 0) << "case " << k;
+    // every interior vertex lies strictly inside its cell (never on a face the neighbour sees)
+    for (const Vec3d& p : m.points) {
+      const Vec3d frac = p - p.array().floor().matrix();
+      const auto on_grid_planes = (frac.array() == 0.0).count();
+      EXPECT_NE(on_grid_planes, 1) << "case " << k << ": a vertex on a cell face, off its edges";
+    }
+  }
+}
+
 TEST(MarchingCubes, HookMatchesCellTopologyOfCaseFour) {
   // the tunnel triangulation (a band between two triangles) has no disc
   const std::array<float, 8> tunnel{1.0f, -0.1f, -0.1f, -0.1f, -0.1f, -0.1f, 1.0f, -0.1f};
@@ -464,8 +514,16 @@ void check_random_fields(const char* method, int fields, std::int64_t n, int int
   EXPECT_EQ(failed, 0) << method;
 }
 
-TEST(MarchingCubes, RandomFieldsAreClosedOrientedManifolds) {
-  check_random_fields("mc", 1000, 16, 0, [](std::uint32_t, const Image<float>& img) {
+TEST(MarchingCubes, RandomFieldsAreClosedOrientedManifoldsWithoutSelfIntersections) {
+  // 1,000 seeded fields of 16³ in oblique anisotropic geometry: closed oriented manifolds; on
+  // every 10th field the exact test (every contact counts) must find no intersecting pair. A
+  // triangle lies in its (convex) cell and meets a cell face only along contour segments (or, in
+  // a tube, chords on the cell's own upper faces), so neighbouring cells cannot cross; tube cells
+  // keep the first candidate triangulation that crosses nothing in its cell (see marching.hpp).
+  // All 1,000 fields pass the test too (~33 s CPU, too much for CI). Before, 42 of 200 random 8³
+  // fields had intersecting pairs (605 pairs: 331 in direct tubes of case 6.1.2, 274 from ring
+  // tubes whose ring vertices lay on a cell face, 170 of them against the neighbouring cell).
+  check_random_fields("mc", 1000, 16, 10, [](std::uint32_t, const Image<float>& img) {
     return marching_cubes(img.cview(), 0.0f, {.compute_normals = false});
   });
 }

@@ -2,6 +2,8 @@
 // interior test. See include/anatomesh/mesh/marching.hpp for the method.
 #include "mesh/detail/mc33_tables.hpp"
 
+#include "anatomesh/mesh/intersect.hpp"
+
 #include <algorithm>
 #include <array>
 #include <bit>
@@ -232,6 +234,31 @@ std::vector<LocalTri> band(const std::vector<std::int8_t>& a, const std::vector<
   return tris;
 }
 
+bool share_lower_face(int x, int y);
+
+/// Is there a zipper between loops a (forwards, from its first vertex) and b (backwards, any
+/// start) whose diagonals all pass `allowed`? Lattice reachability, ignoring geometry.
+template <class Allowed>
+bool zipper_possible(const std::vector<std::int8_t>& a, const std::vector<std::int8_t>& b,
+                     Allowed allowed) {
+  const int p = static_cast<int>(a.size()), q = static_cast<int>(b.size());
+  if (p > 12 || q > 12) return false;
+  const std::vector<std::int8_t> br(b.rbegin(), b.rend());
+  for (int off = 0; off < q; ++off) {
+    bool reach[13][13] = {};
+    for (int i = 0; i <= p; ++i)
+      for (int j = 0; j <= q; ++j) {
+        const int x = a[static_cast<std::size_t>(i % p)];
+        const int y = br[static_cast<std::size_t>((j + off) % q)];
+        const bool ok = (i == p && j == q) || allowed(x, y);
+        if (i == 0 && j == 0) reach[0][0] = ok;
+        else reach[i][j] = ok && ((i > 0 && reach[i - 1][j]) || (j > 0 && reach[i][j - 1]));
+      }
+    if (reach[p][q]) return true;
+  }
+  return false;
+}
+
 Entry build_entry(int cube_case, int mask) {
   Entry entry;
   auto pos = [&](int c) { return ((cube_case >> c) & 1) != 0; };
@@ -320,8 +347,12 @@ Entry build_entry(int cube_case, int mask) {
       }
       const auto first = static_cast<std::int8_t>(16 + 3 * entry.tubes.size());
       if (first + 2 >= 12 + kMaxDerived) continue; // never reached: at most 6 candidates
-      t.tris = band(entry.loops[static_cast<std::size_t>(la)],
-                    entry.loops[static_cast<std::size_t>(lb)], first, t.derived);
+      const auto& A = entry.loops[static_cast<std::size_t>(la)];
+      const auto& B = entry.loops[static_cast<std::size_t>(lb)];
+      t.tris = band(A, B, first, t.derived);
+      if (zipper_possible(A, B, [](int x, int y) { return !share_face(x, y); })) t.direct |= 1;
+      if (zipper_possible(A, B, [](int x, int y) { return !share_lower_face(x, y); }))
+        t.direct |= 2;
       entry.tubes.push_back(std::move(t));
     }
   }
@@ -467,6 +498,12 @@ namespace {
 struct P3 {
   double x, y, z;
 };
+P3 operator+(const P3& a, const P3& b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
+P3 operator-(const P3& a, const P3& b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+P3 operator*(double s, const P3& a) { return {s * a.x, s * a.y, s * a.z}; }
+double norm2(const P3& a) { return a.x * a.x + a.y * a.y + a.z * a.z; }
+
+constexpr int kIds = 12 + kMaxDerived; // local ids: 12 cube edges, then interior vertices
 
 /// Crossing of edge e in local cell coordinates (b = value − iso at the corners).
 P3 edge_point(const double b[8], int e) {
@@ -477,20 +514,36 @@ P3 edge_point(const double b[8], int e) {
           corner_z[c0] + t * (corner_z[c1] - corner_z[c0])};
 }
 
+/// The trilinear interpolant of the corner values b at local point p.
+double trilinear(const double b[8], const P3& p) {
+  double v = 0;
+  for (int c = 0; c < 8; ++c)
+    v += b[c] * (corner_x[c] ? p.x : 1 - p.x) * (corner_y[c] ? p.y : 1 - p.y) *
+         (corner_z[c] ? p.z : 1 - p.z);
+  return v;
+}
+
 /// Do the crossings on edges x and y lie on a common face that is not one of the cell's upper
 /// faces (+z, +y, +x)? A tube may run a chord along an upper face only: the neighbour across
 /// that face sees it as a lower face, so two cells never put chords on the same face (which
-/// could duplicate an edge or cross).
+/// could duplicate an edge or cross). Interior vertices lie on no face.
 bool share_lower_face(int x, int y) {
-  auto on = [](int e, int f) {
-    int hits = 0;
-    for (int k = 0; k < 4; ++k)
-      hits += (face_corners[f][k] == edge_corners[e][0]) + (face_corners[f][k] == edge_corners[e][1]);
-    return hits == 2;
-  };
-  for (int f : {0, 2, 4})
-    if (on(x, f) && on(y, f)) return true;
-  return false;
+  if (x >= 12 || y >= 12) return false;
+  static const auto table = [] {
+    auto on = [](int e, int f) {
+      int hits = 0;
+      for (int k = 0; k < 4; ++k)
+        hits += (face_corners[f][k] == edge_corners[e][0]) + (face_corners[f][k] == edge_corners[e][1]);
+      return hits == 2;
+    };
+    std::array<std::array<bool, 12>, 12> t{};
+    for (int e = 0; e < 12; ++e)
+      for (int g = 0; g < 12; ++g)
+        for (int f : {0, 2, 4})
+          if (on(e, f) && on(g, f)) t[static_cast<std::size_t>(e)][static_cast<std::size_t>(g)] = true;
+    return t;
+  }();
+  return table[static_cast<std::size_t>(x)][static_cast<std::size_t>(y)];
 }
 
 /// Sign of ((q − p) × (r − p)) · (c − p).
@@ -502,39 +555,28 @@ int side(const P3& p, const P3& q, const P3& r, const P3& c) {
   return (d > 1e-12) - (d < -1e-12);
 }
 
-/// Geometric tube between loops a and b (a forwards, b backwards, as `band_search`): a zipper
-/// (dynamic programme over the (i, j) lattice, every start offset of b) whose triangles all face
-/// the same way (`want`) as seen from a viewpoint c inside the tunnel, computed from the actual
-/// crossings. Each triangle then projects radially from c onto the cell boundary, where the two
-/// loops are disjoint simple curves, so the band cannot fold through itself however the crossings
-/// lie on their edges (the table's band, chosen from edge midpoints, can). Diagonals joining two
-/// vertices of a common face are refused (with `face_chords`: only on the lower faces). Among the
-/// admissible zippers the shortest (sum of diagonal lengths) is taken; false when there is none.
-bool geometric_band_from(const double b[8], const std::vector<std::int8_t>& a,
-                         const std::vector<std::int8_t>& bl, int want, int view,
-                         bool face_chords, std::vector<LocalTri>& out) {
+/// Which chords a zipper may use between two vertices on one cube face (never a non-contour
+/// chord on a lower face, see `share_lower_face`).
+enum class Chords { none, upper };
+
+/// A zipper between loops a and b (a forwards, b backwards, as `band_search`) over the vertex
+/// positions `pos` (by local id): a dynamic programme over the (i, j) lattice, every start
+/// offset of b, minimising the sum of diagonal lengths. With a viewpoint, all triangles must
+/// face the same way (`want`) as seen from it: each triangle then projects radially from the
+/// viewpoint onto the cell boundary, where the two loops are disjoint simple curves, so the band
+/// cannot fold through itself. Diagonals joining two vertices of a common face are refused (with
+/// `Chords::upper`: only on the lower faces). False when there is no admissible zipper.
+bool zipper_from(const P3* pos, const std::vector<std::int8_t>& a,
+                 const std::vector<std::int8_t>& bl, const P3* view, int want, Chords chords,
+                 std::vector<LocalTri>& out) {
   const int p = static_cast<int>(a.size()), q = static_cast<int>(bl.size());
   if (p > 12 || q > 12) return false;
-  P3 pos[12];
-  P3 ca{0, 0, 0}, cb{0, 0, 0};
-  for (auto e : a) {
-    pos[e] = edge_point(b, e);
-    ca = {ca.x + pos[e].x / p, ca.y + pos[e].y / p, ca.z + pos[e].z / p};
-  }
-  for (auto e : bl) {
-    pos[e] = edge_point(b, e);
-    cb = {cb.x + pos[e].x / q, cb.y + pos[e].y / q, cb.z + pos[e].z / q};
-  }
-  // viewpoint 0: half-way between the loops' centroids; 1..27: a 3×3×3 lattice in the cell
-  P3 c{0.5 * (ca.x + cb.x), 0.5 * (ca.y + cb.y), 0.5 * (ca.z + cb.z)};
-  if (view > 0) {
-    const int k = view - 1;
-    c = {0.2 + 0.3 * (k % 3), 0.2 + 0.3 * (k / 3 % 3), 0.2 + 0.3 * (k / 9)};
-  }
-  auto tri_ok = [&](int x, int y, int z) { return side(pos[x], pos[y], pos[z], c) == want; };
-  auto len = [&](int x, int y) {
-    const double dx = pos[x].x - pos[y].x, dy = pos[x].y - pos[y].y, dz = pos[x].z - pos[y].z;
-    return std::sqrt(dx * dx + dy * dy + dz * dz);
+  auto tri_ok = [&](int x, int y, int z) {
+    return view == nullptr || side(pos[x], pos[y], pos[z], *view) == want;
+  };
+  auto len = [&](int x, int y) { return std::sqrt(norm2(pos[x] - pos[y])); };
+  auto refused = [&](int x, int y) {
+    return chords == Chords::upper ? share_lower_face(x, y) : share_face(x, y);
   };
   const std::vector<std::int8_t> br(bl.rbegin(), bl.rend());
   auto A = [&](int i) { return static_cast<int>(a[static_cast<std::size_t>(i % p)]); };
@@ -543,32 +585,32 @@ bool geometric_band_from(const double b[8], const std::vector<std::int8_t>& a,
   constexpr double kInf = 1e300;
   for (int off = 0; off < q; ++off) {
     auto B = [&](int j) { return static_cast<int>(br[static_cast<std::size_t>((j + off) % q)]); };
-    if (face_chords ? share_lower_face(A(0), B(0)) : share_face(A(0), B(0))) continue;
+    if (refused(A(0), B(0))) continue;
     double cost[13][13];
     std::int8_t from[13][13]; // 1: reached by an a-step, 2: by a b-step
     for (auto& r : cost) std::fill(std::begin(r), std::end(r), kInf);
     cost[0][0] = len(A(0), B(0));
-    for (int i = 0; i <= p; ++i)
+    bool alive = true; // some state of the previous row is reachable
+    for (int i = 0; i <= p && alive; ++i) {
+      alive = i == 0;
       for (int j = 0; j <= q; ++j) {
         if (i == 0 && j == 0) continue;
-        {
-          const bool diag_ok =
-              (i == p && j == q) ||
-              !(face_chords ? share_lower_face(A(i), B(j)) : share_face(A(i), B(j)));
-          double c1 = kInf, c2 = kInf;
-          if (i > 0 && cost[i - 1][j] < kInf && tri_ok(A(i - 1), A(i), B(j))) c1 = cost[i - 1][j];
-          if (j > 0 && cost[i][j - 1] < kInf && tri_ok(B(j), B(j - 1), A(i))) c2 = cost[i][j - 1];
-          if (!diag_ok || (c1 == kInf && c2 == kInf)) continue;
-          const double d = (i == p && j == q) ? 0.0 : len(A(i), B(j));
-          if (c1 <= c2) {
-            cost[i][j] = c1 + d;
-            from[i][j] = 1;
-          } else {
-            cost[i][j] = c2 + d;
-            from[i][j] = 2;
-          }
+        const bool diag_ok = (i == p && j == q) || !refused(A(i), B(j));
+        double c1 = kInf, c2 = kInf;
+        if (i > 0 && cost[i - 1][j] < kInf && tri_ok(A(i - 1), A(i), B(j))) c1 = cost[i - 1][j];
+        if (j > 0 && cost[i][j - 1] < kInf && tri_ok(B(j), B(j - 1), A(i))) c2 = cost[i][j - 1];
+        if (!diag_ok || (c1 == kInf && c2 == kInf)) continue;
+        const double d = (i == p && j == q) ? 0.0 : len(A(i), B(j));
+        if (c1 <= c2) {
+          cost[i][j] = c1 + d;
+          from[i][j] = 1;
+        } else {
+          cost[i][j] = c2 + d;
+          from[i][j] = 2;
         }
+        alive = true;
       }
+    }
     if (!(cost[p][q] < best)) continue;
     // walk back; reject paths that repeat a diagonal (the tube would pinch)
     std::vector<LocalTri> tris;
@@ -601,63 +643,354 @@ bool geometric_band_from(const double b[8], const std::vector<std::int8_t>& a,
   return true;
 }
 
-/// The first viewpoint (see `geometric_band_from`) that admits a zipper; false when none does.
-/// Seen from inside the tunnel, the triangles face the viewpoint when the tube encloses
-/// negative values (normals point towards lower values) and face away when it encloses
-/// positive ones.
-bool geometric_band(const double b[8], const std::vector<std::int8_t>& a,
-                    const std::vector<std::int8_t>& bl, bool positive,
-                    std::vector<LocalTri>& out) {
-  for (int chords = 0; chords < 2; ++chords)
-    for (int view = 0; view <= 27; ++view)
-      if (geometric_band_from(b, a, bl, positive ? -1 : 1, view, chords != 0, out)) return true;
+/// `zipper_from` starting at a's first vertex; without a viewpoint, when every start offset of b
+/// only gives a path that repeats a diagonal, the other start vertices of a are tried too.
+bool zipper(const P3* pos, const std::vector<std::int8_t>& a, const std::vector<std::int8_t>& bl,
+            const P3* view, int want, Chords chords, std::vector<LocalTri>& out) {
+  if (zipper_from(pos, a, bl, view, want, chords, out)) return true;
+  if (view != nullptr) return false;
+  std::vector<std::int8_t> rot = a;
+  for (std::size_t k = 1; k < a.size(); ++k) {
+    std::rotate(rot.begin(), rot.begin() + 1, rot.end());
+    if (zipper_from(pos, rot, bl, view, want, chords, out)) return true;
+  }
   return false;
+}
+
+P3 cross(const P3& a, const P3& b) {
+  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+double dot(const P3& a, const P3& b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+
+/// Sign of the orientation of (a, b, c, d), or 0 when it is too small to be sure of (local
+/// coordinates are in [0, 1], so the rounding error of the double evaluation is ~1e-15).
+int orient_sure(const P3& a, const P3& b, const P3& c, const P3& d) {
+  const double v = dot(cross(b - a, c - a), d - a);
+  return (v > 1e-11) - (v < -1e-11);
+}
+
+enum class Verdict { no, yes, unsure };
+
+/// Does the closed segment pq meet the closed triangle abc? Unsure in near-degenerate positions.
+Verdict segment_triangle(const P3& p, const P3& q, const P3& a, const P3& b, const P3& c) {
+  const int sp = orient_sure(a, b, c, p), sq = orient_sure(a, b, c, q);
+  if (sp != 0 && sp == sq) return Verdict::no;
+  if (sp == 0 || sq == 0) return Verdict::unsure;
+  const int s1 = orient_sure(p, q, a, b), s2 = orient_sure(p, q, b, c), s3 = orient_sure(p, q, c, a);
+  if (s1 == 0 || s2 == 0 || s3 == 0) {
+    const bool apart = (s1 > 0 || s2 > 0 || s3 > 0) && (s1 < 0 || s2 < 0 || s3 < 0);
+    return apart ? Verdict::no : Verdict::unsure;
+  }
+  return s1 == s2 && s2 == s3 ? Verdict::yes : Verdict::no;
+}
+
+/// Do two triangles of one cell (local ids) meet beyond what they share (the semantics of
+/// `self_intersections`: sharing an edge, only a coplanar fold counts; sharing a vertex, only an
+/// opposite edge meeting the other triangle)? A fast double test that says `unsure` in
+/// near-degenerate positions.
+Verdict pair_verdict(const P3* pos, const LocalTri& t1, const LocalTri& t2) {
+  int shared = 0, i1[3] = {-1, -1, -1};
+  for (int k = 0; k < 3; ++k)
+    for (int l = 0; l < 3; ++l)
+      if (t1[static_cast<std::size_t>(k)] == t2[static_cast<std::size_t>(l)]) {
+        ++shared;
+        i1[k] = l;
+      }
+  auto P = [&](const LocalTri& t, int k) { return pos[t[static_cast<std::size_t>(k)]]; };
+  if (shared == 3) return Verdict::yes;
+  auto merge = [](Verdict& acc, Verdict v) {
+    if (v == Verdict::yes) acc = Verdict::yes;
+    else if (v == Verdict::unsure && acc == Verdict::no) acc = Verdict::unsure;
+  };
+  if (shared == 2) {
+    int a = 0, b = 0;
+    for (int k = 0; k < 3; ++k)
+      if (i1[k] < 0) a = k;
+    for (int l = 0; l < 3; ++l) {
+      bool in1 = false;
+      for (int k = 0; k < 3; ++k) in1 = in1 || i1[k] == l;
+      if (!in1) b = l;
+    }
+    const int k0 = (a + 1) % 3, k1 = (a + 2) % 3;
+    return orient_sure(P(t1, k0), P(t1, k1), P(t1, a), P(t2, b)) != 0 ? Verdict::no
+                                                                     : Verdict::unsure;
+  }
+  if (shared == 1) {
+    int k = 0, l = 0;
+    for (int x = 0; x < 3; ++x)
+      if (i1[x] >= 0) {
+        k = x;
+        l = i1[x];
+      }
+    const P3 s = P(t1, k), a1 = P(t1, (k + 1) % 3), a2 = P(t1, (k + 2) % 3);
+    const P3 b1 = P(t2, (l + 1) % 3), b2 = P(t2, (l + 2) % 3);
+    Verdict v = Verdict::no;
+    merge(v, segment_triangle(a1, a2, s, b1, b2));
+    merge(v, segment_triangle(b1, b2, s, a1, a2));
+    return v;
+  }
+  // disjoint vertex sets: non-coplanar triangles meet iff an edge of one meets the other
+  Verdict v = Verdict::no;
+  for (int k = 0; k < 3 && v != Verdict::yes; ++k) {
+    merge(v, segment_triangle(P(t1, k), P(t1, (k + 1) % 3), P(t2, 0), P(t2, 1), P(t2, 2)));
+    merge(v, segment_triangle(P(t2, k), P(t2, (k + 1) % 3), P(t1, 0), P(t1, 1), P(t1, 2)));
+  }
+  return v;
+}
+
+/// Intersecting pairs among the triangles `tris` over the local positions `pos`: the fast test
+/// above, and where it is unsure the exact test of intersect.hpp (every contact counts).
+std::int64_t crossing_pairs(const P3* pos, const std::vector<LocalTri>& tris) {
+  std::int64_t n = 0;
+  bool unsure = false;
+  for (std::size_t x = 0; x < tris.size(); ++x)
+    for (std::size_t y = x + 1; y < tris.size(); ++y) {
+      const Verdict v = pair_verdict(pos, tris[x], tris[y]);
+      n += v == Verdict::yes;
+      unsure = unsure || v == Verdict::unsure;
+    }
+  if (!unsure) return n;
+  TriMesh m;
+  m.points.resize(kIds, Vec3d::Zero());
+  for (int k = 0; k < kIds; ++k) m.points[static_cast<std::size_t>(k)] = Vec3d(pos[k].x, pos[k].y, pos[k].z);
+  m.triangles.reserve(tris.size());
+  for (const auto& t : tris) m.triangles.push_back({t[0], t[1], t[2]});
+  return self_intersections(m, {.max_listed = 0}).count;
+}
+
+/// A tube candidate: its triangles and the interior ids it places (bits of id − 12).
+struct TubeChoice {
+  std::vector<LocalTri> tris;
+  std::uint64_t used = 0;
+};
+
+/// Ring tube between loops a and b: r interior vertices (ids first .. first + r − 1), vertex k
+/// derived from the midpoint M of a vertex of a and one of b (the pairs spread evenly over both
+/// loops, aligned for the shortest distances), moved towards the point Q (the centroid of both
+/// loops' crossings, or the cell centre): onto the trilinear iso-surface when the interpolant
+/// changes sign between M and Q (bisection), else a fraction `pull` of the way. Every ring
+/// vertex is strictly inside the cell, so no tube triangle lies on a cell face. The two bands
+/// (a → ring, ring → b) are the shortest zippers over the actual positions.
+bool ring_tube(const double b[8], P3* pos, const std::vector<std::int8_t>& a,
+               const std::vector<std::int8_t>& bl, int r, bool to_centre, double pull,
+               bool to_surface, bool facing, int want, int first, TubeChoice& out) {
+  const int p = static_cast<int>(a.size()), q = static_cast<int>(bl.size());
+  if (first + r > kIds) return false;
+  const std::vector<std::int8_t> br(bl.rbegin(), bl.rend());
+  P3 Q{0.5, 0.5, 0.5};
+  if (!to_centre) {
+    Q = {0, 0, 0};
+    for (auto e : a) Q = Q + (1.0 / (p + q)) * pos[e];
+    for (auto e : bl) Q = Q + (1.0 / (p + q)) * pos[e];
+  }
+  int best_off = 0;
+  double best = 1e300;
+  for (int off = 0; off < q; ++off) {
+    double c = 0;
+    for (int k = 0; k < r; ++k)
+      c += norm2(pos[a[static_cast<std::size_t>(k * p / r)]] -
+                 pos[br[static_cast<std::size_t>((k * q / r + off) % q)]]);
+    if (c < best) {
+      best = c;
+      best_off = off;
+    }
+  }
+  const double fq = trilinear(b, Q);
+  std::vector<std::int8_t> ring;
+  for (int k = 0; k < r; ++k) {
+    const P3 pa = pos[a[static_cast<std::size_t>(k * p / r)]];
+    const P3 pb = pos[br[static_cast<std::size_t>((k * q / r + best_off) % q)]];
+    const P3 m = 0.5 * (pa + pb);
+    const double fm = trilinear(b, m);
+    double t = pull;
+    if (to_surface && ((fm > 0) != (fq > 0)) && fm != 0) {
+      double lo = 0, hi = 1; // f(m + lo (Q − m)) has the sign of fm
+      for (int it = 0; it < 40; ++it) {
+        const double mid = 0.5 * (lo + hi);
+        if ((trilinear(b, m + mid * (Q - m)) > 0) == (fm > 0)) lo = mid;
+        else hi = mid;
+      }
+      t = std::clamp(0.5 * (lo + hi), 1e-3, 1.0 - 1e-3);
+    }
+    const int id = first + k;
+    pos[id] = m + t * (Q - m);
+    out.used |= std::uint64_t{1} << (id - 12);
+    ring.push_back(static_cast<std::int8_t>(id));
+  }
+  // the ring runs along b's direction: a → ring is one band, reversed ring → b the other
+  const std::vector<std::int8_t> ring_as_b(ring.rbegin(), ring.rend());
+  out.tris.clear();
+  // with `facing`, the triangles of both bands face the ring's centroid (inside the tunnel)
+  P3 view{0, 0, 0};
+  for (auto id : ring) view = view + (1.0 / r) * pos[id];
+  const P3* v = facing ? &view : nullptr;
+  if (!zipper(pos, a, ring_as_b, v, want, Chords::none, out.tris)) return false;
+  return zipper(pos, ring, bl, v, want, Chords::none, out.tris);
+}
+
+/// The tube between loops a and b of a cell whose other triangles are `others`: the first
+/// candidate that crosses neither itself nor `others` (exact test over the actual positions),
+/// else the candidate with the fewest crossing pairs. Candidates, in order: direct zippers
+/// facing a viewpoint in the tunnel (see `zipper`; the midpoint of the loop centroids or a point
+/// of a 3×3×3 lattice; first without face chords, then with chords on the upper faces), the
+/// tabled band when it joins no two vertices of a common face, then ring tubes (3 to 6 ring
+/// vertices, see `ring_tube`). Seen from inside the tunnel, a direct band faces the viewpoint
+/// when the tube encloses negative values (normals point towards lower values) and faces away
+/// when it encloses positive ones.
+TubeChoice choose_tube(const double b[8], P3* pos, const Tube& tube,
+                       const std::vector<std::int8_t>& a, const std::vector<std::int8_t>& bl,
+                       const std::vector<LocalTri>& others, int first) {
+  TubeChoice best;
+  std::int64_t best_pairs = -1;
+  std::vector<LocalTri> all;
+  std::vector<std::vector<LocalTri>> tried;
+  auto consider = [&](TubeChoice& c, bool direct) {
+    if (direct) { // the same zipper is often found from several viewpoints
+      if (std::find(tried.begin(), tried.end(), c.tris) != tried.end()) return false;
+      tried.push_back(c.tris);
+    }
+    all = others;
+    all.insert(all.end(), c.tris.begin(), c.tris.end());
+    const std::int64_t n = crossing_pairs(pos, all);
+    if (best_pairs < 0 || n < best_pairs) {
+      best_pairs = n;
+      best = c;
+    }
+    return n == 0;
+  };
+  const int want = tube.positive ? -1 : 1;
+  const int p = static_cast<int>(a.size()), q = static_cast<int>(bl.size());
+  P3 ca{0, 0, 0}, cb{0, 0, 0};
+  for (auto e : a) ca = ca + (1.0 / p) * pos[e];
+  for (auto e : bl) cb = cb + (1.0 / q) * pos[e];
+  for (Chords chords : {Chords::none, Chords::upper})
+    for (int view = 0; view <= 27; ++view) {
+      if (!((tube.direct >> (chords == Chords::none ? 0 : 1)) & 1)) break;
+      P3 c = 0.5 * (ca + cb);
+      if (view > 0) {
+        const int k = view - 1;
+        c = {0.2 + 0.3 * (k % 3), 0.2 + 0.3 * (k / 3 % 3), 0.2 + 0.3 * (k / 9)};
+      }
+      TubeChoice t;
+      if (zipper(pos, a, bl, &c, want, chords, t.tris) && consider(t, true)) return best;
+    }
+  bool tabled_ring = false;
+  for (auto d : tube.derived) tabled_ring = tabled_ring || d != 0;
+  if (!tabled_ring && band_valid(tube.tris, a)) {
+    TubeChoice t{tube.tris, 0};
+    if (consider(t, true)) return best;
+  }
+  P3 saved[kIds];
+  std::copy(pos, pos + kIds, saved);
+  P3 best_pos[kIds];
+  std::copy(pos, pos + kIds, best_pos);
+  for (int r = 3; r <= std::min(std::max(p, q), 6); ++r)
+    for (bool facing : {false, true})
+    for (bool to_centre : {false, true})
+      for (int place = 0; place < 4; ++place) {
+        TubeChoice t;
+        std::copy(saved, saved + kIds, pos);
+        const double pull = place == 0 ? 0.25 : 0.25 * place;
+        if (!ring_tube(b, pos, a, bl, r, to_centre, pull, place == 0, facing, want, first, t))
+          continue;
+        const std::int64_t before = best_pairs;
+        const bool clean = consider(t, false);
+        if (best_pairs != before || clean) std::copy(pos, pos + kIds, best_pos);
+        if (clean) return best;
+      }
+  std::copy(best_pos, best_pos + kIds, pos);
+  if (best.tris.empty()) { // never seen: the tabled tube, its ring at the means of crossings
+    best = TubeChoice{tube.tris, 0};
+    for (int k = 0; k < kMaxDerived; ++k) {
+      const std::uint16_t m = tube.derived[static_cast<std::size_t>(k)];
+      if (m == 0) continue;
+      P3 s{0, 0, 0};
+      for (int e = 0; e < 12; ++e)
+        if ((m >> e) & 1) s = s + 0.5 * edge_point(b, e);
+      pos[12 + k] = s;
+      best.used |= std::uint64_t{1} << k;
+    }
+  }
+  return best;
 }
 
 } // namespace
 
 bool cell_triangles(const double b[8], int cube_case, std::vector<LocalTri>& out,
-                    Derived& derived) {
+                    Interior& interior) {
   const Tables& t = tables();
   const int mask = face_mask(b, cube_case);
   const int idx = cube_case * 64 + mask;
   const Entry& e = t.entries[static_cast<std::size_t>(idx)];
-  derived.fill(0);
+  interior.used = 0;
+  // centres of the tabled discs: the mean of the crossings on their loops
+  auto place_centre = [&](std::size_t l) {
+    P3 s{0, 0, 0};
+    int n = 0;
+    for (int k = 0; k < 12; ++k)
+      if ((e.derived[l] >> k) & 1) {
+        s = s + edge_point(b, k);
+        ++n;
+      }
+    s = (1.0 / std::max(n, 1)) * s;
+    interior.at[l] = {s.x, s.y, s.z};
+    interior.used |= std::uint64_t{1} << l;
+    return s;
+  };
   if (e.tubes.empty()) {
     out.insert(out.end(), t.flat.begin() + t.flat_begin[static_cast<std::size_t>(idx)],
                t.flat.begin() + t.flat_begin[static_cast<std::size_t>(idx) + 1]);
-    derived = e.derived;
-    return t.uses_centre[idx] != 0;
+    if (t.uses_centre[idx])
+      for (std::size_t l = 0; l < e.loops.size(); ++l)
+        if (e.disc_uses_centre[l]) place_centre(l);
+    return interior.used != 0;
   }
   int comp[8];
   interior_components(b, comp);
   std::uint32_t consumed = 0;
-  bool centre = false;
+  const Tube* chosen[6];
+  int tubes = 0;
   for (const Tube& tube : e.tubes) {
     if (comp[tube.corner_a] != comp[tube.corner_b]) continue;
     if ((consumed >> tube.loop_a) & 1 || (consumed >> tube.loop_b) & 1) continue;
     consumed |= (1u << tube.loop_a) | (1u << tube.loop_b);
-    bool ring = false;
-    for (auto d : tube.derived) ring = ring || d != 0;
-    if (!ring && geometric_band(b, e.loops[static_cast<std::size_t>(tube.loop_a)],
-                                e.loops[static_cast<std::size_t>(tube.loop_b)], tube.positive, out))
-      continue;
-    out.insert(out.end(), tube.tris.begin(), tube.tris.end());
-    for (int k = 0; k < kMaxDerived; ++k)
-      if (tube.derived[static_cast<std::size_t>(k)]) {
-        derived[static_cast<std::size_t>(k)] = tube.derived[static_cast<std::size_t>(k)];
-        centre = true;
-      }
+    if (tubes < 6) chosen[tubes++] = &tube;
   }
+  if (tubes == 0) { // the interior joins no patches: the tabled discs (the common case)
+    out.insert(out.end(), t.flat.begin() + t.flat_begin[static_cast<std::size_t>(idx)],
+               t.flat.begin() + t.flat_begin[static_cast<std::size_t>(idx) + 1]);
+    if (t.uses_centre[idx])
+      for (std::size_t l = 0; l < e.loops.size(); ++l)
+        if (e.disc_uses_centre[l]) place_centre(l);
+    return interior.used != 0;
+  }
+  P3 pos[kIds] = {};
+  for (const auto& loop : e.loops)
+    for (auto v : loop) pos[v] = edge_point(b, v);
+  std::vector<LocalTri> discs;
   for (std::size_t l = 0; l < e.loops.size(); ++l) {
     if ((consumed >> l) & 1) continue;
-    out.insert(out.end(), e.discs[l].begin(), e.discs[l].end());
-    if (e.disc_uses_centre[l]) {
-      derived[l] = e.derived[l];
-      centre = true;
-    }
+    discs.insert(discs.end(), e.discs[l].begin(), e.discs[l].end());
+    if (e.disc_uses_centre[l]) pos[12 + l] = place_centre(l);
   }
-  return centre;
+  std::vector<LocalTri> others = discs;
+  int first = 16; // ids 12..15: disc centres (at most four loops)
+  for (int k = 0; k < tubes; ++k) {
+    const Tube& tube = *chosen[k];
+    const TubeChoice c =
+        choose_tube(b, pos, tube, e.loops[static_cast<std::size_t>(tube.loop_a)],
+                    e.loops[static_cast<std::size_t>(tube.loop_b)], others, first);
+    out.insert(out.end(), c.tris.begin(), c.tris.end());
+    others.insert(others.end(), c.tris.begin(), c.tris.end());
+    for (int id = 12; id < kIds; ++id)
+      if ((c.used >> (id - 12)) & 1) {
+        interior.at[static_cast<std::size_t>(id - 12)] = {pos[id].x, pos[id].y, pos[id].z};
+        interior.used |= std::uint64_t{1} << (id - 12);
+        first = std::max(first, id + 1);
+      }
+  }
+  out.insert(out.end(), discs.begin(), discs.end());
+  return interior.used != 0;
 }
 
 } // namespace anatomesh::detail::mc33

@@ -3,8 +3,9 @@
 // Cube corners: v0 = (0,0,0), v1 = (1,0,0), v2 = (1,1,0), v3 = (0,1,0), v4..v7 the same at z = 1.
 // Cube edges (lower corner first): e0 (0,1) e1 (1,2) e2 (3,2) e3 (0,3) e4 (4,5) e5 (5,6) e6 (7,6)
 // e7 (4,7) e8 (0,4) e9 (1,5) e10 (2,6) e11 (3,7). Local vertex ids >= 12 are cell-interior
-// vertices at the mean of the crossings of a set of cube edges (the centre of a disc that cannot
-// be fanned from a loop vertex, or the ring in the middle of a tube).
+// vertices: 12 + loop is the centre of a disc that cannot be fanned from a loop vertex (the mean
+// of its crossings); ids from 16 on are the ring vertices of tubes, placed per cell by
+// `cell_triangles` (the tabled ring, at means of crossings, is only the last resort).
 // Triangles are oriented so that their normals point towards lower values (index space,
 // right-handed).
 
@@ -36,6 +37,10 @@ struct Tube {
   std::int8_t corner_a = 0, corner_b = 0; ///< one corner of each patch joined
   std::vector<LocalTri> tris;
   Derived derived{}; ///< ring vertices of this tube
+  /// Which direct zippers (no interior vertex) the diagonal rules admit at all: bit 0 one whose
+  /// diagonals join no two vertices of a common face, bit 1 one with chords on the upper faces
+  /// only (a necessary condition; the run-time search skips the impossible kinds).
+  std::uint8_t direct = 0;
 };
 
 /// Triangulation of one (case, face decisions) combination.
@@ -64,11 +69,18 @@ const Tables& tables();
 /// to iso is passed as a tiny negative number).
 int face_mask(const double b[8], int cube_case);
 
+/// Cell-interior vertices of one cell: `at[id − 12]` is the position of interior id `id` in local
+/// cell coordinates ([0, 1]³, strictly inside), for the ids whose bit is set in `used`.
+struct Interior {
+  std::array<std::array<double, 3>, kMaxDerived> at{};
+  std::uint64_t used = 0;
+};
+
 /// Triangles of a cell (local ids 0..11 and interior ids >= 12) with shifted corner values b
 /// (never 0), full MC33 logic (face tests and interior test). Appends to `out` and sets the
-/// definitions of the interior ids used in `derived`; returns true when any is used.
+/// positions of the interior ids used in `interior`; returns true when any is used.
 bool cell_triangles(const double b[8], int cube_case, std::vector<LocalTri>& out,
-                    Derived& derived);
+                    Interior& interior);
 
 /// Connected components of {F > 0} and {F < 0} of the trilinear interpolant with corner values b
 /// (never 0) in the closed cell: comp[c] is a representative id; corners of different sign never
