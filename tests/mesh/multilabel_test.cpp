@@ -42,7 +42,9 @@ std::vector<Vec3d> positions(const TriMesh& m, std::size_t t) {
 /// counts: one complex quad per face-adjacent pair of different labels, closed manifold label
 /// surfaces with the exact voxel volume, each of their triangles a complex triangle (same
 /// positions, reversed on the other side), volumes adding up to the union's.
-template <class T> void check_complex(const Image<T>& img) {
+/// `allow_fanned`: quads a label fans around edge midpoints (see multilabel.hpp) are checked to
+/// tile their complex square instead of being its two triangles.
+template <class T> void check_complex(const Image<T>& img, bool allow_fanned) {
   const ImageGeometry& g = img.geometry();
   const MultiLabelSurfaces r = multilabel_surfaces(img.cview());
   const auto& clab = r.complex.face_attributes.get<std::int32_t>("labels");
@@ -83,6 +85,7 @@ template <class T> void check_complex(const Image<T>& img) {
       ASSERT_EQ(std::min<int>(lab[2 * f], lab[2 * f + 1]), b);
       auto mine = positions(m, f);
       if (per_quad[ifc[f]] != 2) {
+        ASSERT_TRUE(allow_fanned) << "label " << r.labels[s] << " triangle " << f << " is fanned";
         // A quad fanned around edge midpoints where the label touches itself along an edge
         // (see multilabel.hpp): its triangles tile the same square, so each of their points lies
         // in the box of the complex quad.
@@ -125,7 +128,7 @@ TEST(MultiLabel, InterfacesAreSharedExactlyAndVolumesAddUp) {
     if (oblique) g = test::oblique_geometry(17, 16, 15, true);
     const auto img = three_labels(g);
     ASSERT_EQ(multilabel_surfaces(img.cview()).labels, (std::vector<std::int64_t>{1, 2, 3}));
-    check_complex(img);
+    check_complex(img, false);
   }
 }
 
@@ -144,7 +147,7 @@ Image<std::int16_t> random_labels(std::int64_t nx, std::int64_t ny, std::int64_t
 }
 
 TEST(MultiLabel, RandomMapsAcrossWordBoundariesKeepEveryPromise) {
-  for (std::int64_t nx : {64, 67, 130}) check_complex(random_labels(nx, 6, 5, std::uint32_t(nx)));
+  for (std::int64_t nx : {64, 67, 130}) check_complex(random_labels(nx, 6, 5, std::uint32_t(nx)), true);
 }
 
 TEST(MultiLabel, RandomMapResultDoesNotDependOnTheThreadCount) {
