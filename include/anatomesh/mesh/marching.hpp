@@ -52,11 +52,19 @@
 /// layer only the cells whose corners are not all of one sign are visited (set bits of the OR of
 /// the sign differences of the four sample rows); the case index comes from the sign bits and the
 /// samples are read again only for the face and interior tests of ambiguous cases. Vertex ids
-/// live in per-slice edge caches (no hash map). Slabs are merged in order, so the output is
-/// identical for every thread count; on one thread the slabs run in sequence into one output
-/// whose arrays are reserved from the crossings of every 8th slice (no merge copy). Cost
-/// O(N / 64) word operations plus O(surface cells) for N voxels; memory: input + output + a few
-/// slices (one thread; with more, the slabs' output is held twice while they are merged).
+/// live in per-slice edge caches (no hash map). Slabs of `slab_layers` cell layers fix the
+/// vertex order (a slab's first slice gets its vertices at the slab's start). Each thread gets
+/// one part, a run of whole slabs of about equal estimated cost (a cost per voxel plus one per
+/// vertex, the vertices estimated from the crossings of about 33 sampled slices), extracted into
+/// one output: part 0 straight into the arrays that become the mesh's (reserved for the whole
+/// surface), the others copied behind it in parallel pieces. So the output is identical for every
+/// thread count, and one thread copies nothing. The work arrays (edge caches, sign bits, the cap
+/// ring) are one 2 MiB-aligned block on transparent huge pages, cached per thread between calls,
+/// and the outputs are reserved on huge pages (detail/marching_common.hpp): on the project's VM
+/// a 4 KiB page fault costs about 12 µs of CPU, more than the extraction does on that page. Cost
+/// O(N / 64) word operations plus O(surface cells) for N voxels; memory: input + output + about
+/// 5 slices per thread, + (threads − 1) / threads of the output while the parts are copied, + at
+/// most one partly used 2 MiB page per output array.
 ///
 /// **Geometry.** Vertices are in world millimetres (index → world through spacing, origin and
 /// direction); when det(direction) < 0 triangle order is flipped so that normals stay outward, i.e.
@@ -91,7 +99,8 @@ struct MarchingCubesOptions {
   bool compute_normals = true;
   /// Close surfaces that reach the image border (outside of the image counts as below iso).
   bool cap = false;
-  /// Cell layers per parallel task (≥ 1; default 8). The result does not depend on it.
+  /// Cell layers per slab (≥ 1; default 8); the threads get runs of whole slabs. The surface
+  /// does not depend on it (the vertex order does); the result never depends on the thread count.
   int slab_layers = 8;
   /// Progress and cancellation (checked once per slab).
   Progress* progress = nullptr;
