@@ -255,6 +255,20 @@ TEST(SurfaceCli, LabelMethodsGiveClosedSurfacesNearTheAnalyticVolume) {
     EXPECT_TRUE(m["closed"].get<bool>()) << method;
     EXPECT_EQ(m["genus"].get<int>(), 0) << method;
     EXPECT_NEAR(m["volume_mm3"].get<double>(), V, 0.05 * V) << method;
+    if (method == "mc") {
+      // --no-normals takes the slab-wise label path (no float copy of the image): the same
+      // MC33 surface as the whole-image path above.
+      r = test::run_cli("surface '" + lab + "' '" + (dir / "mc_nn.vtp").string() +
+                        "' --label 1 --no-normals --json");
+      ASSERT_EQ(r.exit_code, 0) << r.err;
+      const auto n = nlohmann::json::parse(r.out)["metrics"];
+      EXPECT_EQ(n["triangles"], m["triangles"]);
+      EXPECT_EQ(n["vertices"], m["vertices"]);
+      EXPECT_TRUE(n["closed"].get<bool>());
+      EXPECT_NEAR(n["area_mm2"].get<double>(), m["area_mm2"].get<double>(),
+                  1e-9 * m["area_mm2"].get<double>());
+      EXPECT_NEAR(n["volume_mm3"].get<double>(), m["volume_mm3"].get<double>(), 1e-9 * V);
+    }
   }
   // Voxel methods need a label input.
   r = test::run_cli("surface '" + img + "' '" + (dir / "x.vtp").string() + "' --method dual");

@@ -10,6 +10,7 @@
 #include "anatomesh/mesh/cuberille.hpp"
 #include "anatomesh/mesh/dual.hpp"
 #include "anatomesh/mesh/face_merge.hpp"
+#include "anatomesh/mesh/label_marching.hpp"
 #include "anatomesh/mesh/marching.hpp"
 #include "anatomesh/mesh/measures.hpp"
 #include "anatomesh/mesh/multilabel.hpp"
@@ -293,6 +294,9 @@ public:
           mesh = cuberille(mask.cview(), {.connectivity = connectivity_, .label = 1});
         } else if (method == "dual") {
           mesh = dual_surface(mask.cview(), {.connectivity = connectivity_, .label = 1});
+        } else if (method == "mc" && no_normals_) {
+          // Without gradient normals, MC33 of the indicator runs slab by slab (no float copy).
+          mesh = label_marching_cubes(mask.cview(), {.label = 1});
         } else {
           Image<float> f(lab.geometry(), 0.0f);
           for (std::int64_t v = 0; v < lab.count(); ++v) f[v] = mask[v];
