@@ -1,6 +1,7 @@
 // Gradient vector flow: explicit Euler (Xu & Prince), Jacobi-preconditioned CG, geometric
 // multigrid and multigrid-preconditioned CG.
 #include "anatomesh/image/gvf.hpp"
+
 #include "image/detail/filter_util.hpp"
 #include "image/detail/multigrid.hpp"
 
@@ -28,26 +29,27 @@ struct Grid {
 // `op(o, u_o, lap_o)` returns the new value at offset o.
 template <class T, class U, class Op> void sweep(const Grid& G, const T* u, U* out, Op&& op) {
   const std::int64_t nx = G.nx, ny = G.ny, nz = G.nz;
-  parallel_for(0, ny * nz, std::max<std::int64_t>(1, 16384 / nx), [&](std::int64_t r0,
-                                                                      std::int64_t r1) {
-    for (std::int64_t r = r0; r < r1; ++r) {
-      const std::int64_t j = r % ny, k = r / ny;
-      const std::int64_t o = r * nx;
-      const T* c = u + o;
-      const T* ym = u + (j > 0 ? o - nx : o);
-      const T* yp = u + (j + 1 < ny ? o + nx : o);
-      const T* zm = u + (k > 0 ? o - nx * ny : o);
-      const T* zp = u + (k + 1 < nz ? o + nx * ny : o);
-      for (std::int64_t i = 0; i < nx; ++i) {
-        const double xm = i > 0 ? c[i - 1] : c[i];
-        const double xp = i + 1 < nx ? c[i + 1] : c[i];
-        const double ci = c[i];
-        const double lap = (xm + xp - 2 * ci) * G.ix2 + (double(ym[i]) + yp[i] - 2 * ci) * G.iy2 +
-                           (double(zm[i]) + zp[i] - 2 * ci) * G.iz2;
-        out[o + i] = static_cast<U>(op(o + i, ci, lap));
-      }
-    }
-  });
+  parallel_for(0, ny * nz, std::max<std::int64_t>(1, 16384 / nx),
+               [&](std::int64_t r0, std::int64_t r1) {
+                 for (std::int64_t r = r0; r < r1; ++r) {
+                   const std::int64_t j = r % ny, k = r / ny;
+                   const std::int64_t o = r * nx;
+                   const T* c = u + o;
+                   const T* ym = u + (j > 0 ? o - nx : o);
+                   const T* yp = u + (j + 1 < ny ? o + nx : o);
+                   const T* zm = u + (k > 0 ? o - nx * ny : o);
+                   const T* zp = u + (k + 1 < nz ? o + nx * ny : o);
+                   for (std::int64_t i = 0; i < nx; ++i) {
+                     const double xm = i > 0 ? c[i - 1] : c[i];
+                     const double xp = i + 1 < nx ? c[i + 1] : c[i];
+                     const double ci = c[i];
+                     const double lap = (xm + xp - 2 * ci) * G.ix2 +
+                                        (double(ym[i]) + yp[i] - 2 * ci) * G.iy2 +
+                                        (double(zm[i]) + zp[i] - 2 * ci) * G.iz2;
+                     out[o + i] = static_cast<U>(op(o + i, ci, lap));
+                   }
+                 }
+               });
 }
 
 double dot(const std::vector<double>& a, const std::vector<double>& b) {
@@ -137,10 +139,12 @@ int cg_component(const Grid& G, const std::vector<float>& b, const float* fgrad,
     });
   };
   apply(x, q);
-  for (std::size_t i = 0; i < N; ++i) r[i] = rhs[i] - q[i];
+  for (std::size_t i = 0; i < N; ++i)
+    r[i] = rhs[i] - q[i];
   const double bnorm = std::sqrt(dot(rhs, rhs));
   const double stop = tol * (bnorm > 0 ? bnorm : 1.0);
-  for (std::size_t i = 0; i < N; ++i) z[i] = r[i] / diag[i];
+  for (std::size_t i = 0; i < N; ++i)
+    z[i] = r[i] / diag[i];
   p = z;
   double rz = dot(r, z);
   int it = 0;
@@ -182,12 +186,13 @@ constexpr int kSmoothingSteps = 2;
 
 // Multigrid V-cycles from v⁰ = ∇f until the relative residual ≤ tol; returns the cycles done.
 int mg_component(detail::GvfMultigrid& mg, const Grid& G, const std::vector<float>& b,
-                 const float* fgrad, float* result, double tol, int max_cycles,
-                 Progress& progress, int comp, double* rel) {
+                 const float* fgrad, float* result, double tol, int max_cycles, Progress& progress,
+                 int comp, double* rel) {
   const std::int64_t n = G.count();
   const auto N = static_cast<std::size_t>(n);
   std::vector<double> x(fgrad, fgrad + n), rhs(N);
-  for (std::size_t s = 0; s < N; ++s) rhs[s] = static_cast<double>(b[s]) * fgrad[s];
+  for (std::size_t s = 0; s < N; ++s)
+    rhs[s] = static_cast<double>(b[s]) * fgrad[s];
   const double bnorm = std::sqrt(dot(rhs, rhs));
   const double stop = tol * (bnorm > 0 ? bnorm : 1.0);
   double res = mg.residual_norm(rhs.data(), x.data());
@@ -196,28 +201,30 @@ int mg_component(detail::GvfMultigrid& mg, const Grid& G, const std::vector<floa
     mg.cycle(rhs.data(), x.data());
     ++cyc;
     res = mg.residual_norm(rhs.data(), x.data());
-    progress.report((comp + std::min(1.0, std::log(bnorm / std::max(res, 1e-300)) /
-                                              std::log(1.0 / tol))) /
-                        3.0,
-                    "gradient vector flow");
+    progress.report(
+        (comp + std::min(1.0, std::log(bnorm / std::max(res, 1e-300)) / std::log(1.0 / tol))) / 3.0,
+        "gradient vector flow");
   }
-  for (std::size_t s = 0; s < N; ++s) result[s] = static_cast<float>(x[s]);
+  for (std::size_t s = 0; s < N; ++s)
+    result[s] = static_cast<float>(x[s]);
   *rel = bnorm > 0 ? res / bnorm : res;
   return cyc;
 }
 
 // CG preconditioned by one symmetric V-cycle from zero; returns the iterations done.
 int mgcg_component(detail::GvfMultigrid& mg, const Grid& G, const std::vector<float>& b,
-                   const float* fgrad, float* result, double tol, int max_iter,
-                   Progress& progress, int comp, double* rel) {
+                   const float* fgrad, float* result, double tol, int max_iter, Progress& progress,
+                   int comp, double* rel) {
   const std::int64_t n = G.count();
   const auto N = static_cast<std::size_t>(n);
   std::vector<double> x(fgrad, fgrad + n), r(N), z(N), p(N), q(N);
-  for (std::size_t s = 0; s < N; ++s) z[s] = static_cast<double>(b[s]) * fgrad[s]; // rhs
+  for (std::size_t s = 0; s < N; ++s)
+    z[s] = static_cast<double>(b[s]) * fgrad[s]; // rhs
   const double bnorm = std::sqrt(dot(z, z));
   const double stop = tol * (bnorm > 0 ? bnorm : 1.0);
   mg.apply(x.data(), q.data());
-  for (std::size_t s = 0; s < N; ++s) r[s] = z[s] - q[s];
+  for (std::size_t s = 0; s < N; ++s)
+    r[s] = z[s] - q[s];
   auto precondition = [&] {
     std::fill(z.begin(), z.end(), 0.0);
     mg.cycle(r.data(), z.data());
@@ -242,10 +249,10 @@ int mgcg_component(detail::GvfMultigrid& mg, const Grid& G, const std::vector<fl
       });
       ++it;
       res = std::sqrt(dot(r, r));
-      progress.report((comp + std::min(1.0, std::log(bnorm / std::max(res, 1e-300)) /
-                                                std::log(1.0 / tol))) /
-                          3.0,
-                      "gradient vector flow");
+      progress.report(
+          (comp + std::min(1.0, std::log(bnorm / std::max(res, 1e-300)) / std::log(1.0 / tol))) /
+              3.0,
+          "gradient vector flow");
       if (res <= stop) break;
       precondition();
       const double rz_new = dot(r, z);
@@ -259,7 +266,8 @@ int mgcg_component(detail::GvfMultigrid& mg, const Grid& G, const std::vector<fl
       });
     }
   }
-  for (std::size_t s = 0; s < N; ++s) result[s] = static_cast<float>(x[s]);
+  for (std::size_t s = 0; s < N; ++s)
+    result[s] = static_cast<float>(x[s]);
   *rel = bnorm > 0 ? res / bnorm : res;
   return it;
 }
@@ -308,8 +316,8 @@ VectorImage solve_gvf(const VectorImage& grad, const GvfOptions& opt, GvfStats* 
   double dt = opt.time_step;
   if (dt > bound * (1 + 1e-9))
     throw ParameterError("time_step " + std::to_string(dt) +
-                         " exceeds the stable bound 1/(2 mu sum 1/h^2) = " +
-                         std::to_string(bound) + " for this spacing and mu");
+                         " exceeds the stable bound 1/(2 mu sum 1/h^2) = " + std::to_string(bound) +
+                         " for this spacing and mu");
   if (dt == 0) {
     // 0.95 × the bound of the full iteration, 2 / (b_max + 4 μ Σ 1/h²) (= the Courant bound when
     // b_max is small), capped by the Courant bound.
@@ -318,7 +326,8 @@ VectorImage solve_gvf(const VectorImage& grad, const GvfOptions& opt, GvfStats* 
   }
   GvfStats stats;
   VectorImage out;
-  for (int c = 0; c < 3; ++c) out.c[static_cast<std::size_t>(c)] = Image<float>(g, 0.0f);
+  for (int c = 0; c < 3; ++c)
+    out.c[static_cast<std::size_t>(c)] = Image<float>(g, 0.0f);
   std::unique_ptr<detail::GvfMultigrid> mg;
   if (opt.solver == GvfSolver::multigrid || opt.solver == GvfSolver::multigrid_cg) {
     mg = std::make_unique<detail::GvfMultigrid>(
@@ -343,8 +352,8 @@ VectorImage solve_gvf(const VectorImage& grad, const GvfOptions& opt, GvfStats* 
                                          progress, c, &stats.relative_residual[C]);
       break;
     case GvfSolver::multigrid:
-      stats.iterations[C] = mg_component(*mg, G, b, f, res, opt.tolerance, opt.cycles, progress,
-                                         c, &stats.relative_residual[C]);
+      stats.iterations[C] = mg_component(*mg, G, b, f, res, opt.tolerance, opt.cycles, progress, c,
+                                         &stats.relative_residual[C]);
       break;
     case GvfSolver::multigrid_cg:
       stats.iterations[C] = mgcg_component(*mg, G, b, f, res, opt.tolerance, opt.cycles, progress,
@@ -393,8 +402,8 @@ double gvf_relative_residual(const VectorImage& grad, const VectorImage& v, doub
 
 namespace {
 
-VectorImage gvf_of_edge_map(ImageView<const float> edge_map, const GvfOptions& opt,
-                            GvfStats* stats, Progress& progress) {
+VectorImage gvf_of_edge_map(ImageView<const float> edge_map, const GvfOptions& opt, GvfStats* stats,
+                            Progress& progress) {
   const ImageGeometry& g = edge_map.geometry;
   detail::check_filter_input(g, edge_map.count(), "gradient vector flow");
   check_gvf_options(opt);
@@ -406,15 +415,16 @@ VectorImage gvf_of_edge_map(ImageView<const float> edge_map, const GvfOptions& o
     mx = std::max(mx, std::abs(double(edge_map[i])));
   }
   const double s = (opt.normalize_edge_map && mx > 0) ? 1.0 / mx : 1.0;
-  for (std::int64_t i = 0; i < edge_map.count(); ++i) f[i] = static_cast<float>(edge_map[i] * s);
-  VectorImage grad =
-      gradient(f.cview(), {.sigma_mm = 0.0, .frame = GradientFrame::axes});
+  for (std::int64_t i = 0; i < edge_map.count(); ++i)
+    f[i] = static_cast<float>(edge_map[i] * s);
+  VectorImage grad = gradient(f.cview(), {.sigma_mm = 0.0, .frame = GradientFrame::axes});
   VectorImage v = solve_gvf(grad, opt, stats, progress);
   if (opt.frame == GradientFrame::world && !g.direction.isIdentity(0.0)) {
     const Mat3d d = g.direction;
     for (std::int64_t i = 0; i < v.c[0].count(); ++i) {
       const Vec3d w = d * Vec3d(v.c[0][i], v.c[1][i], v.c[2][i]);
-      for (int c = 0; c < 3; ++c) v.c[static_cast<std::size_t>(c)][i] = static_cast<float>(w[c]);
+      for (int c = 0; c < 3; ++c)
+        v.c[static_cast<std::size_t>(c)][i] = static_cast<float>(w[c]);
     }
   }
   return v;

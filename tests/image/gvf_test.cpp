@@ -4,6 +4,7 @@
 // explicit iteration converging towards the multigrid steady state.
 #include "anatomesh/core/parallel.hpp"
 #include "anatomesh/image/gvf.hpp"
+
 #include "image/detail/multigrid.hpp"
 #include "image/filter_fixtures.hpp"
 #include "support/itk_bridge.hpp"
@@ -47,8 +48,10 @@ TEST(Gvf, ExplicitMatchesItkGradientVectorFlowImageFilter) {
   const ImageGeometry g = make_geometry(26, 22, 18, Vec3d(1.0, 1.0, 1.0), true, true);
   Image<float> f = make_test_image(g, 21, 0.5);
   float mx = 0;
-  for (auto v : f.buffer()) mx = std::max(mx, std::abs(v));
-  for (auto& v : f.buffer()) v /= mx;
+  for (auto v : f.buffer())
+    mx = std::max(mx, std::abs(v));
+  for (auto& v : f.buffer())
+    v /= mx;
   const VectorImage grad = gradient(f.cview(), {.frame = GradientFrame::axes});
   const double mu = 0.2;
   const int iters = 15;
@@ -62,7 +65,8 @@ TEST(Gvf, ExplicitMatchesItkGradientVectorFlowImageFilter) {
     in->Allocate();
     V* p = in->GetBufferPointer();
     for (std::int64_t n = 0; n < f.count(); ++n)
-      for (int c = 0; c < 3; ++c) p[n][c] = grad.c[static_cast<std::size_t>(c)][n];
+      for (int c = 0; c < 3; ++c)
+        p[n][c] = grad.c[static_cast<std::size_t>(c)][n];
   }
   auto itk_gvf = itk::GradientVectorFlowImageFilter<VI, VI, float>::New();
   itk_gvf->SetInput(in);
@@ -93,11 +97,16 @@ TEST(Gvf, RingFieldPointsToTheRingFromBothSides) {
     const double R = 12.0;
     const Image<float> f = ring_edge_map(g, R, &c);
     const VectorImage v = gradient_vector_flow(
-        f.cview(), {.mu = 0.2, .iterations = solver == GvfSolver::explicit_euler ? 3000 : 2000,
-                    .solver = solver, .tolerance = 1e-7, .frame = GradientFrame::axes});
+        f.cview(), {.mu = 0.2,
+                    .iterations = solver == GvfSolver::explicit_euler ? 3000 : 2000,
+                    .solver = solver,
+                    .tolerance = 1e-7,
+                    .frame = GradientFrame::axes});
     const VectorImage w = gradient_vector_flow(
-        f.cview(), {.mu = 0.2, .iterations = solver == GvfSolver::explicit_euler ? 3000 : 2000,
-                    .solver = solver, .tolerance = 1e-7});
+        f.cview(), {.mu = 0.2,
+                    .iterations = solver == GvfSolver::explicit_euler ? 3000 : 2000,
+                    .solver = solver,
+                    .tolerance = 1e-7});
     int checked = 0;
     for (std::int64_t j = 0; j < g.size[1]; ++j)
       for (std::int64_t i = 0; i < g.size[0]; ++i) {
@@ -143,9 +152,11 @@ TEST(Gvf, ReachesIntoAUShapedConcavityWhereTheGradientIsZero) {
   const Image<float> edge = gradient_magnitude(shape.cview(), {.sigma_mm = 1.0});
   const VectorImage grad = gradient(edge.cview(), {.frame = GradientFrame::axes});
   for (auto solver : {GvfSolver::conjugate_gradient, GvfSolver::multigrid}) {
-    const VectorImage v = gradient_vector_flow(
-        edge.cview(), {.mu = 0.2, .iterations = 3000, .solver = solver, .tolerance = 1e-8,
-                       .frame = GradientFrame::axes});
+    const VectorImage v = gradient_vector_flow(edge.cview(), {.mu = 0.2,
+                                                              .iterations = 3000,
+                                                              .solver = solver,
+                                                              .tolerance = 1e-8,
+                                                              .frame = GradientFrame::axes});
     const std::int64_t o = g.offset(24, 17, 0); // x = 24, y = 21.25 mm
     const double gmax = 1.0;                    // normalised edge map: |∇f| ≲ 1/mm
     const double plain = std::hypot(grad.c[0][o], grad.c[1][o]);
@@ -162,9 +173,11 @@ TEST(Gvf, ConjugateGradientMatchesTheConvergedExplicitScheme) {
   const Image<float> f = ring_edge_map(g, 9.0, &c);
   const VectorImage a = gradient_vector_flow(
       f.cview(), {.mu = 0.25, .iterations = 8000, .frame = GradientFrame::axes});
-  const VectorImage b = gradient_vector_flow(
-      f.cview(), {.mu = 0.25, .iterations = 5000, .solver = GvfSolver::conjugate_gradient,
-                  .tolerance = 1e-9, .frame = GradientFrame::axes});
+  const VectorImage b = gradient_vector_flow(f.cview(), {.mu = 0.25,
+                                                         .iterations = 5000,
+                                                         .solver = GvfSolver::conjugate_gradient,
+                                                         .tolerance = 1e-9,
+                                                         .frame = GradientFrame::axes});
   double worst = 0, vmax = 0;
   for (std::int64_t n = 0; n < f.count(); ++n)
     for (int k = 0; k < 2; ++k) {
@@ -186,26 +199,28 @@ TEST(Gvf, ThreeDimensionalSphere) {
         f(i, j, k) = static_cast<float>(std::exp(-(r - 7) * (r - 7) / 2.0));
       }
   for (auto solver : {GvfSolver::conjugate_gradient, GvfSolver::multigrid}) {
-  const VectorImage v = gradient_vector_flow(
-      f.cview(), {.mu = 0.2, .iterations = 1000, .solver = solver, .tolerance = 1e-7,
-                  .frame = GradientFrame::axes});
-  int checked = 0;
-  for (std::int64_t k = 2; k < 18; ++k)
-    for (std::int64_t j = 2; j < 22; ++j)
-      for (std::int64_t i = 2; i < 26; ++i) {
-        const Vec3d d = Vec3d(i * 0.9, j * 1.0, k * 1.3) - c;
-        const double r = d.norm();
-        if (r < 2 || std::abs(r - 7) < 2.5 || r > 10) continue;
-        const std::int64_t o = g.offset(i, j, k);
-        const double radial = Vec3d(v.c[0][o], v.c[1][o], v.c[2][o]).dot(d / r);
-        if (r < 7) {
-          ASSERT_GT(radial, 0);
-        } else {
-          ASSERT_LT(radial, 0);
+    const VectorImage v = gradient_vector_flow(f.cview(), {.mu = 0.2,
+                                                           .iterations = 1000,
+                                                           .solver = solver,
+                                                           .tolerance = 1e-7,
+                                                           .frame = GradientFrame::axes});
+    int checked = 0;
+    for (std::int64_t k = 2; k < 18; ++k)
+      for (std::int64_t j = 2; j < 22; ++j)
+        for (std::int64_t i = 2; i < 26; ++i) {
+          const Vec3d d = Vec3d(i * 0.9, j * 1.0, k * 1.3) - c;
+          const double r = d.norm();
+          if (r < 2 || std::abs(r - 7) < 2.5 || r > 10) continue;
+          const std::int64_t o = g.offset(i, j, k);
+          const double radial = Vec3d(v.c[0][o], v.c[1][o], v.c[2][o]).dot(d / r);
+          if (r < 7) {
+            ASSERT_GT(radial, 0);
+          } else {
+            ASSERT_LT(radial, 0);
+          }
+          ++checked;
         }
-        ++checked;
-      }
-  EXPECT_GT(checked, 200);
+    EXPECT_GT(checked, 200);
   }
 }
 
@@ -278,16 +293,18 @@ TEST(GvfMultigrid, AgreesWithConjugateGradientOnOddAnisotropicObliqueGrids) {
     std::int64_t nx, ny, nz;
     Vec3d sp;
   };
-  for (const Case& k : {Case{37, 29, 23, Vec3d(1.0, 1.0, 2.5)}, Case{33, 40, 17, Vec3d(0.8, 1.1, 1.7)},
-                        Case{61, 47, 1, Vec3d(0.7, 1.3, 1.0)}}) {
+  for (const Case& k :
+       {Case{37, 29, 23, Vec3d(1.0, 1.0, 2.5)}, Case{33, 40, 17, Vec3d(0.8, 1.1, 1.7)},
+        Case{61, 47, 1, Vec3d(0.7, 1.3, 1.0)}}) {
     const ImageGeometry g = make_geometry(k.nx, k.ny, k.nz, k.sp, true, true);
     const double R = 0.3 * std::min(k.nx * k.sp[0], k.ny * k.sp[1]);
     const Image<float> f = sphere_edge_map(g, R);
     const VectorImage grad = gradient(f.cview(), {.frame = GradientFrame::axes});
     GvfStats sc, sm, sk;
     const VectorImage cg = gradient_vector_flow_from_gradient(
-        grad, {.mu = 0.2, .iterations = 5000, .solver = GvfSolver::conjugate_gradient,
-               .tolerance = 1e-9}, sc);
+        grad,
+        {.mu = 0.2, .iterations = 5000, .solver = GvfSolver::conjugate_gradient, .tolerance = 1e-9},
+        sc);
     const VectorImage mg = gradient_vector_flow_from_gradient(
         grad, {.mu = 0.2, .solver = GvfSolver::multigrid, .tolerance = 1e-9, .cycles = 40}, sm);
     const VectorImage mk = gradient_vector_flow_from_gradient(
@@ -299,7 +316,8 @@ TEST(GvfMultigrid, AgreesWithConjugateGradientOnOddAnisotropicObliqueGrids) {
     for (int c = 0; c < (k.nz > 1 ? 3 : 2); ++c) {
       EXPECT_LE(sm.iterations[static_cast<std::size_t>(c)], 20);
       EXPECT_LE(sk.iterations[static_cast<std::size_t>(c)], 12);
-      EXPECT_LT(sk.iterations[static_cast<std::size_t>(c)], sc.iterations[static_cast<std::size_t>(c)]);
+      EXPECT_LT(sk.iterations[static_cast<std::size_t>(c)],
+                sc.iterations[static_cast<std::size_t>(c)]);
     }
     EXPECT_GE(sm.levels, 3);
     // the returned (float) fields satisfy the steady state to float rounding
@@ -401,14 +419,16 @@ TEST(GvfMultigrid, BadParametersNameTheParameter) {
     EXPECT_TRUE(st.converged);
     EXPECT_EQ(st.iterations[0], 0);
     for (std::size_t c = 0; c < 3; ++c)
-      for (float x : v.c[c].buffer()) ASSERT_EQ(x, 0.0f);
+      for (float x : v.c[c].buffer())
+        ASSERT_EQ(x, 0.0f);
   }
 }
 
 TEST(GvfMultigrid, TinyAndOneDimensionalGrids) {
   // Grids at or below the direct-solve size, and a line of cells, against CG.
-  for (const auto& sz : {std::array<std::int64_t, 3>{5, 4, 3}, std::array<std::int64_t, 3>{700, 1, 1},
-                         std::array<std::int64_t, 3>{3, 257, 1}}) {
+  for (const auto& sz :
+       {std::array<std::int64_t, 3>{5, 4, 3}, std::array<std::int64_t, 3>{700, 1, 1},
+        std::array<std::int64_t, 3>{3, 257, 1}}) {
     const ImageGeometry g = make_geometry(sz[0], sz[1], sz[2], Vec3d(0.6, 1.4, 2.0), false);
     Image<float> f(g);
     for (std::int64_t n = 0; n < f.count(); ++n)
@@ -441,15 +461,19 @@ TEST(GvfMultigrid, SemiCoarsensAndItsCycleIsASymmetricPreconditioner) {
   for (const Case& k : cases) {
     const std::int64_t n = k.n[0] * k.n[1] * k.n[2];
     std::vector<float> c(static_cast<std::size_t>(n));
-    for (auto& x : c) x = U(rng) < 0.2 ? static_cast<float>(U(rng)) : 0.0f; // sparse edges
+    for (auto& x : c)
+      x = U(rng) < 0.2 ? static_cast<float>(U(rng)) : 0.0f; // sparse edges
     detail::GvfMultigrid mg(k.n, k.h, c.data(), 0.2, 2);
     ASSERT_EQ(mg.levels(), static_cast<int>(k.expect.size()));
-    for (int l = 0; l < mg.levels(); ++l) EXPECT_EQ(mg.level_size(l), k.expect[l]) << l;
+    for (int l = 0; l < mg.levels(); ++l)
+      EXPECT_EQ(mg.level_size(l), k.expect[l]) << l;
     // <r2, M r1> = <r1, M r2> for the cycle from zero, M ≈ A⁻¹ (what MG-CG relies on)
     std::vector<double> r1(static_cast<std::size_t>(n)), r2(r1.size()), z1(r1.size(), 0.0),
         z2(r1.size(), 0.0), az(r1.size());
-    for (auto& x : r1) x = U(rng) - 0.5;
-    for (auto& x : r2) x = U(rng) - 0.5;
+    for (auto& x : r1)
+      x = U(rng) - 0.5;
+    for (auto& x : r2)
+      x = U(rng) - 0.5;
     mg.cycle(r1.data(), z1.data());
     mg.cycle(r2.data(), z2.data());
     double a = 0, b = 0, scale = 0, zr = 0;
@@ -464,11 +488,13 @@ TEST(GvfMultigrid, SemiCoarsensAndItsCycleIsASymmetricPreconditioner) {
   // at or below the direct-solve size a cycle solves exactly
   const std::array<std::int64_t, 3> n{7, 6, 5};
   std::vector<float> c(210);
-  for (auto& x : c) x = static_cast<float>(U(rng));
+  for (auto& x : c)
+    x = static_cast<float>(U(rng));
   detail::GvfMultigrid mg(n, {0.5, 1.0, 3.0}, c.data(), 0.3, 2);
   EXPECT_EQ(mg.levels(), 1);
   std::vector<double> r(210), z(210, 0.0);
-  for (auto& x : r) x = U(rng);
+  for (auto& x : r)
+    x = U(rng);
   mg.cycle(r.data(), z.data());
   EXPECT_LT(mg.residual_norm(r.data(), z.data()), 1e-12 * std::sqrt(210.0));
 }

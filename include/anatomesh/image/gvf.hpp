@@ -30,8 +30,13 @@
 /// - `multigrid_cg`: CG preconditioned by one such cycle (symmetric: red–black before, black–red
 ///   after, R = Pᵀ), at most `cycles` iterations: ≈ 0.05 per iteration, about 30% more work per
 ///   iteration than a cycle. On the test grids (≈ 25k cells) tolerance 1e-9 takes 13–17 cycles,
-///   8–9 MG-CG iterations and 123–139 Jacobi-CG iterations. At 128³ and 256³ see the issue note
-///   (bench/filter_bench BM_GvfSolvers, BM_GvfVsItkSameResidual).
+///   8–9 MG-CG iterations and 123–139 Jacobi-CG iterations.
+/// Measured (bench/filter_bench, one thread, process CPU seconds for 3 components on a shared
+/// 2-core machine): 128³ at 1 × 1 × 2.5 mm, μ 0.2: 500 explicit iterations 12.9 s reach relative
+/// residual 6.9e-3; to that residual multigrid takes 1.43 s (3 cycles), MG-CG 1.89 s (3
+/// iterations), Jacobi-CG 6.4 s (89 iterations); to 1e-6 multigrid 2.94 s (8 cycles), MG-CG
+/// 3.07 s (6 iterations). Against ITK's GradientVectorFlowImageFilter (unit grid 128³, 20
+/// iterations, 12.8 s, residual 0.054) MG-CG reaches a lower residual (0.012) in 0.91 s: 14×.
 ///
 /// **Units.** ∇f is computed by central differences in mm along the index axes (the edge map is
 /// first divided by its maximum when `normalize_edge_map`, the usual advice so that μ and Δt are

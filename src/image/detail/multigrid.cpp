@@ -4,7 +4,6 @@
 #include "anatomesh/core/parallel.hpp"
 
 #include <Eigen/Dense>
-
 #include <algorithm>
 #include <cmath>
 
@@ -17,7 +16,7 @@ constexpr std::int64_t kCoarsest = 512; // cells solved directly
 // (0 for the last cell: no face).
 struct Axis {
   std::int64_t n = 1;
-  double h = 1;                // nominal spacing (mm), for the coarsening rule
+  double h = 1;                                 // nominal spacing (mm), for the coarsening rule
   std::vector<double> w, inv_d, inv_dm, centre; // inv_dm[i] = inv_d[i-1] (0 for i = 0)
   void finish() {
     inv_dm.assign(static_cast<std::size_t>(n), 0.0);
@@ -40,10 +39,10 @@ struct Transfer {
 struct GvfMultigrid::Level {
   std::array<Axis, 3> ax;
   std::int64_t nx = 1, ny = 1, nz = 1;
-  bool uniform_x = false;             // equal widths and centre distances along x
-  double mu_s = 0;                    // μ / (fine cell volume)
-  std::vector<double> c, rhs, u, r;   // c, rhs, u unused at level 0 (external); r everywhere
-  std::array<Transfer, 3> down;       // to the next coarser level
+  bool uniform_x = false;              // equal widths and centre distances along x
+  double mu_s = 0;                     // μ / (fine cell volume)
+  std::vector<double> c, rhs, u, r;    // c, rhs, u unused at level 0 (external); r everywhere
+  std::array<Transfer, 3> down;        // to the next coarser level
   Eigen::LDLT<Eigen::MatrixXd> direct; // coarsest level only
   std::int64_t count() const { return nx * ny * nz; }
 };
@@ -52,7 +51,9 @@ namespace {
 
 using Level = GvfMultigrid::Level;
 
-std::int64_t row_grain(std::int64_t nx) { return std::max<std::int64_t>(1, 16384 / nx); }
+std::int64_t row_grain(std::int64_t nx) {
+  return std::max<std::int64_t>(1, 16384 / nx);
+}
 
 // Per-row constants of the stencil of row (j, k): face coefficients are
 //   x: ax · inv_d[i],  y: wx[i] · cy*,  z: wx[i] · cz*.
@@ -106,7 +107,8 @@ inline void row_stencil(const Level& L, const Row& w, const CT* c, const double*
     f(i, diag, off);
   };
   if (!L.uniform_x || nx < 3) {
-    for (std::int64_t i = first; i < nx; i += step) generic(i);
+    for (std::int64_t i = first; i < nx; i += step)
+      generic(i);
     return;
   }
   std::int64_t i = first;
@@ -158,15 +160,15 @@ double norm2(const double* v, std::int64_t n) {
       0, n, 1 << 15, 0.0,
       [&](std::int64_t s, std::int64_t e) {
         double acc = 0;
-        for (std::int64_t i = s; i < e; ++i) acc += v[i] * v[i];
+        for (std::int64_t i = s; i < e; ++i)
+          acc += v[i] * v[i];
         return acc;
       },
       [](double a, double b) { return a + b; }));
 }
 
 // out (coarse) = Pᵀ in (fine), tensor product of the per-axis restrictions.
-template <class T>
-void restrict_to(const Level& F, const Level& C, const T* in, double* out) {
+template <class T> void restrict_to(const Level& F, const Level& C, const T* in, double* out) {
   const auto& tx = F.down[0];
   const auto& ty = F.down[1];
   const auto& tz = F.down[2];
@@ -174,7 +176,8 @@ void restrict_to(const Level& F, const Level& C, const T* in, double* out) {
     for (std::int64_t q = r0; q < r1; ++q) {
       const auto K = static_cast<std::size_t>(q % C.ny), L = static_cast<std::size_t>(q / C.ny);
       double* o = out + q * C.nx;
-      for (std::int64_t J = 0; J < C.nx; ++J) o[J] = 0;
+      for (std::int64_t J = 0; J < C.nx; ++J)
+        o[J] = 0;
       for (std::int64_t a = tz.start[L]; a < tz.start[L + 1]; ++a)
         for (std::int64_t b = ty.start[K]; b < ty.start[K + 1]; ++b) {
           const auto A = static_cast<std::size_t>(a), B = static_cast<std::size_t>(b);
@@ -227,7 +230,8 @@ Axis fine_axis(std::int64_t n, double h) {
   a.inv_d.assign(static_cast<std::size_t>(n), 1.0 / h);
   a.inv_d.back() = 0.0;
   a.centre.resize(static_cast<std::size_t>(n));
-  for (std::int64_t i = 0; i < n; ++i) a.centre[static_cast<std::size_t>(i)] = (i + 0.5) * h;
+  for (std::int64_t i = 0; i < n; ++i)
+    a.centre[static_cast<std::size_t>(i)] = (i + 0.5) * h;
   a.finish();
   return a;
 }
@@ -254,7 +258,8 @@ void coarsen_axis(const Axis& f, bool halve, Axis& c, Transfer& t) {
       c.w[J] = hi - lo;
       c.centre[J] = 0.5 * (lo + hi);
     }
-    for (std::size_t J = 0; J + 1 < m; ++J) c.inv_d[J] = 1.0 / (c.centre[J + 1] - c.centre[J]);
+    for (std::size_t J = 0; J + 1 < m; ++J)
+      c.inv_d[J] = 1.0 / (c.centre[J + 1] - c.centre[J]);
     for (std::size_t i = 0; i < n; ++i) {
       const std::size_t J = i / 2;
       const double x = f.centre[i];
@@ -284,7 +289,8 @@ void coarsen_axis(const Axis& f, bool halve, Axis& c, Transfer& t) {
   t.fine.clear();
   t.wt.clear();
   for (std::size_t J = 0; J < m; ++J) {
-    for (const auto& [fi, wt] : lists[J]) t.fine.push_back(fi), t.wt.push_back(wt);
+    for (const auto& [fi, wt] : lists[J])
+      t.fine.push_back(fi), t.wt.push_back(wt);
     t.start[J + 1] = static_cast<std::int64_t>(t.fine.size());
   }
 }
@@ -366,7 +372,9 @@ GvfMultigrid::GvfMultigrid(const std::array<std::int64_t, 3>& size,
 
 GvfMultigrid::~GvfMultigrid() = default;
 
-int GvfMultigrid::levels() const { return static_cast<int>(levels_.size()); }
+int GvfMultigrid::levels() const {
+  return static_cast<int>(levels_.size());
+}
 
 std::array<std::int64_t, 3> GvfMultigrid::level_size(int l) const {
   const Level& L = *levels_[static_cast<std::size_t>(l)];
@@ -392,7 +400,9 @@ void GvfMultigrid::apply(const double* u, double* out) const {
   });
 }
 
-void GvfMultigrid::cycle(const double* rhs, double* u) { level_cycle(0, rhs, u); }
+void GvfMultigrid::cycle(const double* rhs, double* u) {
+  level_cycle(0, rhs, u);
+}
 
 void GvfMultigrid::level_cycle(int l, const double* rhs, double* u) {
   Level& L = *levels_[static_cast<std::size_t>(l)];
@@ -405,7 +415,8 @@ void GvfMultigrid::level_cycle(int l, const double* rhs, double* u) {
       residual_of(L, L.c.data(), rhs, u, L.r.data());
     const Eigen::Map<const Eigen::VectorXd> r(L.r.data(), n);
     const Eigen::VectorXd e = L.direct.solve(r);
-    for (std::int64_t i = 0; i < n; ++i) u[i] += e[i];
+    for (std::int64_t i = 0; i < n; ++i)
+      u[i] += e[i];
     return;
   }
   auto smooth = [&](int first) {
@@ -416,7 +427,8 @@ void GvfMultigrid::level_cycle(int l, const double* rhs, double* u) {
         smooth_colour(L, L.c.data(), rhs, u, colour);
     }
   };
-  for (int s = 0; s < nu_; ++s) smooth(0);
+  for (int s = 0; s < nu_; ++s)
+    smooth(0);
   if (l == 0)
     residual_of(L, c0_, rhs, u, L.r.data());
   else
@@ -427,9 +439,11 @@ void GvfMultigrid::level_cycle(int l, const double* rhs, double* u) {
   // W-cycle (two coarse corrections) where the coarse grid has at most a quarter of the cells
   // (so the work stays O(N)), V-cycle where only one axis was halved.
   const int gamma = C.count() * 4 <= n ? 2 : 1;
-  for (int pass = 0; pass < gamma; ++pass) level_cycle(l + 1, C.rhs.data(), C.u.data());
+  for (int pass = 0; pass < gamma; ++pass)
+    level_cycle(l + 1, C.rhs.data(), C.u.data());
   prolong_add(L, C, C.u.data(), u);
-  for (int s = 0; s < nu_; ++s) smooth(1);
+  for (int s = 0; s < nu_; ++s)
+    smooth(1);
 }
 
 } // namespace anatomesh::detail
