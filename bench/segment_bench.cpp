@@ -6,7 +6,8 @@
 //  - EM with a gain field against ITK's N4BiasFieldCorrection (3 levels × 20/15/10 iterations)
 //    + 3-class ScalarImageKmeans, on a 256³ brain3 phantom with partial volume (PSF σ 1 mm),
 //    ±25 % bias and noise σ 6; also the mean Dice over CSF/grey/white of both (dice_ours,
-//    dice_itk) against the exact labels.
+//    dice_itk, and per class dice_*_1..3) against the exact labels, and ours read without the
+//    spatial prior (dice_ours_nomrf) and with the per-class posterior (dice_ours_posterior_nomrf).
 //  - connected components (26-connected) of a 256³ mask of 3000 random overlapping balls against
 //    itk::ConnectedComponentImageFilter (fully connected) + RelabelComponentImageFilter (both
 //    sides then label by size).
@@ -29,6 +30,7 @@
 #include <array>
 #include <chrono>
 #include <ctime>
+#include <optional>
 #include <random>
 #include <vector>
 
@@ -58,9 +60,10 @@ const Brain& brain() {
   return b;
 }
 
-constexpr EmOptions kEm{.classes = 3, .max_iterations = 40, .bias_smoothness_mm = 20};
-
-Image<std::uint8_t> ours_em(const Brain& b) { return em_segment(b.ph.image, &b.mask, kEm).labels; }
+/// Our EM with its default labels (nearest corrected mean + mean-field Potts prior, β 1, 3
+/// sweeps). Gain low-pass σ 12 mm: about the knot spacing of N4's finest B-spline level here
+/// (3 fitting levels from 4 control points per axis: 256 mm / 16 = 16 mm).
+constexpr EmOptions kEm{.classes = 3, .max_iterations = 40, .bias_smoothness_mm = 12};
 
 /// N4 then 3-class k-means on the masked voxels (packed into an n × 1 × 1 image: the k-means
 /// filter has no mask); labels 1..3 by increasing final mean, 0 outside the mask.
@@ -120,9 +123,22 @@ void BM_EmVsN4Kmeans(benchmark::State& s) {
   threads(static_cast<int>(s.range(0)));
   const Brain& b = brain();
   Image<std::uint8_t> a, r;
-  paired(s, [&] { a = ours_em(b); }, [&] { r = itk_n4_kmeans(b); });
+  std::optional<EmSegmenter> em;
+  paired(
+      s,
+      [&] {
+        em.emplace(b.ph.image, &b.mask, kEm);
+        a = em->run().labels;
+      },
+      [&] { r = itk_n4_kmeans(b); });
   s.counters["dice_ours"] = mean_dice(a, b.ph.labels);
   s.counters["dice_itk"] = mean_dice(r, b.ph.labels);
+  // The same fit read with the other label rules (untimed): no spatial prior, and the
+  // per-class-σ posterior without it.
+  s.counters["dice_ours_nomrf"] =
+      mean_dice(em->labels(EmLabelRule::nearest_mean, 0, 0), b.ph.labels);
+  s.counters["dice_ours_posterior_nomrf"] =
+      mean_dice(em->labels(EmLabelRule::posterior, 0, 0), b.ph.labels);
   for (int c = 1; c <= 3; ++c) {
     s.counters["dice_ours_" + std::to_string(c)] = test::dice(a, b.ph.labels, c, c);
     s.counters["dice_itk_" + std::to_string(c)] = test::dice(r, b.ph.labels, c, c);
@@ -195,6 +211,7 @@ void BM_ComponentsUnsorted(benchmark::State& s) {
 
 BENCHMARK(BM_Components)->Arg(1)->Arg(2)->Iterations(5)->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ComponentsUnsorted)->Arg(1)->Arg(2)->Iterations(5)->UseManualTime()->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_EmVsN4Kmeans)->Arg(1)->Arg(2)->Iterations(2)->UseManualTime()->Unit(benchmark::kMillisecond);
+// One paired iteration: ITK's N4 takes minutes on the shared machine.
+BENCHMARK(BM_EmVsN4Kmeans)->Arg(1)->Arg(2)->Iterations(1)->UseManualTime()->Unit(benchmark::kMillisecond);
 
 BENCHMARK_MAIN();
