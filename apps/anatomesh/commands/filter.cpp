@@ -62,8 +62,8 @@ public:
     app.add_option("--mu", mu_, "gvf: regularisation mu (> 0, default 0.2)");
     app.add_option("--solver", solver_,
                    "gvf: explicit (Xu-Prince iteration, default), or the steady state by cg "
-                   "(Jacobi-preconditioned conjugate gradient), multigrid (W-cycles) or mgcg "
-                   "(multigrid-preconditioned CG, the fastest)")
+                   "(Jacobi-preconditioned conjugate gradient), multigrid (W-cycles; O(N), the "
+                   "fastest) or mgcg (multigrid-preconditioned CG: fewer, dearer iterations)")
         ->check(CLI::IsMember({"explicit", "cg", "multigrid", "mgcg"}));
     app.add_option("--tolerance", tolerance_,
                    "gvf (cg, multigrid, mgcg): stop at this relative residual, in (0, 1) "
@@ -274,7 +274,7 @@ const Registrar reg{{
                  "anatomesh filter diffuse ct.nii.gz ct_d.nii.gz --iterations 10 --conductance 2",
                  "anatomesh filter distance mask.nii.gz d.nii.gz --signed",
                  "anatomesh filter gvf edges.nii.gz gvf.nii.gz --mu 0.2 --iterations 500",
-                 "anatomesh filter gvf edges.nii.gz gvf.nii.gz --mu 0.2 --solver mgcg --tolerance 1e-5",
+                 "anatomesh filter gvf edges.nii.gz gvf.nii.gz --mu 0.2 --solver multigrid --tolerance 1e-5",
                  "anatomesh filter resample ct.nii.gz ct_1mm.nii.gz --spacing 1,1,1"},
     .references = {"Deriche R. Recursively implementing the Gaussian and its derivatives. INRIA "
                    "RR-1893, 1993.",
