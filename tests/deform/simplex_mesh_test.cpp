@@ -2,12 +2,15 @@
 #include "anatomesh/deform/simplex_mesh.hpp"
 #include "anatomesh/mesh/measures.hpp"
 #include "anatomesh/mesh/shapes.hpp"
+#include "deform/detail/simplex_math.hpp"
 
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
 
 #include <cmath>
+#include <cstdio>
+#include <limits>
 #include <random>
 
 using namespace anatomesh;
@@ -132,4 +135,37 @@ TEST(SimplexGeometry, InvariantUnderSimilarities) {
     EXPECT_NEAR(g0.phi[i], g1.phi[i], 1e-9);
     EXPECT_NEAR(g0.H[i] / scale, g1.H[i], 1e-9);
   }
+}
+
+// The series behind the simplex angle (atan2) and the target angle's sin/cos agree with libm to a
+// few ulps on their small-argument ranges, on both sides of the switch-over, and hand larger
+// arguments to libm unchanged.
+TEST(SimplexGeometry, SmallAngleSeriesMatchLibm) {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> t(-0.13, 0.13), x(1e-3, 1e3), big(-3.2, 3.2);
+  const auto ulps = [](double a, double b) {
+    return std::abs(a - b) / std::max(std::numeric_limits<double>::denorm_min(),
+                                      std::numeric_limits<double>::epsilon() * std::abs(b));
+  };
+  double worst_atan = 0, worst_sin = 0, worst_cos = 0;
+  for (int k = 0; k < 200000; ++k) {
+    const double X = x(rng), Y = t(rng) * X;
+    worst_atan = std::max(worst_atan, ulps(detail::simplex_atan2(Y, X), std::atan2(Y, X)));
+    const double phi = 4.0 * t(rng); // |φ| up to 0.52: both paths
+    double s = 0, c = 0;
+    detail::simplex_sincos(phi, s, c);
+    worst_sin = std::max(worst_sin, ulps(s, std::sin(phi)));
+    worst_cos = std::max(worst_cos, ulps(c, std::cos(phi)));
+    const double Xb = big(rng), Yb = big(rng); // mostly the libm path, all quadrants
+    if (Xb > 0 && std::abs(Yb) <= 0.125 * Xb)
+      EXPECT_LT(ulps(detail::simplex_atan2(Yb, Xb), std::atan2(Yb, Xb)), 4.0);
+    else
+      EXPECT_EQ(detail::simplex_atan2(Yb, Xb), std::atan2(Yb, Xb));
+  }
+  EXPECT_LT(worst_atan, 4.0);
+  EXPECT_LT(worst_sin, 4.0);
+  EXPECT_LT(worst_cos, 4.0);
+  EXPECT_EQ(detail::simplex_atan2(0.0, 1.0), 0.0);
+  EXPECT_EQ(detail::simplex_atan2(0.0, -1.0), std::atan2(0.0, -1.0)); // π: the libm branch
+  std::printf("series vs libm, worst ulps: atan2 %.2f, sin %.2f, cos %.2f\n", worst_atan, worst_sin, worst_cos);
 }

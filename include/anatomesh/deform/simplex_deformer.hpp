@@ -24,12 +24,15 @@
 ///
 /// Cost per iteration: O(V·(1 + |Q_s|)) for geometry and internal forces plus the external force
 /// (a line scan: O(V·range/step) trilinear samples at most, fewer where the gradient search's
-/// masks prune lines far from any edge; bench/deform_bench BM_Phases gives the split: about
-/// 0.05 µs per vertex for geometry, 0.02 for C2 forces, 0.05 for the search on the 256³
-/// ellipsoid); every per-vertex pass runs
-/// in parallel over fixed chunks (parallel_for / parallel_reduce), all buffers are allocated once,
-/// and the sums of the trace are reduced in chunk order, so the result is bit-identical for any
-/// thread count.
+/// masks prune lines far from any edge). An explicit or implicit-damping step is three parallel
+/// sweeps over the vertices: geometry, external force, and one sweep that computes the internal
+/// force of a chunk and at once its update into a second position buffer (swapped in at the end,
+/// so every vertex still sees its neighbours' old positions: synchronous). bench/deform_bench
+/// BM_Phases gives the split on the 256³ ellipsoid; at 9.68k vertices, one thread, about half of
+/// a step is the search (memory-bound: its trilinear reads of the 200 MB gradient field), a
+/// quarter the geometry, an eighth the internal forces. Every pass runs in parallel over fixed
+/// chunks (parallel_for / parallel_reduce), all buffers are allocated once, and the sums of the
+/// trace are reduced in chunk order, so the result is bit-identical for any thread count.
 
 #include "anatomesh/core/progress.hpp"
 #include "anatomesh/deform/simplex_forces.hpp"

@@ -24,10 +24,13 @@
 /// trilinear samples for the line scans, O(1) (eight lookups) for the distance map, whose set-up
 /// is O(N) (edge detection + feature transform). The gradient scan prunes without changing its
 /// result: a trilinear sample's magnitude never exceeds its cell's largest corner, so bit masks
-/// built once (cells, 4³-cell bricks, and bricks dilated by a line's reach; O(N) set-up) reject
-/// a vertex whose whole line is far from any supra-threshold gradient after one lookup, and
-/// single samples in cold cells without reading the gradient; only samples near an edge pay for
-/// the eight gradient reads. All in world mm; images are sampled through the
+/// built once (hot cells; 4³-cell bricks and cells, each dilated by a line's reach; O(N) set-up)
+/// reject a vertex whose whole line is far from any supra-threshold gradient after one or two
+/// lookups, and single samples in cold cells without reading the gradient; only samples near an
+/// edge pay for the eight gradient reads (SSE lanes, float). The cell bits are stored by
+/// 4×4×4-cell bricks so that a line reads one or two cache lines of them. The scan order is
+/// nearest-first and lazy: a vertex on its boundary takes three samples. All in world mm; images
+/// are sampled through the
 /// full index→world geometry, so anisotropic, oblique and left-handed grids are exact.
 /// Degenerate cases: vertices with a zero normal get no force; a constant image has no edge
 /// (InputError for the distance force); identical inside/outside models are refused.
