@@ -4,6 +4,7 @@
 // anisotropic, oblique grid; Dice against the analytic labels, edge lengths against the target,
 // χ / degree 3 / validate() after every topology change.
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/core/parallel.hpp"
 #include "anatomesh/deform/simplex_segment.hpp"
 #include "anatomesh/mesh/measures.hpp"
 #include "anatomesh/mesh/voxelize.hpp"
@@ -239,4 +240,25 @@ TEST(SimplexAdaptSegment, BadAdaptOptionsNameTheOption) {
   EXPECT_NE(message({.target_edge_mm = 1, .max_elongation = 0.5}).find("--adapt-elongation"),
             std::string::npos);
   EXPECT_THROW(adapt_options_for_edge(0.0), ParameterError);
+}
+
+TEST(SimplexAdaptSegment, ResultDoesNotDependOnThreadCount) {
+  // Adaptation is serial and the deformer deterministic: 1 and 2 threads give the same mesh
+  // (0.5 mm edges: about 3000 vertices, several chunks in every parallel pass).
+  const Prolate ph = prolate(15.0, 5.0, 8.0);
+  SimplexSegmentOptions so = base_options();
+  so.deform.iterations = 40;
+  so.adapt = {.target_edge_mm = 0.5, .every = 10, .rounds = 3};
+  const int before = thread_count();
+  std::vector<SimplexMesh> out;
+  for (int t : {1, 2}) {
+    set_threads(t);
+    out.push_back(simplex_segment(ph.image, sphere_mesh(ph.centre, 4.0, 3), so).mesh);
+  }
+  set_threads(before);
+  EXPECT_GT(out[0].vertex_count(), 2048u);
+  ASSERT_EQ(out[0].vertex_count(), out[1].vertex_count());
+  EXPECT_EQ(out[0].neighbors, out[1].neighbors);
+  for (std::size_t i = 0; i < out[0].vertex_count(); ++i)
+    ASSERT_EQ(out[0].points[i], out[1].points[i]) << i;
 }

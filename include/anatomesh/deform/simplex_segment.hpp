@@ -36,9 +36,16 @@
 /// Cost: one adaptation is O(V) (a few passes); rebuilding the deformer is O(V·|Q_s|), about
 /// one iteration's cost, so adapting every 10–30 iterations adds a few percent.
 ///
-/// Parameter advice: target_edge ≈ 1–2 voxels for detail, 3–5 for speed; every 15–30; rounds
-/// 2–4; curvature angle 0.4–0.6 rad concentrates vertices at tips and thin parts (it never
-/// refines below half the target face area); elongation 3.
+/// Parameter advice: target_edge ≈ 1–2 voxels for detail, 3–5 for speed; every 15–40; rounds
+/// 2–4; curvature angle 0.4–0.6 rad refines faces that are large relative to the curvature
+/// radius (it never refines below half the target face area; uniform metric control spreads the
+/// new vertices out again, combine with curvature_gain to keep them at tips); elongation 3.
+/// The rigidity counts vertex rings, so a mesh that adaptation makes finer is less stiff in mm:
+/// on the T1 brain (tests/deform/simplex_real_test.cpp) 5120 → 6440 vertices lowered the Dice
+/// from 0.920 to 0.910, and a plain 20480-vertex sphere reaches only 0.83 with the same
+/// rigidity. Pick the target edge near the spacing the rigidity was tuned for, or raise the
+/// rigidity with it. Measured gains are on shapes the initial mesh cannot follow: a 3:1 prolate
+/// ellipsoid from a sphere, Dice 0.893 → 0.944 (tests/deform/simplex_adapt_segment_test.cpp).
 
 #include "anatomesh/core/progress.hpp"
 #include "anatomesh/deform/simplex_deformer.hpp"
