@@ -37,6 +37,10 @@
 /// iterations), Jacobi-CG 6.4 s (89 iterations); to 1e-6 multigrid 2.94 s (8 cycles), MG-CG
 /// 3.07 s (6 iterations). Against ITK's GradientVectorFlowImageFilter (unit grid 128³, 20
 /// iterations, 12.8 s, residual 0.054) MG-CG reaches a lower residual (0.012) in 0.91 s: 14×.
+/// 256³ (1 × 1 × 2.5 mm): 200 explicit iterations 47.7 s, residual 1.4e-2; to that residual
+/// multigrid 9.3 s (2 cycles), MG-CG 15.4 s (2), Jacobi-CG 44.2 s (64); to 1e-6 multigrid
+/// 23.1 s (8 cycles), MG-CG 20.8 s (6). ITK, unit grid 256³, 20 iterations: 92.7 s for residual
+/// 0.054, MG-CG 12.4 s for 0.013 (7.5×).
 ///
 /// **Units.** ∇f is computed by central differences in mm along the index axes (the edge map is
 /// first divided by its maximum when `normalize_edge_map`, the usual advice so that μ and Δt are
