@@ -289,8 +289,10 @@ const Registrar reg{{
         "Otsu, or multi-level Otsu (K classes). 'grow': connected threshold from seeds (voxel "
         "indices; --seed-world for mm). 'confidence': ITK's confidence-connected region growing "
         "(mean +- k sigma around the seeds, re-estimated N times). 'em': Gaussian tissue classes "
-        "in the log domain with a smooth multiplicative gain field (Wells et al.), labels 1..K by "
-        "increasing intensity, optional gain field, corrected image and posteriors. 'simplex': a "
+        "of the bias-corrected intensity with a smooth multiplicative gain field estimated in the "
+        "log domain (Wells et al.); final labels 1..K by increasing intensity from the nearest "
+        "corrected mean with a light Potts prior (Van Leemput et al.), optional gain field, "
+        "corrected image and posteriors. 'simplex': a "
         "2-simplex mesh deformed by internal (C0/C1/C2/G2/shape) and gradient line-scan forces, "
         "rigid -> similarity -> affine -> local, optionally coarse-to-fine; writes the mesh, a "
         "voxelised label map and the iteration trace.",
@@ -307,6 +309,8 @@ const Registrar reg{{
                    "9(1), 1979",
                    "W. M. Wells, W. E. L. Grimson, R. Kikinis, F. A. Jolesz, Adaptive "
                    "segmentation of MRI data, IEEE TMI 15(4), 1996",
+                   "K. Van Leemput, F. Maes, D. Vandermeulen, P. Suetens, Automated model-based "
+                   "tissue classification of MR images of the brain, IEEE TMI 18(10), 1999",
                    "H. Delingette, General object reconstruction based on simplex meshes, IJCV "
                    "32(2), 1999",
                    "J. Montagnat, H. Delingette, Globally constrained deformable models for 3D "
