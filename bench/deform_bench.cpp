@@ -56,7 +56,6 @@ namespace {
 
 using test::ItkBalloon;
 using test::ItkSimplex;
-using test::to_itk_simplex;
 using clock_type = std::chrono::steady_clock;
 
 double secs(clock_type::time_point a, clock_type::time_point b) {
@@ -156,18 +155,9 @@ SimplexDeformOptions our_options(int iterations) {
   return o;
 }
 
-/// ITK with the peer's parameters (../shared/peers/seg): kappa 0.1, alpha 0.1, beta 2, gamma 0.05.
+/// ITK with the peer's parameters (../shared/peers/seg), on the scene's gradient.
 ItkBalloon::Pointer itk_filter(const SimplexMesh& init, int iterations) {
-  auto df = ItkBalloon::New();
-  df->SetInput(to_itk_simplex(init));
-  df->SetGradient(scene().itk_gradient);
-  df->SetKappa(0.1);
-  df->SetAlpha(0.1);
-  df->SetBeta(2.0);
-  df->SetGamma(0.05);
-  df->SetRigidity(1);
-  df->SetIterations(iterations);
-  return df;
+  return test::itk_balloon_filter(init, scene().itk_gradient, iterations);
 }
 
 double dice_of(const SimplexMesh& m) {

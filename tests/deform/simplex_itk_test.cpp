@@ -35,7 +35,6 @@ using namespace anatomesh::deform_test;
 namespace {
 
 using test::ItkBalloon;
-using test::to_itk_simplex;
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -63,17 +62,8 @@ TEST(SimplexItk, BalloonSphereToEllipsoidAgainstItk) {
   const auto t_itk_prep = std::chrono::steady_clock::now();
   const auto edge_gradient = test::itk_edge_gradient(ph.image, 1.0);
   const double itk_prep = seconds_since(t_itk_prep);
-  auto itk_mesh = to_itk_simplex(init);
+  auto df = test::itk_balloon_filter(init, edge_gradient, iterations); // converts the mesh
   const auto t_itk = std::chrono::steady_clock::now();
-  auto df = ItkBalloon::New();
-  df->SetInput(itk_mesh);
-  df->SetGradient(edge_gradient);
-  df->SetKappa(0.1);
-  df->SetAlpha(0.1);
-  df->SetBeta(2.0);
-  df->SetGamma(0.05);
-  df->SetRigidity(1);
-  df->SetIterations(iterations);
   df->Update();
   const double itk_seconds = seconds_since(t_itk);
   SimplexMesh itk_result = init;

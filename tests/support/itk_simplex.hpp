@@ -62,4 +62,21 @@ inline ItkBalloon::GradientImageType::Pointer itk_edge_gradient(const Image<floa
   return out;
 }
 
+/// ITK's DeformableSimplexMesh3DBalloonForceFilter on `init` with the peer's parameters
+/// (../shared/peers/seg: kappa 0.1, alpha 0.1, beta 2, gamma 0.05, rigidity 1).
+inline ItkBalloon::Pointer itk_balloon_filter(const SimplexMesh& init,
+                                              ItkBalloon::GradientImageType* gradient,
+                                              int iterations) {
+  auto df = ItkBalloon::New();
+  df->SetInput(to_itk_simplex(init));
+  df->SetGradient(gradient);
+  df->SetKappa(0.1);
+  df->SetAlpha(0.1);
+  df->SetBeta(2.0);
+  df->SetGamma(0.05);
+  df->SetRigidity(1);
+  df->SetIterations(iterations);
+  return df;
+}
+
 } // namespace anatomesh::test
