@@ -136,6 +136,17 @@ bool skip(benchmark::State& state, const Input& in) {
   return false;
 }
 
+/// One vtkFlyingEdges3D extraction of `in` (no scalars); returns the triangle count.
+std::size_t run_flying_edges(const Input& in, bool normals) {
+  auto fe = vtkSmartPointer<vtkFlyingEdges3D>::New();
+  fe->SetInputData(in.vtk);
+  fe->SetValue(0, in.iso);
+  fe->SetComputeNormals(normals);
+  fe->SetComputeScalars(false);
+  fe->Update();
+  return std::size_t(fe->GetOutput()->GetNumberOfCells());
+}
+
 void ours(benchmark::State& state, const std::string& name, int threads, bool normals) {
   Input& in = input(name);
   if (skip(state, in)) return;
@@ -156,15 +167,7 @@ void vtk_fe(benchmark::State& state, const std::string& name, int threads, bool 
   if (skip(state, in)) return;
   vtkSMPTools::Initialize(threads);
   std::size_t tris = 0;
-  for (auto _ : state) {
-    auto fe = vtkSmartPointer<vtkFlyingEdges3D>::New();
-    fe->SetInputData(in.vtk);
-    fe->SetValue(0, in.iso);
-    fe->SetComputeNormals(normals);
-    fe->SetComputeScalars(false);
-    fe->Update();
-    tris = std::size_t(fe->GetOutput()->GetNumberOfCells());
-  }
+  for (auto _ : state) tris = run_flying_edges(in, normals);
   state.counters["triangles"] = double(tris);
 }
 
@@ -183,15 +186,7 @@ void paired_fe(benchmark::State& state, const std::string& name, int threads, bo
         ours_tris = mesh.triangle_count();
         benchmark::DoNotOptimize(mesh.points.data());
       },
-      [&] {
-        auto fe = vtkSmartPointer<vtkFlyingEdges3D>::New();
-        fe->SetInputData(in.vtk);
-        fe->SetValue(0, in.iso);
-        fe->SetComputeNormals(normals);
-        fe->SetComputeScalars(false);
-        fe->Update();
-        fe_tris = std::size_t(fe->GetOutput()->GetNumberOfCells());
-      });
+      [&] { fe_tris = run_flying_edges(in, normals); });
   state.counters["triangles"] = double(ours_tris);
   state.counters["fe_triangles"] = double(fe_tris);
   anatomesh::bench::threads(0);
