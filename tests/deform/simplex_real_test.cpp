@@ -17,6 +17,25 @@
 
 using namespace anatomesh;
 
+namespace {
+
+/// World centre (mm) of the nonzero voxels of a mask: where a user would click inside the head.
+Vec3d mask_centre(const Image<float>& mask) {
+  Vec3d c = Vec3d::Zero();
+  std::int64_t n = 0;
+  const auto& g = mask.geometry();
+  for (std::int64_t k = 0; k < g.size[2]; ++k)
+    for (std::int64_t j = 0; j < g.size[1]; ++j)
+      for (std::int64_t i = 0; i < g.size[0]; ++i)
+        if (mask(i, j, k) != 0) {
+          c += g.index_to_world(Vec3d(double(i), double(j), double(k)));
+          ++n;
+        }
+  return c / double(n);
+}
+
+} // namespace
+
 TEST(SimplexReal, BrainExtractionOnT1) {
   const auto dir = test::itk_examples_dir();
   const auto t1_path = dir / "KmeansTest_T1UCharRaw.nii.gz";
@@ -25,17 +44,8 @@ TEST(SimplexReal, BrainExtractionOnT1) {
   const Image<float> t1 = to_float(read_image(t1_path));
   const Image<float> ref = to_float(read_image(mask_path));
   // Initial sphere: 60 mm around the centre of the brain mask (a user clicks inside the head).
-  Vec3d c = Vec3d::Zero();
-  std::int64_t n = 0;
+  const Vec3d c = mask_centre(ref);
   const auto& g = ref.geometry();
-  for (std::int64_t k = 0; k < g.size[2]; ++k)
-    for (std::int64_t j = 0; j < g.size[1]; ++j)
-      for (std::int64_t i = 0; i < g.size[0]; ++i)
-        if (ref(i, j, k) != 0) {
-          c += g.index_to_world(Vec3d(double(i), double(j), double(k)));
-          ++n;
-        }
-  c /= double(n);
   const double r0 = 60.0;
   SimplexMesh m = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 4));
   for (auto& p : m.points) p = c + r0 * p.normalized();
@@ -88,17 +98,8 @@ TEST(SimplexReal, BrainExtractionOnT1WithAdaptation) {
   if (!std::filesystem::exists(t1_path)) GTEST_SKIP() << "insighttoolkit5-examples not installed";
   const Image<float> t1 = to_float(read_image(t1_path));
   const Image<float> ref = to_float(read_image(mask_path));
-  Vec3d c = Vec3d::Zero();
-  std::int64_t n = 0;
+  const Vec3d c = mask_centre(ref);
   const auto& g = ref.geometry();
-  for (std::int64_t k = 0; k < g.size[2]; ++k)
-    for (std::int64_t j = 0; j < g.size[1]; ++j)
-      for (std::int64_t i = 0; i < g.size[0]; ++i)
-        if (ref(i, j, k) != 0) {
-          c += g.index_to_world(Vec3d(double(i), double(j), double(k)));
-          ++n;
-        }
-  c /= double(n);
   SimplexMesh m = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 4));
   for (auto& p : m.points) p = c + 60.0 * p.normalized();
   SimplexSegmentOptions so;
