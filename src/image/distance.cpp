@@ -1,5 +1,6 @@
 // Exact Euclidean distance transform (Felzenszwalb–Huttenlocher) with the feature transform.
 #include "anatomesh/image/distance.hpp"
+#include "anatomesh/core/memory.hpp"
 #include "image/detail/filter_util.hpp"
 
 #include <cmath>
@@ -7,30 +8,10 @@
 #include <limits>
 #include <vector>
 
-#if defined(__linux__)
-#include <sys/mman.h>
-#endif
-
 namespace anatomesh {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-
-/// A zeroed vector of n values whose storage asks for transparent huge pages (Linux "madvise"
-/// mode): the 256³ working arrays here are 64–128 MiB, and faulting them in 4 KiB pages costs
-/// more than a distance pass.
-template <class T> std::vector<T> huge_vector(std::size_t n) {
-  std::vector<T> v;
-  v.reserve(n);
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-  constexpr std::uintptr_t huge = std::uintptr_t{2} << 20;
-  const auto a = reinterpret_cast<std::uintptr_t>(v.data());
-  const std::uintptr_t a2 = (a + huge - 1) & ~(huge - 1), b2 = (a + n * sizeof(T)) & ~(huge - 1);
-  if (b2 > a2) (void)madvise(reinterpret_cast<void*>(a2), b2 - a2, MADV_HUGEPAGE); // a hint
-#endif
-  v.resize(n);
-  return v;
-}
 
 // One FH pass over a line: f (squared distances in mm², may be inf) → d, with arg the position of
 // the parabola that realises the minimum (−1 when all are inf). Scratch v, z of size n, n+1.

@@ -80,7 +80,7 @@ TriMesh dual_surface(ImageView<const std::uint8_t> mask, const DualOptions& opti
   for (std::int64_t v = 0; v < nv; ++v)
     start[static_cast<std::size_t>(v) + 1] += start[static_cast<std::size_t>(v)];
   std::vector<std::int32_t> nbr;
-  detail::huge_resize(nbr, static_cast<std::size_t>(start.back()));
+  huge_resize(nbr, static_cast<std::size_t>(start.back()));
   {
     std::vector<std::int32_t> fill(start.begin(), start.end() - 1);
     for (std::int64_t t = 0; t < nt;)
@@ -95,13 +95,13 @@ TriMesh dual_surface(ImageView<const std::uint8_t> mask, const DualOptions& opti
     float x, y, z;
   };
   std::vector<P3> home, cur, next;
-  detail::huge_resize(home, static_cast<std::size_t>(nv));
-  detail::huge_resize(next, static_cast<std::size_t>(nv));
+  huge_resize(home, static_cast<std::size_t>(nv));
+  huge_resize(next, static_cast<std::size_t>(nv));
   for (std::int64_t v = 0; v < nv; ++v) {
     const Vec3d& p = m.points[static_cast<std::size_t>(v)];
     home[static_cast<std::size_t>(v)] = {float(p[0]), float(p[1]), float(p[2])};
   }
-  detail::huge_resize(cur, home.size());
+  huge_resize(cur, home.size());
   std::copy(home.begin(), home.end(), cur.begin());
   const auto lambda = static_cast<float>(options.relaxation);
   for (int it = 0; it < options.iterations; ++it) {

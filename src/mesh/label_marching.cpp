@@ -125,8 +125,8 @@ TriMesh label_marching_cubes(ImageView<const std::uint8_t> labels,
       ntri += m.triangles.size();
     }
   TriMesh mesh;
-  detail::huge_reserve(mesh.points, npts);
-  detail::huge_reserve(mesh.triangles, ntri);
+  huge_reserve(mesh.points, npts);
+  huge_reserve(mesh.triangles, ntri);
   std::vector<std::pair<std::int64_t, std::int32_t>> top; // previous slab's top slice: key → id
   std::vector<std::int32_t> id;
   for (std::size_t s = 0; s < meshes.size(); ++s) {

@@ -3,6 +3,7 @@
 #include "anatomesh/mesh/marching.hpp"
 
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/core/memory.hpp"
 #include "anatomesh/core/parallel.hpp"
 #include "mesh/detail/marching_common.hpp"
 #include "mesh/detail/mc33_tables.hpp"
@@ -161,8 +162,7 @@ void advise_huge_pages([[maybe_unused]] void* p, [[maybe_unused]] std::size_t by
 #if defined(__GLIBC__) && defined(MREMAP_FIXED)
   if (huge_first_block(a, bytes)) begin = a - 16 + huge;
 #endif
-  const std::uintptr_t end = (a + bytes) & ~(huge - 1);
-  if (end > begin) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+  if (a + bytes > begin) madvise_huge_blocks(reinterpret_cast<const void*>(begin), a + bytes - begin);
 #endif
 }
 

@@ -145,7 +145,7 @@ MultiLabelSurfaces multilabel_surfaces(ImageView<const T> labels,
   //    the row and of the next row in y / z (bit i + 1). Outside the image the label is 0.
   const std::int64_t W = (nx + 2 + 63) / 64, RY = ny + 2, rows = (ny + 2) * (nz + 2);
   std::vector<std::uint64_t> dx, dy, dz;
-  for (auto* d : {&dx, &dy, &dz}) detail::huge_resize(*d, static_cast<std::size_t>(rows * W));
+  for (auto* d : {&dx, &dy, &dz}) huge_resize(*d, static_cast<std::size_t>(rows * W));
   auto mask = [&](std::vector<std::uint64_t>& d, std::int64_t jp, std::int64_t kp) {
     return d.data() + (jp + RY * kp) * W;
   };
@@ -223,10 +223,10 @@ MultiLabelSurfaces multilabel_surfaces(ImageView<const T> labels,
 
   MultiLabelSurfaces out;
   TriMesh& cx_mesh = out.complex;
-  detail::huge_resize(cx_mesh.points, static_cast<std::size_t>(voff.back()));
-  detail::huge_resize(cx_mesh.triangles, static_cast<std::size_t>(2 * nfaces));
+  huge_resize(cx_mesh.points, static_cast<std::size_t>(voff.back()));
+  huge_resize(cx_mesh.triangles, static_cast<std::size_t>(2 * nfaces));
   auto& lab = cx_mesh.face_attributes.add<std::int32_t>("labels", 2, 0);
-  detail::huge_resize(lab, static_cast<std::size_t>(4 * nfaces));
+  huge_resize(lab, static_cast<std::size_t>(4 * nfaces));
   const Mat3d m = g.index_to_world_matrix();
   const Vec3d origin = g.origin - m * Vec3d::Constant(0.5);
   const bool flip = m.determinant() < 0;
@@ -345,8 +345,8 @@ MultiLabelSurfaces multilabel_surfaces(ImageView<const T> labels,
     const auto& quad = s.face_attributes.get<std::int32_t>("quad");
     auto& slab = s.face_attributes.add<std::int32_t>("labels", 2, 0);
     auto& ifc = s.face_attributes.add<std::int32_t>("interface", 1, 0);
-    detail::huge_resize(slab, 2 * s.triangles.size());
-    detail::huge_resize(ifc, s.triangles.size());
+    huge_resize(slab, 2 * s.triangles.size());
+    huge_resize(ifc, s.triangles.size());
     // Per triangle: its voxel face → the neighbour's label and the complex quad.
     parallel_for(0, static_cast<std::int64_t>(s.triangles.size()), 1 << 14,
                  [&](std::int64_t t0, std::int64_t t1) {

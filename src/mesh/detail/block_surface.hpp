@@ -15,6 +15,7 @@
 // for 18/26) form fans, and each fan is one vertex. That is a function of the 8-bit block
 // configuration only, so it is tabled once (see cuberille.hpp for why this gives a 2-manifold).
 
+#include "anatomesh/core/memory.hpp"
 #include "anatomesh/image/image.hpp"
 #include "anatomesh/mesh/trimesh.hpp"
 
@@ -23,9 +24,6 @@
 
 #if defined(__SSE2__)
 #include <emmintrin.h>
-#endif
-#if defined(__linux__)
-#include <sys/mman.h>
 #endif
 
 namespace anatomesh::detail {
@@ -40,26 +38,6 @@ inline int popcount64(std::uint64_t x) {
   x = (x + (x >> 4)) & 0x0f0f0f0f0f0f0f0full;
   return static_cast<int>((x * 0x0101010101010101ull) >> 56);
 #endif
-}
-
-/// Reserves room for n elements, asking the kernel for transparent huge pages on new storage
-/// (Linux "madvise" mode; a hint): outputs of several MB are otherwise faulted in 4 KiB at a time,
-/// which costs more than writing them.
-template <class T> void huge_reserve(std::vector<T>& v, std::size_t n) {
-  if (n <= v.capacity()) return;
-  v.reserve(n);
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-  constexpr std::uintptr_t huge = std::uintptr_t{2} << 20;
-  const auto a = reinterpret_cast<std::uintptr_t>(v.data());
-  const std::uintptr_t a2 = (a + huge - 1) & ~(huge - 1), b2 = (a + n * sizeof(T)) & ~(huge - 1);
-  if (b2 > a2) (void)madvise(reinterpret_cast<void*>(a2), b2 - a2, MADV_HUGEPAGE);
-#endif
-}
-
-/// huge_reserve, then resize to n (value-initialised) elements.
-template <class T> void huge_resize(std::vector<T>& v, std::size_t n) {
-  huge_reserve(v, n);
-  v.resize(n);
 }
 
 /// Membership bits of a box of voxels (see the file comment for the layout).
