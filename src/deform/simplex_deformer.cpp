@@ -125,14 +125,26 @@ DeformIteration SimplexDeformer::step() {
   const DeformStage& st = opt_.schedule[std::min(stage_, opt_.schedule.size() - 1)];
   const auto n = mesh_.vertex_count();
   const auto ni = static_cast<std::int64_t>(n);
-  compute_geometry(mesh_, geom_);
   InternalForceOptions iopt = opt_.internal;
   const bool semi = opt_.scheme == Scheme::semi_implicit;
   if (semi && iopt.regularity == Regularity::shape) iopt.shape_memory = true;
   detail::check_internal_options(mesh_, iopt, &reference_);
-  if (search_ != nullptr) {
+  if (search_ != nullptr && search_->per_vertex()) {
+    // Geometry and external force in one pass, chunk by chunk: a vertex's search needs only its
+    // own normal, just computed and still in cache. Chunks of 128 balance the search's varying
+    // cost between threads.
+    geom_.resize(n);
+    f_ext_.resize(n);
+    found_.resize(n);
+    parallel_for(0, ni, 128, [&](std::int64_t b, std::int64_t e) {
+      detail::geometry_range(mesh_, geom_, b, e);
+      search_->compute_range(mesh_, geom_, b, e, f_ext_.data(), found_.data());
+    });
+  } else if (search_ != nullptr) {
+    compute_geometry(mesh_, geom_);
     search_->compute(mesh_, geom_, f_ext_, found_);
   } else {
+    compute_geometry(mesh_, geom_);
     f_ext_.assign(n, Vec3d::Zero());
     found_.assign(n, 0);
   }

@@ -1,6 +1,7 @@
 #include "anatomesh/deform/simplex_forces.hpp"
 
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/core/memory.hpp"
 #include "anatomesh/core/parallel.hpp"
 #include "anatomesh/image/distance.hpp"
 #include "anatomesh/image/filters.hpp"
@@ -15,6 +16,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 #include <string>
 
 namespace anatomesh {
@@ -212,6 +214,9 @@ GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz
   world_to_index_ = grid_.spacing.cwiseInverse().asDiagonal() * grid_.direction.transpose();
   // One padding element: sample_index loads each corner as four floats (SSE), the fourth
   // lane being the next voxel's (or the padding's) and ignored.
+  // On huge pages: the search reads a few cells near each vertex all over the 12-byte-a-voxel
+  // field, and on 4 KiB pages nearly every such read is also a TLB miss.
+  huge_reserve(g_, static_cast<std::size_t>(gx.count()) + 1);
   g_.assign(static_cast<std::size_t>(gx.count()) + 1, Eigen::Vector3f::Zero());
   double mx = 0;
   for (std::int64_t i = 0; i < gx.count(); ++i) {
@@ -251,7 +256,7 @@ GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz
   cells_ = {cx, cy, cz};
   blocks_ = {(cx + 7) / 8, (cy + 7) / 8, (cz + 7) / 8};
   const auto pack = [&](const std::vector<std::uint8_t>& cell) {
-    std::vector<std::uint64_t> words(static_cast<std::size_t>(8 * blocks_[0] * blocks_[1] * blocks_[2]), 0);
+    auto words = huge_vector<std::uint64_t>(static_cast<std::size_t>(8 * blocks_[0] * blocks_[1] * blocks_[2]));
     // One z-slab of blocks per task: the slabs' words are disjoint.
     parallel_for(0, blocks_[2], 1, [&](std::int64_t b0, std::int64_t b1) {
       for (auto kz = 8 * b0; kz < std::min(8 * b1, cz); ++kz)
@@ -383,11 +388,26 @@ bool GradientSearch::sample_index(const Vec3d& x, Vec3d& grad) const {
   return true;
 }
 
+void ExternalForce::compute_range(const SimplexMesh&, const SimplexGeometry&, std::int64_t,
+                                  std::int64_t, Vec3d*, std::uint8_t*) const {
+  throw std::logic_error("ExternalForce::compute_range: this force is not per vertex");
+}
+
 void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
                              std::vector<Vec3d>& f, std::vector<std::uint8_t>& found) const {
   const auto n = static_cast<std::int64_t>(mesh.vertex_count());
   f.resize(static_cast<std::size_t>(n));
   found.resize(static_cast<std::size_t>(n));
+  // Chunks of 128 vertices: the cost per vertex varies (a line near an edge samples, one far
+  // from it does not), so small chunks let the threads balance; no reduction depends on them.
+  parallel_for(0, n, 128, [&](std::int64_t b, std::int64_t e) {
+    compute_range(mesh, g, b, e, f.data(), found.data());
+  });
+}
+
+void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometry& g,
+                                   std::int64_t b, std::int64_t e, Vec3d* f,
+                                   std::uint8_t* found) const {
   const int K = static_cast<int>(std::ceil(opt_.range_mm / opt_.step_mm));
   const double sign = opt_.polarity == Polarity::bright ? -1.0 : 1.0; // expected sgn(g·n)
   const bool window = !intensity_.empty();
@@ -401,9 +421,7 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
   const auto cell_bit = [&](const std::vector<std::uint64_t>& bits, const Vec3d& x) {
     return this->cell_bit(bits, x);
   };
-  // Chunks of 128 vertices: the cost per vertex varies (a line near an edge samples, one far
-  // from it does not), so small chunks let the threads balance; no reduction depends on them.
-  parallel_for(0, n, 128, [&](std::int64_t b, std::int64_t e) {
+  {
     // Samples k = −K−1 .. K+1 of the current vertex's line, taken lazily in the nearest-first
     // scan order (a candidate needs its two neighbours for the maximum test), so a mesh that
     // sits on its boundary samples a handful of points instead of the whole line. `stamp`
@@ -429,8 +447,29 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
       stamp = stamp_v.data();
     }
     std::fill(stamp, stamp + L, std::int64_t{-1});
+    // The gradient lines around vertex ii + kAhead are requested while vertex ii is searched:
+    // near the boundary every vertex reads a few samples of a 200 MB field (four cache lines
+    // each), and the loop would otherwise wait on each miss in turn. Hints only: no result
+    // depends on them.
+    constexpr std::int64_t kAhead = 6;
+    const auto prefetch = [&](std::int64_t v) {
+      const Vec3d x = world_to_index_ * (mesh.points[static_cast<std::size_t>(v)] - grid_.origin);
+      if (!in_grid(x)) return;
+      const auto& sz = grid_.size;
+      const auto i0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[0]), std::max<std::int64_t>(sz[0] - 2, 0));
+      const auto j0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[1]), std::max<std::int64_t>(sz[1] - 2, 0));
+      const auto k0 = sz[2] == 1 ? 0 : std::min<std::int64_t>(static_cast<std::int64_t>(x[2]), std::max<std::int64_t>(sz[2] - 2, 0));
+      const auto* q = g_.data() + (k0 * sz[1] + j0) * sz[0] + i0;
+      const std::int64_t dy = sz[0], dz = sz[2] > 1 ? sz[0] * sz[1] : 0;
+      __builtin_prefetch(q);
+      __builtin_prefetch(q + dy);
+      __builtin_prefetch(q + dz);
+      __builtin_prefetch(q + dz + dy);
+    };
+    for (auto ii = b; ii < std::min(e, b + kAhead); ++ii) prefetch(ii);
     for (auto ii = b; ii < e; ++ii) {
       const auto i = static_cast<std::size_t>(ii);
+      if (ii + kAhead < e) prefetch(ii + kAhead);
       f[i] = Vec3d::Zero();
       found[i] = 0;
       const Vec3d& nrm = g.normal[i];
@@ -498,7 +537,7 @@ void GradientSearch::compute(const SimplexMesh& mesh, const SimplexGeometry& g,
       }
       if (!hit) f[i] = balloon;
     }
-  });
+  }
 }
 
 namespace {

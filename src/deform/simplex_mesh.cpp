@@ -2,6 +2,7 @@
 
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/parallel.hpp"
+#include "deform/detail/internal_forces.hpp"
 #include "deform/detail/simplex_math.hpp"
 
 #include <Eigen/Geometry>
@@ -224,10 +225,8 @@ void SimplexGeometry::resize(std::size_t n) {
   H.resize(n);
 }
 
-void compute_geometry(const SimplexMesh& m, SimplexGeometry& g) {
-  const auto n = static_cast<std::int64_t>(m.vertex_count());
-  g.resize(static_cast<std::size_t>(n));
-  parallel_for(0, n, 1024, [&](std::int64_t b, std::int64_t e) {
+namespace detail {
+void geometry_range(const SimplexMesh& m, SimplexGeometry& g, std::int64_t b, std::int64_t e) {
     for (std::int64_t ii = b; ii < e; ++ii) {
       const auto i = static_cast<std::size_t>(ii);
       const auto& nb = m.neighbors[i];
@@ -273,7 +272,13 @@ void compute_geometry(const SimplexMesh& m, SimplexGeometry& g) {
       g.phi[i] = phi;
       g.H[i] = len > 0 ? Y / len / r : 0.0;
     }
-  });
+}
+} // namespace detail
+
+void compute_geometry(const SimplexMesh& m, SimplexGeometry& g) {
+  const auto n = static_cast<std::int64_t>(m.vertex_count());
+  g.resize(static_cast<std::size_t>(n));
+  parallel_for(0, n, 1024, [&](std::int64_t b, std::int64_t e) { detail::geometry_range(m, g, b, e); });
 }
 
 SimplexGeometry compute_geometry(const SimplexMesh& mesh) {

@@ -15,6 +15,7 @@
 
 #include <cmath>
 #include <random>
+#include <stdexcept>
 
 using namespace anatomesh;
 using namespace anatomesh::deform_test;
@@ -276,6 +277,60 @@ TEST(SimplexDeformer, ResultDoesNotDependOnThreadCount) {
     EXPECT_EQ(traces[0][k].mean_displacement_mm, traces[1][k].mean_displacement_mm);
     EXPECT_EQ(traces[0][k].external_energy, traces[1][k].external_energy);
   }
+}
+
+/// The same search seen through the whole-mesh interface only (per_vertex() false), so that the
+/// deformer takes its two-pass path: geometry of every vertex, then the force of every vertex.
+class WholeMeshOnly final : public ExternalForce {
+public:
+  explicit WholeMeshOnly(const ExternalForce& f) : f_(f) {}
+  void compute(const SimplexMesh& m, const SimplexGeometry& g, std::vector<Vec3d>& fe,
+               std::vector<std::uint8_t>& found) const override {
+    f_.compute(m, g, fe, found);
+  }
+
+private:
+  const ExternalForce& f_;
+};
+
+TEST(SimplexDeformer, FusedGeometryAndSearchPassEqualsTwoPasses) {
+  // GradientSearch is per vertex, so the deformer runs geometry and search chunk by chunk in one
+  // pass; through WholeMeshOnly it runs them as two passes. Positions and trace must be
+  // bit-identical, on 1 and 2 threads, global stages included.
+  const auto pc = ellipsoid_phantom(true);
+  const VectorImage grad = gradient(pc.ph.image.cview(), {.sigma_mm = 1.5});
+  GradientSearch search(grad.c[0], grad.c[1], grad.c[2],
+                        {.range_mm = 4.0, .polarity = Polarity::bright, .balloon_mm = 0.3});
+  ASSERT_TRUE(search.per_vertex());
+  const WholeMeshOnly two_pass(search);
+  ASSERT_FALSE(two_pass.per_vertex());
+  SimplexMesh m;
+  SimplexGeometry g;
+  std::vector<Vec3d> f(3);
+  std::vector<std::uint8_t> found(3);
+  EXPECT_THROW(two_pass.compute_range(m, g, 0, 0, f.data(), found.data()), std::logic_error);
+  SimplexDeformOptions opt;
+  opt.schedule = parse_schedule("rigid,local");
+  opt.stage_iterations = 5;
+  opt.iterations = 20;
+  const int before = thread_count();
+  for (int t : {1, 2}) {
+    set_threads(t);
+    SimplexDeformer fused(sphere_mesh(fov_centre(pc.grid), 10.0, 4), &search, opt);
+    SimplexDeformer split(sphere_mesh(fov_centre(pc.grid), 10.0, 4), &two_pass, opt);
+    fused.run();
+    split.run();
+    ASSERT_EQ(fused.iterations_done(), split.iterations_done()) << t << " threads";
+    for (std::size_t i = 0; i < fused.mesh().vertex_count(); ++i)
+      ASSERT_EQ(fused.mesh().points[i], split.mesh().points[i]) << "vertex " << i << ", " << t << " threads";
+    for (std::size_t k = 0; k < fused.trace().size(); ++k) {
+      EXPECT_EQ(fused.trace()[k].found_fraction, split.trace()[k].found_fraction);
+      EXPECT_EQ(fused.trace()[k].external_energy, split.trace()[k].external_energy);
+    }
+    // the search must have done something: some vertices found the boundary
+    EXPECT_GT(fused.trace().back().found_fraction, 0.2);
+  }
+  set_threads(before);
 }
 
 TEST(SimplexDeformer, MeanToleranceRule) {

@@ -113,6 +113,15 @@ public:
   /// Resizes and fills `f_ext` and `found` (one entry per vertex of `mesh`).
   virtual void compute(const SimplexMesh& mesh, const SimplexGeometry& g,
                        std::vector<Vec3d>& f_ext, std::vector<std::uint8_t>& found) const = 0;
+  /// True when the force of a vertex depends only on its own position and geometry, so that
+  /// compute_range() may be called on any split of the vertices; the deformer then runs it
+  /// chunk by chunk inside its geometry pass (one parallel pass instead of two).
+  virtual bool per_vertex() const { return false; }
+  /// f_ext and found of the vertices [b, e) into arrays sized for the whole mesh, the geometry
+  /// of those vertices being computed; what compute() gives them. Only where per_vertex();
+  /// throws std::logic_error otherwise.
+  virtual void compute_range(const SimplexMesh& mesh, const SimplexGeometry& g, std::int64_t b,
+                             std::int64_t e, Vec3d* f_ext, std::uint8_t* found) const;
 };
 
 /// Precomputed gradient field of the (smoothed) image in world coordinates.
@@ -125,6 +134,9 @@ public:
   /// f_ext per vertex and whether a boundary point was found.
   void compute(const SimplexMesh& mesh, const SimplexGeometry& g, std::vector<Vec3d>& f_ext,
                std::vector<std::uint8_t>& found) const override;
+  bool per_vertex() const override { return true; }
+  void compute_range(const SimplexMesh& mesh, const SimplexGeometry& g, std::int64_t b,
+                     std::int64_t e, Vec3d* f_ext, std::uint8_t* found) const override;
   const GradientSearchOptions& options() const { return opt_; }
 
 private:

@@ -1,12 +1,17 @@
 #pragma once
-// The internal-force kernel of simplex_forces.cpp over a range of vertices, so that the deformer
-// can run it inside its own update pass (one sweep over the vertices instead of two).
+// The per-vertex kernels of simplex_mesh.cpp (geometry) and simplex_forces.cpp (internal force)
+// over a range of vertices, so that the deformer can run them inside its own passes (geometry
+// with a per-vertex external force, the internal force with the update) instead of one sweep
+// over the vertices each.
 
 #include "anatomesh/deform/simplex_forces.hpp"
 
 #include <cstdint>
 
 namespace anatomesh::detail {
+
+/// The geometry of the vertices [b, e) into g (already sized), as compute_geometry() does.
+void geometry_range(const SimplexMesh& mesh, SimplexGeometry& g, std::int64_t b, std::int64_t e);
 
 /// The option checks of internal_forces(); throws ParameterError.
 void check_internal_options(const SimplexMesh& mesh, const InternalForceOptions& opt,
