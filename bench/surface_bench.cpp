@@ -32,6 +32,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -192,6 +193,72 @@ void paired_fe(benchmark::State& state, const std::string& name, int threads, bo
   anatomesh::bench::threads(0);
 }
 
+/// Voxels above iso, counted in chunks of 1 Mi samples in parallel: one read of the whole input,
+/// the least that any extraction must do, so its 2-thread speed-up bounds ours from above on a
+/// machine whose memory bandwidth does not double with the second core.
+std::size_t stream_count(const Input& in) {
+  const float* v = in.image.data();
+  const float iso = in.iso;
+  const auto counts = anatomesh::parallel_map_chunks<std::size_t>(
+      0, in.image.count(), std::int64_t{1} << 20, [&](std::int64_t b, std::int64_t e) {
+        std::size_t c0 = 0, c1 = 0, c2 = 0, c3 = 0;
+        std::int64_t i = b;
+        for (; i + 4 <= e; i += 4) {
+          c0 += v[i] > iso;
+          c1 += v[i + 1] > iso;
+          c2 += v[i + 2] > iso;
+          c3 += v[i + 3] > iso;
+        }
+        for (; i < e; ++i) c0 += v[i] > iso;
+        return c0 + c1 + c2 + c3;
+      });
+  std::size_t n = 0;
+  for (std::size_t c : counts) n += c;
+  return n;
+}
+
+/// Our 2-thread speed-up measured robustly: every iteration runs ours on 1 thread, then on 2,
+/// then the input stream (stream_count) on 1 and on 2, so that slow drifts of this shared
+/// machine hit all four alike; reports the medians and their ratios.
+void thread_speedup(benchmark::State& state, const std::string& name) {
+  Input& in = input(name);
+  if (skip(state, in)) return;
+  using clock = std::chrono::steady_clock;
+  std::vector<double> o1, o2, o2w, s1, s2;
+  std::size_t tris = 0, above = 0;
+  auto timed = [](auto&& f) {
+    const auto t0 = clock::now();
+    f();
+    return std::chrono::duration<double>(clock::now() - t0).count();
+  };
+  auto extract = [&] {
+    auto mesh = anatomesh::marching_cubes(in.image.cview(), in.iso, {.compute_normals = false, .slab_layers = 8});
+    tris = mesh.triangle_count();
+    benchmark::DoNotOptimize(mesh.points.data());
+  };
+  for (auto _ : state) {
+    anatomesh::set_threads(1);
+    o1.push_back(timed(extract));
+    s1.push_back(timed([&] { above = stream_count(in); }));
+    anatomesh::set_threads(2);
+    o2w.push_back(timed(extract));
+    o2.push_back(timed(extract));
+    s2.push_back(timed([&] { above = stream_count(in); }));
+    state.SetIterationTime(o1.back() + o2.back() + s1.back() + s2.back());
+  }
+  anatomesh::set_threads(0);
+  using anatomesh::bench::median;
+  state.counters["ours_1t_ms"] = 1e3 * median(o1);
+  state.counters["ours_2t_ms"] = 1e3 * median(o2);
+  state.counters["ours_2t_first_ms"] = 1e3 * median(o2w);
+  state.counters["speedup"] = median(o1) / median(o2);
+  state.counters["stream_1t_ms"] = 1e3 * median(s1);
+  state.counters["stream_2t_ms"] = 1e3 * median(s2);
+  state.counters["stream_speedup"] = median(s1) / median(s2);
+  state.counters["triangles"] = double(tris);
+  benchmark::DoNotOptimize(above);
+}
+
 void vtk_mc(benchmark::State& state, const std::string& name, bool normals) {
   Input& in = input(name);
   if (skip(state, in)) return;
@@ -213,6 +280,11 @@ void register_all() {
   const char* big = std::getenv("SURFACE_BENCH_512");
   if (!big || std::string(big) != "0") fields.insert(fields.begin() + 1, "512");
   for (const auto& f : fields) {
+    benchmark::RegisterBenchmark(("threads_speedup/" + f + "/plain").c_str(),
+                                 [=](benchmark::State& s) { thread_speedup(s, f); })
+        ->Unit(benchmark::kMillisecond)
+        ->UseManualTime()
+        ->Iterations(15);
     for (bool normals : {false, true}) {
       const std::string suffix = f + (normals ? "/normals" : "/plain");
       for (int t : {1, 2}) {
