@@ -1027,6 +1027,11 @@ TEST(MarchingCubes, AgreesWithVtkFlyingEdgesOnRealMr) {
   EXPECT_LT(std::abs(mesh_area(sours) / mesh_area(sref.mesh) - 1), 0.005);
   EXPECT_LT(std::abs(mesh_volume(sours) / mesh_volume(sref.mesh) - 1), 0.005);
   EXPECT_LE(max_nearest_distance(sref.points, sours.points, h), 1e-3 * h);
+  // For the record (measured 0.87 h raw and 0.72 h smoothed, h = 2 mm): the symmetric
+  // Hausdorff distance of the whole surfaces is set by the ambiguous cells, where MC33 follows
+  // the trilinear interpolant and VTK's table does not; it cannot be bounded by 0.1 h here.
+  RecordProperty("hausdorff_raw_over_h", std::to_string(surface_distance(ours, ref.mesh).hausdorff / h));
+  RecordProperty("hausdorff_smoothed_over_h", std::to_string(surface_distance(sours, sref.mesh).hausdorff / h));
 }
 
 void compare_with_vtk(const Image<float>& img, float iso, const std::string& what,
@@ -1053,6 +1058,53 @@ void compare_with_vtk(const Image<float>& img, float iso, const std::string& wha
   const SurfaceDistance sd = surface_distance(ours, ref.mesh);
   EXPECT_LE(sd.hausdorff, 0.25 * h) << what;
   EXPECT_LE(sd.mean, 0.01 * h) << what;
+}
+
+TEST(MarchingCubes, AgreesWithVtkFlyingEdgesOnAnalyticPhantoms) {
+  // Smooth implicit shapes, off-grid centres, isotropic and anisotropic spacing: here MC33 and
+  // VTK's table resolve the (few) ambiguous cells alike and split the loops along nearly
+  // coplanar diagonals, so the bounds hold on the whole surfaces: area and volume within
+  // 0.5 %, symmetric Hausdorff (exact point-to-triangle, both directions) at most 0.1 × spacing.
+  // Measured: Hausdorff 0.003–0.006 h on the sphere and ellipsoid, 0.034–0.071 h on the torus
+  // (its inner rim is the most curved), area within 2e-5, volume within 1e-3. The real MR and
+  // the Gaussian-blob phantom are compared above and below, where they cannot hold.
+  struct Shape {
+    const char* name;
+    Vec3d spacing;
+    std::function<double(const Vec3d&, int)> f; ///< > 0 inside; world point, grid size n
+  };
+  const std::vector<Shape> shapes = {
+      {"sphere", Vec3d(1, 1, 1),
+       [](const Vec3d& p, int n) { return 0.3 * n - (p - Vec3d(n / 2.0 + 0.13, n / 2.0 - 0.21, n / 2.0 + 0.07)).norm(); }},
+      {"anisotropic ellipsoid", Vec3d(0.8, 1.0, 1.3),
+       [](const Vec3d& p, int n) {
+         const Vec3d c(0.8 * n / 2.0 + 0.05, 1.0 * n / 2.0 - 0.1, 1.3 * n / 2.0);
+         return 1.0 - (p - c).cwiseQuotient(Vec3d(0.35 * n * 0.8, 0.3 * n, 0.25 * n * 1.3)).norm();
+       }},
+      {"torus", Vec3d(1, 1, 1),
+       [](const Vec3d& p, int n) {
+         const Vec3d q = p - Vec3d(n / 2.0 + 0.1, n / 2.0 - 0.2, n / 2.0 + 0.3);
+         return 0.12 * n - std::hypot(std::hypot(q[0], q[1]) - 0.28 * n, q[2]);
+       }},
+  };
+  for (const Shape& sh : shapes)
+    for (int n : {32, 64}) {
+      ImageGeometry g;
+      g.size = {n, n, n, 1};
+      g.spacing = sh.spacing;
+      const Image<float> img = sample(g, [&](const Vec3d& p) { return sh.f(p, n); });
+      const std::string what = std::string(sh.name) + " n=" + std::to_string(n);
+      const VtkSurface ref = vtk_flying_edges(img, 0.0f);
+      const TriMesh ours = marching_cubes(img.cview(), 0.0f, {.compute_normals = false});
+      expect_closed_manifold(ours, what);
+      const double h = g.spacing.minCoeff();
+      EXPECT_LT(std::abs(mesh_area(ours) / ref.area - 1), 0.005) << what;
+      EXPECT_LT(std::abs(std::abs(mesh_volume(ours)) / ref.volume - 1), 0.005) << what;
+      const SurfaceDistance sd = surface_distance(ours, ref.mesh);
+      EXPECT_LE(sd.hausdorff, 0.1 * h) << what;
+      EXPECT_LE(sd.mean, 0.005 * h) << what;
+      RecordProperty(what + " hausdorff/h", std::to_string(sd.hausdorff / h));
+    }
 }
 
 TEST(MarchingCubes, AgreesWithVtkFlyingEdgesOnPhantom) {
