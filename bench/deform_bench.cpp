@@ -15,6 +15,8 @@
 //  - Convergence: ours runs until its stopping rule holds (mean displacement < 0.02 mm for 3
 //    iterations; at most 400), ITK runs the same number of iterations (it has no stopping rule);
 //    ours_s, itk_s, iterations, ratio, and the Dice of both against the exact labels.
+//  - ConvergedSearch: ours only, the CPU µs of one gradient line search over the converged mesh
+//    (every vertex on the boundary: the search's late-iteration cost).
 //  - Phases: ours only, the CPU ms of each phase of a step (geometry, internal, external force)
 //    and of a whole step, to see where an iteration's time goes.
 // Wall seconds and process CPU seconds (ours_cpu_*, itk_cpu_*, cpu_ratio) are both reported: on
@@ -256,6 +258,41 @@ void BM_Phases(benchmark::State& s) {
   s.counters["step_ms"] = 1e3 * median(ts);
 }
 
+/// The ±3 mm gradient line search alone on the converged mesh (ours run to its stopping rule
+/// first), where every vertex sits on the boundary and takes about three trilinear samples:
+/// the late-iteration cost of the search. search_us = CPU µs per GradientSearch::compute() over
+/// the whole mesh (median of the benchmark iterations, each the mean of 200 calls),
+/// ns_vertex = the same per vertex; found = the share of vertices with a boundary point.
+void BM_ConvergedSearch(benchmark::State& s) {
+  const int f = static_cast<int>(s.range(0));
+  threads(static_cast<int>(s.range(1)));
+  SimplexDeformer ours(initial_mesh(f), scene().search.get(), our_options(400));
+  ours.run();
+  const SimplexMesh& m = ours.mesh();
+  SimplexGeometry g;
+  compute_geometry(m, g);
+  std::vector<Vec3d> fe;
+  std::vector<std::uint8_t> found;
+  constexpr int kReps = 200;
+  std::vector<double> tc;
+  for (auto _ : s) {
+    const auto w0 = clock_type::now();
+    const double c0 = cpu_now();
+    for (int k = 0; k < kReps; ++k) {
+      scene().search->compute(m, g, fe, found);
+      benchmark::DoNotOptimize(fe.data());
+    }
+    tc.push_back((cpu_now() - c0) / kReps);
+    s.SetIterationTime(secs(w0, clock_type::now()));
+  }
+  s.counters["vertices"] = double(m.vertex_count());
+  s.counters["iterations"] = ours.iterations_done();
+  s.counters["search_us"] = 1e6 * median(tc);
+  s.counters["ns_vertex"] = 1e9 * median(tc) / double(m.vertex_count());
+  s.counters["found"] = double(std::count(found.begin(), found.end(), std::uint8_t{1})) /
+                        double(m.vertex_count());
+}
+
 /// Ours only: 200 steps from the initial sphere (restarted every 20 steps, as PerIteration), for
 /// profiling (`perf record`) without ITK's share of the samples; ours_cpu_ms_it as above.
 void BM_OursSteps(benchmark::State& s) {
@@ -341,5 +378,6 @@ BENCHMARK(BM_PerIterationShortRange)->Apply(args)->Iterations(3);
 BENCHMARK(BM_Convergence)->Apply(args)->Iterations(3);
 BENCHMARK(BM_Phases)->Apply(args)->Iterations(3);
 BENCHMARK(BM_OursSteps)->Apply(args)->Iterations(5);
+BENCHMARK(BM_ConvergedSearch)->Apply(args)->Iterations(5);
 
 BENCHMARK_MAIN();

@@ -1,6 +1,8 @@
 // The gradient line search against a brute-force scan of the same line through ITK's linear
 // interpolator (every sample taken, no pruning): the cell and brick masks of GradientSearch may
-// only skip samples that cannot pass the threshold, so the forces must agree.
+// only skip samples that cannot pass the threshold, so the forces must agree. And against a
+// plain scan of every sample with the documented float interpolation, bit for bit: whatever
+// the search skips, shares or reorders to be fast, its f_ext and found must be exactly those.
 #include "anatomesh/deform/simplex_forces.hpp"
 #include "anatomesh/image/filters.hpp"
 #include "anatomesh/image/phantom.hpp"
@@ -83,7 +85,210 @@ bool reference_force(const Reference& ref, const GradientSearchOptions& o, const
   return false;
 }
 
+/// The documented search, brute force and bit for bit: every sample k = −K−1 .. K+1 of the line,
+/// each the trilinear interpolation of the float field (g_x, g_y, g_z) at continuous index
+/// x0 + k·dx (single-precision products and sums in the documented order: along x, then y, then
+/// z), magnitude and tests in double, then the nearest-first candidate loop. No pruning, no
+/// sharing: what GradientSearch computes must equal this exactly.
+struct PlainScan {
+  const VectorImage& g;
+  const Image<float>* intensity; ///< for a window; null otherwise
+  Mat3d w2i;
+
+  PlainScan(const VectorImage& grad, const Image<float>* in) : g(grad), intensity(in) {
+    const auto& geo = g.c[0].geometry();
+    w2i = geo.spacing.cwiseInverse().asDiagonal() * geo.direction.transpose();
+  }
+  bool sample(const Vec3d& x, Vec3d& out) const {
+    const auto& s = g.c[0].geometry().size;
+    for (std::size_t a = 0; a < 3; ++a)
+      if (!(x[static_cast<Eigen::Index>(a)] >= 0 &&
+            x[static_cast<Eigen::Index>(a)] <= static_cast<double>(s[a] - 1)))
+        return false;
+    std::array<std::int64_t, 3> i0{}, st{1, s[0], s[0] * s[1]};
+    std::array<float, 3> t{};
+    for (std::size_t a = 0; a < 3; ++a) {
+      const double xa = x[static_cast<Eigen::Index>(a)];
+      i0[a] = std::min<std::int64_t>(static_cast<std::int64_t>(xa), std::max<std::int64_t>(s[a] - 2, 0));
+      t[a] = s[a] == 1 ? 0.f : static_cast<float>(xa - static_cast<double>(i0[a]));
+      if (s[a] == 1) st[a] = 0;
+    }
+    const std::int64_t base = (i0[2] * s[1] + i0[1]) * s[0] + i0[0];
+    for (std::size_t c = 0; c < 3; ++c) {
+      const float* p = g.c[c].data() + base;
+      const auto lx = [&](std::int64_t o) { return p[o] * (1 - t[0]) + p[o + st[0]] * t[0]; };
+      const float c0 = lx(0) * (1 - t[1]) + lx(st[1]) * t[1];
+      const float c1 = lx(st[2]) * (1 - t[1]) + lx(st[2] + st[1]) * t[1];
+      out[static_cast<Eigen::Index>(c)] = static_cast<double>(c0 * (1 - t[2]) + c1 * t[2]);
+    }
+    return true;
+  }
+  /// The smoothed intensity at x (double interpolation, as the window documents).
+  bool intensity_at(const Vec3d& x, double& v) const {
+    const auto& s = intensity->geometry().size;
+    std::array<std::int64_t, 3> i0{}, st{1, s[0], s[0] * s[1]};
+    std::array<double, 3> t{};
+    for (std::size_t a = 0; a < 3; ++a) {
+      const double xa = x[static_cast<Eigen::Index>(a)];
+      if (!(xa >= 0 && xa <= static_cast<double>(s[a] - 1))) return false;
+      i0[a] = std::min<std::int64_t>(static_cast<std::int64_t>(xa), std::max<std::int64_t>(s[a] - 2, 0));
+      t[a] = xa - static_cast<double>(i0[a]);
+      if (s[a] == 1) st[a] = 0;
+    }
+    const float* p = intensity->data() + (i0[2] * s[1] + i0[1]) * s[0] + i0[0];
+    const auto L = [](double a, double b, double u) { return a + (b - a) * u; };
+    const auto lx = [&](std::int64_t o) { return L(p[o], p[o + st[0]], t[0]); };
+    v = L(L(lx(0), lx(st[1]), t[1]), L(lx(st[2]), lx(st[2] + st[1]), t[1]), t[2]);
+    return true;
+  }
+  /// f and found of one vertex at world p with unit normal n (zero normal: no force).
+  bool force(const GradientSearchOptions& o, const Vec3d& p, const Vec3d& n, Vec3d& f) const {
+    f = Vec3d::Zero();
+    if (n.squaredNorm() < 0.5) return false;
+    const int K = static_cast<int>(std::ceil(o.range_mm / o.step_mm));
+    const double sign = o.polarity == Polarity::bright ? -1.0 : 1.0;
+    const double woff = o.window_offset_mm > 0 ? o.window_offset_mm : 2.0 * o.step_mm;
+    const Vec3d x0 = w2i * (p - g.c[0].geometry().origin);
+    const Vec3d dx = w2i * (o.step_mm * n);
+    std::vector<double> mag(static_cast<std::size_t>(2 * K + 3));
+    std::vector<bool> ok(mag.size());
+    for (int k = -K - 1; k <= K + 1; ++k) {
+      const auto idx = static_cast<std::size_t>(k + K + 1);
+      const Vec3d xk = x0 + static_cast<double>(k) * dx;
+      Vec3d gr;
+      if (!sample(xk, gr)) {
+        mag[idx] = -1;
+        ok[idx] = false;
+        continue;
+      }
+      const double m = gr.norm(), gn = gr.dot(n);
+      mag[idx] = m;
+      ok[idx] = m > o.threshold && sign * gn > 0 && std::abs(gn) > o.min_cos * m;
+      if (ok[idx] && intensity) {
+        double v = 0;
+        ok[idx] = intensity_at(xk - w2i * (woff * n), v) && v >= o.window_low && v <= o.window_high;
+      }
+    }
+    for (int step = 0; step <= 2 * K; ++step) {
+      const int k = (step % 2 == 1) ? (step + 1) / 2 : -(step / 2);
+      const auto idx = static_cast<std::size_t>(k + K + 1);
+      if (!ok[idx] || mag[idx] < mag[idx - 1] || mag[idx] < mag[idx + 1]) continue;
+      double off = 0;
+      const double den = mag[idx - 1] - 2 * mag[idx] + mag[idx + 1];
+      if (mag[idx - 1] >= 0 && mag[idx + 1] >= 0 && den < 0)
+        off = std::clamp(0.5 * (mag[idx - 1] - mag[idx + 1]) / den, -0.5, 0.5);
+      f = ((k + off) * o.step_mm) * n;
+      return true;
+    }
+    f = o.balloon_mm * n;
+    return false;
+  }
+};
+
+/// The oblique, left-handed, anisotropic ellipsoid phantom of these tests.
+Phantom oblique_phantom(std::int64_t size) {
+  PhantomOptions po;
+  po.size = size;
+  po.noise_sigma = 4.0;
+  po.seed = 11;
+  po.spacing = Vec3d(1.0, 1.25, 0.8);
+  po.direction = Eigen::AngleAxisd(0.6, Vec3d(1, -2, 3).normalized()).toRotationMatrix() *
+                 Vec3d(1, -1, 1).asDiagonal(); // oblique, left-handed
+  po.origin = Vec3d(-12.0, 30.0, 5.0);
+  return make_phantom(PhantomKind::ellipsoid, po);
+}
+
+/// Lines of every kind: a third anywhere over (and a little beyond) the field of view with
+/// random normals, a third within 4 mm of the labels' boundary with random normals, and a third
+/// within 0.6 mm of it with a normal near the outward one (−∇I/|∇I| for a bright object), as on
+/// a converged mesh, where the first candidate is the vertex's own sample; a few zero normals.
+void make_lines(const Phantom& ph, const VectorImage& grad, std::size_t n, SimplexMesh& mesh,
+                SimplexGeometry& g) {
+  const auto& geo = ph.image.geometry();
+  const auto S = geo.size[0];
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(-0.1, 1.1);
+  std::normal_distribution<double> z(0.0, 1.0);
+  std::vector<std::int64_t> edge;
+  for (std::int64_t k = 1; k + 1 < S; ++k)
+    for (std::int64_t j = 1; j + 1 < S; ++j)
+      for (std::int64_t i = 1; i + 1 < S; ++i) {
+        const auto v = (k * S + j) * S + i;
+        const auto l = ph.labels[v];
+        if (l != ph.labels[v + 1] || l != ph.labels[v - 1] || l != ph.labels[v + S] ||
+            l != ph.labels[v - S] || l != ph.labels[v + S * S] || l != ph.labels[v - S * S])
+          edge.push_back(v);
+      }
+  ASSERT_FALSE(edge.empty());
+  std::uniform_int_distribution<std::size_t> pick(0, edge.size() - 1);
+  mesh.points.resize(n);
+  g.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec3d rnd = Vec3d(z(rng), z(rng), z(rng)).normalized();
+    if (i % 3 == 0) {
+      mesh.points[i] = geo.index_to_world(Vec3d(u(rng) * double(S - 1), u(rng) * double(S - 1),
+                                                u(rng) * double(S - 1)));
+      g.normal[i] = rnd;
+    } else {
+      const auto v = edge[pick(rng)];
+      const double reach = i % 3 == 1 ? 4.0 : 0.6;
+      mesh.points[i] = geo.index_to_world(Vec3d(double(v % S), double((v / S) % S), double(v / (S * S)))) +
+                       reach * u(rng) * Vec3d(z(rng), z(rng), z(rng)).normalized();
+      const Vec3d gv(grad.c[0][v], grad.c[1][v], grad.c[2][v]);
+      g.normal[i] = i % 3 == 1 || gv.norm() == 0 ? rnd : (-gv.normalized() + 0.3 * rnd).normalized();
+    }
+    if (i % 97 == 0) g.normal[i] = Vec3d::Zero();
+  }
+}
+
 } // namespace
+
+TEST(GradientSearchExact, EqualsAPlainFloatScanBitForBit) {
+  const Phantom ph = oblique_phantom(40);
+  const VectorImage grad = gradient(ph.image.cview(), {.sigma_mm = 1.0});
+  const Image<float> smooth = gaussian(ph.image.cview(), {.sigma_mm = 1.0});
+  SimplexMesh mesh;
+  SimplexGeometry g;
+  make_lines(ph, grad, 6000, mesh, g);
+  double mx = 0;
+  for (std::int64_t v = 0; v < grad.c[0].count(); ++v)
+    mx = std::max(mx, std::hypot(double(grad.c[0][v]), double(grad.c[1][v]), double(grad.c[2][v])));
+  // Default step and threshold (resolved by the search); ±3 mm; a long range (more samples than
+  // the search keeps on its stack); dark polarity; an intensity window on the inner side.
+  const std::vector<std::pair<const char*, GradientSearchOptions>> cases{
+      {"default", {.range_mm = 3.0, .polarity = Polarity::bright, .balloon_mm = 1.0}},
+      {"step 0.4", {.range_mm = 3.0, .step_mm = 0.4, .threshold = 0.25 * mx, .balloon_mm = -0.5}},
+      {"long", {.range_mm = 30.0, .step_mm = 0.2, .threshold = 0.2 * mx}},
+      {"dark", {.range_mm = 4.0, .step_mm = 0.5, .threshold = 0.1 * mx, .polarity = Polarity::dark}},
+      {"window", {.range_mm = 3.0, .threshold = 0.1 * mx, .window_low = 60, .window_high = 1e9,
+                  .window_offset_mm = 1.5}},
+  };
+  for (const auto& [name, opt] : cases) {
+    const bool window = std::isfinite(opt.window_low);
+    const GradientSearch search(grad.c[0], grad.c[1], grad.c[2], opt, window ? smooth : Image<float>());
+    const PlainScan plain(grad, window ? &smooth : nullptr);
+    std::vector<Vec3d> f;
+    std::vector<std::uint8_t> found;
+    search.compute(mesh, g, f, found);
+    ASSERT_EQ(f.size(), mesh.vertex_count());
+    int nfound = 0, differ = 0;
+    for (std::size_t i = 0; i < mesh.vertex_count(); ++i) {
+      Vec3d fr;
+      const bool fd = plain.force(search.options(), mesh.points[i], g.normal[i], fr);
+      nfound += fd;
+      if (fd != (found[i] != 0) || f[i] != fr) {
+        if (++differ <= 3)
+          ADD_FAILURE() << name << ": line " << i << " found " << int(found[i]) << " f ("
+                        << f[i].transpose() << "), plain scan " << fd << " (" << fr.transpose() << ")";
+      }
+    }
+    std::printf("%s: %d of %zu lines found, %d differ\n", name, nfound, mesh.vertex_count(), differ);
+    EXPECT_EQ(differ, 0) << name;
+    // The comparison covers many boundary lines (dark polarity: the inward-looking third).
+    EXPECT_GT(nfound, opt.polarity == Polarity::dark ? 300 : 1500) << name;
+    EXPECT_LT(nfound, 5000) << name; // and many that find nothing
+  }
+}
 
 TEST(GradientSearchPruning, AgreesWithABruteForceScanThroughItk) {
   PhantomOptions po;
