@@ -11,6 +11,10 @@
 #include <cmath>
 #include <string>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 namespace anatomesh {
 namespace {
 
@@ -226,53 +230,203 @@ void SimplexGeometry::resize(std::size_t n) {
 }
 
 namespace detail {
-void geometry_range(const SimplexMesh& m, SimplexGeometry& g, std::int64_t b, std::int64_t e) {
-    for (std::int64_t ii = b; ii < e; ++ii) {
-      const auto i = static_cast<std::size_t>(ii);
-      const auto& nb = m.neighbors[i];
-      const Vec3d& P = m.points[i];
-      const Vec3d& a = m.points[static_cast<std::size_t>(nb[0])];
-      const Vec3d& bb = m.points[static_cast<std::size_t>(nb[1])];
-      const Vec3d& c = m.points[static_cast<std::size_t>(nb[2])];
-      const Vec3d u = bb - a, v = c - a, w = u.cross(v);
-      const double w2 = w.squaredNorm();
-      const double scale2 = std::max(u.squaredNorm(), v.squaredNorm());
-      if (!(w2 > 1e-24 * scale2 * scale2)) { // collinear neighbours
-        g.normal[i] = Vec3d::Zero();
-        g.eps[i] = Vec3d::Constant(1.0 / 3.0);
-        g.center[i] = (a + bb + c) / 3.0;
-        g.foot[i] = g.center[i];
-        g.r[i] = g.h[i] = g.d[i] = g.phi[i] = g.H[i] = 0.0;
-        continue;
-      }
-      // The circumcentre and the metric parameters from cross products (signed areas). The
-      // cheaper Gram system of (u, v) was tried: it rounds differently (it cancels on skinny
-      // neighbour triangles), and the adaptive segmentation of the real T1 then took other
-      // refinement decisions (Dice 0.900 instead of 0.910), so the robust form stays.
-      const double wn = std::sqrt(w2);
-      const Vec3d nrm = w / wn;
-      const Vec3d C = a + (u.squaredNorm() * v.cross(w) + v.squaredNorm() * w.cross(u)) / (2.0 * w2);
-      const double r = (C - a).norm();
-      const double h = (P - a).dot(nrm);
-      const Vec3d F = P - h * nrm;
-      const double d = (F - C).norm();
-      const double e1 = nrm.dot((c - bb).cross(F - bb)) / wn;
-      const double e2 = nrm.dot((a - c).cross(F - c)) / wn;
-      const double e3 = 1.0 - e1 - e2;
-      const double Y = 2.0 * r * h, X = r * r - d * d - h * h;
-      const double phi = detail::simplex_atan2(Y, X); // series for small angles
-      const double len = std::sqrt(X * X + Y * Y); // sin φ = Y / len: no sin() call
-      g.normal[i] = nrm;
-      g.center[i] = C;
-      g.foot[i] = F;
-      g.eps[i] = Vec3d(e1, e2, e3);
-      g.r[i] = r;
-      g.h[i] = h;
-      g.d[i] = d;
-      g.phi[i] = phi;
-      g.H[i] = len > 0 ? Y / len / r : 0.0;
+void geometry_range_scalar(const SimplexMesh& m, SimplexGeometry& g, std::int64_t b,
+                           std::int64_t e) {
+  for (std::int64_t ii = b; ii < e; ++ii) {
+    const auto i = static_cast<std::size_t>(ii);
+    const auto& nb = m.neighbors[i];
+    const Vec3d& P = m.points[i];
+    const Vec3d& a = m.points[static_cast<std::size_t>(nb[0])];
+    const Vec3d& bb = m.points[static_cast<std::size_t>(nb[1])];
+    const Vec3d& c = m.points[static_cast<std::size_t>(nb[2])];
+    const Vec3d u = bb - a, v = c - a, w = u.cross(v);
+    const double w2 = w.squaredNorm();
+    const double scale2 = std::max(u.squaredNorm(), v.squaredNorm());
+    if (!(w2 > 1e-24 * scale2 * scale2)) { // collinear neighbours
+      g.normal[i] = Vec3d::Zero();
+      g.eps[i] = Vec3d::Constant(1.0 / 3.0);
+      g.center[i] = (a + bb + c) / 3.0;
+      g.foot[i] = g.center[i];
+      g.r[i] = g.h[i] = g.d[i] = g.phi[i] = g.H[i] = 0.0;
+      continue;
     }
+    // The circumcentre and the metric parameters from cross products (signed areas). The
+    // cheaper Gram system of (u, v) was tried: it rounds differently (it cancels on skinny
+    // neighbour triangles), and the adaptive segmentation of the real T1 then took other
+    // refinement decisions (Dice 0.900 instead of 0.910), so the robust form stays.
+    const double wn = std::sqrt(w2);
+    const Vec3d nrm = w / wn;
+    const Vec3d C = a + (u.squaredNorm() * v.cross(w) + v.squaredNorm() * w.cross(u)) / (2.0 * w2);
+    const double r = (C - a).norm();
+    const double h = (P - a).dot(nrm);
+    const Vec3d F = P - h * nrm;
+    const double d = (F - C).norm();
+    const double e1 = nrm.dot((c - bb).cross(F - bb)) / wn;
+    const double e2 = nrm.dot((a - c).cross(F - c)) / wn;
+    const double e3 = 1.0 - e1 - e2;
+    const double Y = 2.0 * r * h, X = r * r - d * d - h * h;
+    const double phi = detail::simplex_atan2(Y, X); // series for small angles
+    const double len = std::sqrt(X * X + Y * Y);     // sin φ = Y / len: no sin() call
+    g.normal[i] = nrm;
+    g.center[i] = C;
+    g.foot[i] = F;
+    g.eps[i] = Vec3d(e1, e2, e3);
+    g.r[i] = r;
+    g.h[i] = h;
+    g.d[i] = d;
+    g.phi[i] = phi;
+    g.H[i] = len > 0 ? Y / len / r : 0.0;
+  }
 }
+
+#if defined(__SSE2__)
+namespace {
+// Two vertices at a time: one double per lane, lane k belonging to vertex i + k. Every helper
+// performs per lane exactly the operations, in exactly the order, that Eigen's fixed-size
+// expressions perform in geometry_range_scalar (cross products as a1 b2 − a2 b1, squaredNorm and
+// dot as (x x' + y y') + z z', a vector divided by a scalar as one division per component).
+// IEEE-754 rounds +, −, ×, ÷ and √ correctly in either form, so the lanes are bit-identical to
+// the scalar code (the target has no FMA, hence no contraction on either side).
+using D2 = __m128d;
+
+struct V2 { // two 3-vectors, x = (x of lane 0, x of lane 1), …
+  D2 x, y, z;
+};
+
+inline D2 splat(double s) { return _mm_set1_pd(s); }
+inline V2 load2(const Vec3d& p0, const Vec3d& p1) {
+  const D2 xy0 = _mm_loadu_pd(p0.data()), xy1 = _mm_loadu_pd(p1.data());
+  return {_mm_unpacklo_pd(xy0, xy1), _mm_unpackhi_pd(xy0, xy1),
+          _mm_loadh_pd(_mm_load_sd(p0.data() + 2), p1.data() + 2)};
+}
+inline V2 operator+(const V2& a, const V2& b) {
+  return {_mm_add_pd(a.x, b.x), _mm_add_pd(a.y, b.y), _mm_add_pd(a.z, b.z)};
+}
+inline V2 operator-(const V2& a, const V2& b) {
+  return {_mm_sub_pd(a.x, b.x), _mm_sub_pd(a.y, b.y), _mm_sub_pd(a.z, b.z)};
+}
+inline V2 operator*(D2 s, const V2& a) {
+  return {_mm_mul_pd(s, a.x), _mm_mul_pd(s, a.y), _mm_mul_pd(s, a.z)};
+}
+inline V2 operator/(const V2& a, D2 s) {
+  return {_mm_div_pd(a.x, s), _mm_div_pd(a.y, s), _mm_div_pd(a.z, s)};
+}
+inline V2 cross(const V2& a, const V2& b) {
+  return {_mm_sub_pd(_mm_mul_pd(a.y, b.z), _mm_mul_pd(a.z, b.y)),
+          _mm_sub_pd(_mm_mul_pd(a.z, b.x), _mm_mul_pd(a.x, b.z)),
+          _mm_sub_pd(_mm_mul_pd(a.x, b.y), _mm_mul_pd(a.y, b.x))};
+}
+inline D2 dot(const V2& a, const V2& b) {
+  return _mm_add_pd(_mm_add_pd(_mm_mul_pd(a.x, b.x), _mm_mul_pd(a.y, b.y)), _mm_mul_pd(a.z, b.z));
+}
+inline D2 squared_norm(const V2& a) { return dot(a, a); }
+
+/// Lane k of a into o.
+template <int k> inline void store_lane(double& o, D2 a) {
+  if constexpr (k == 0) _mm_store_sd(&o, a);
+  else _mm_storeh_pd(&o, a);
+}
+template <int k> inline void store_lane(Vec3d& o, const V2& a) {
+  if constexpr (k == 0) _mm_storeu_pd(o.data(), _mm_unpacklo_pd(a.x, a.y));
+  else _mm_storeu_pd(o.data(), _mm_unpackhi_pd(a.x, a.y));
+  store_lane<k>(o.data()[2], a.z);
+}
+
+/// The results of one pair of vertices, lane k for vertex i + k.
+struct Geometry2 {
+  V2 normal, center, foot, eps;
+  D2 r, h, d, phi, H;
+  int ok; // bit k set: lane k is valid (not degenerate, φ from the series)
+};
+
+template <int k> inline void store_vertex(SimplexGeometry& g, std::size_t i, const Geometry2& q) {
+  store_lane<k>(g.normal[i], q.normal);
+  store_lane<k>(g.center[i], q.center);
+  store_lane<k>(g.foot[i], q.foot);
+  store_lane<k>(g.eps[i], q.eps);
+  store_lane<k>(g.r[i], q.r);
+  store_lane<k>(g.h[i], q.h);
+  store_lane<k>(g.d[i], q.d);
+  store_lane<k>(g.phi[i], q.phi);
+  store_lane<k>(g.H[i], q.H);
+}
+
+/// simplex_atan2's series t·p(t²), t = y/x, in the same operation order; valid where the
+/// caller's mask (x > 0 and |y| ≤ x/8) holds.
+inline D2 atan_series(D2 y, D2 x) {
+  const D2 t = _mm_div_pd(y, x), z = _mm_mul_pd(t, t), z2 = _mm_mul_pd(z, z),
+           z4 = _mm_mul_pd(z2, z2);
+  const D2 p01 = _mm_sub_pd(splat(1.0), _mm_div_pd(z, splat(3.0)));
+  const D2 p23 = _mm_sub_pd(splat(1.0 / 5.0), _mm_div_pd(z, splat(7.0)));
+  const D2 p45 = _mm_sub_pd(splat(1.0 / 9.0), _mm_div_pd(z, splat(11.0)));
+  const D2 p67 = _mm_sub_pd(splat(1.0 / 13.0), _mm_div_pd(z, splat(15.0)));
+  const D2 lo = _mm_add_pd(p01, _mm_mul_pd(z2, p23));
+  const D2 hi = _mm_add_pd(_mm_add_pd(p45, _mm_mul_pd(z2, p67)), _mm_mul_pd(z4, splat(1.0 / 17.0)));
+  return _mm_mul_pd(t, _mm_add_pd(lo, _mm_mul_pd(z4, hi)));
+}
+
+/// geometry_range_scalar's non-degenerate branch for the vertices i and i + 1.
+inline Geometry2 geometry_pair(const SimplexMesh& m, std::size_t i) {
+  const auto& n0 = m.neighbors[i];
+  const auto& n1 = m.neighbors[i + 1];
+  auto pt = [&](std::int32_t j) -> const Vec3d& { return m.points[static_cast<std::size_t>(j)]; };
+  const V2 P = load2(m.points[i], m.points[i + 1]);
+  const V2 a = load2(pt(n0[0]), pt(n1[0]));
+  const V2 b = load2(pt(n0[1]), pt(n1[1]));
+  const V2 c = load2(pt(n0[2]), pt(n1[2]));
+  const V2 u = b - a, v = c - a, w = cross(u, v);
+  const D2 w2 = squared_norm(w), u2 = squared_norm(u), v2 = squared_norm(v);
+  // std::max(u2, v2) is (u2 < v2 ? v2 : u2), which is maxpd(v2, u2), NaN included.
+  const D2 scale2 = _mm_max_pd(v2, u2);
+  const D2 regular = _mm_cmpgt_pd(w2, _mm_mul_pd(_mm_mul_pd(splat(1e-24), scale2), scale2));
+
+  Geometry2 q;
+  const D2 wn = _mm_sqrt_pd(w2);
+  q.normal = w / wn;
+  const V2& nrm = q.normal;
+  q.center = a + (u2 * cross(v, w) + v2 * cross(w, u)) / _mm_mul_pd(splat(2.0), w2);
+  const V2& C = q.center;
+  q.r = _mm_sqrt_pd(squared_norm(C - a));
+  q.h = dot(P - a, nrm);
+  q.foot = P - q.h * nrm;
+  const V2& F = q.foot;
+  q.d = _mm_sqrt_pd(squared_norm(F - C));
+  const D2 e1 = _mm_div_pd(dot(nrm, cross(c - b, F - b)), wn);
+  const D2 e2 = _mm_div_pd(dot(nrm, cross(a - c, F - c)), wn);
+  q.eps = {e1, e2, _mm_sub_pd(_mm_sub_pd(splat(1.0), e1), e2)};
+  const D2 Y = _mm_mul_pd(_mm_mul_pd(splat(2.0), q.r), q.h);
+  const D2 X = _mm_sub_pd(_mm_sub_pd(_mm_mul_pd(q.r, q.r), _mm_mul_pd(q.d, q.d)),
+                          _mm_mul_pd(q.h, q.h));
+  const D2 abs_y = _mm_andnot_pd(splat(-0.0), Y);
+  const D2 series = _mm_and_pd(_mm_cmpgt_pd(X, _mm_setzero_pd()),
+                               _mm_cmple_pd(abs_y, _mm_mul_pd(splat(0.125), X)));
+  q.phi = atan_series(Y, X);
+  const D2 len = _mm_sqrt_pd(_mm_add_pd(_mm_mul_pd(X, X), _mm_mul_pd(Y, Y)));
+  q.H = _mm_and_pd(_mm_cmpgt_pd(len, _mm_setzero_pd()), _mm_div_pd(_mm_div_pd(Y, len), q.r));
+  q.ok = _mm_movemask_pd(_mm_and_pd(regular, series));
+  return q;
+}
+} // namespace
+
+void geometry_range(const SimplexMesh& m, SimplexGeometry& g, std::int64_t b, std::int64_t e) {
+  std::int64_t ii = b;
+  for (; ii + 1 < e; ii += 2) {
+    const auto i = static_cast<std::size_t>(ii);
+    const Geometry2 q = geometry_pair(m, i);
+    // A lane whose neighbours are collinear or whose angle needs libm's atan2 takes the scalar
+    // code, which computes the same values as the lane wherever the lane is valid.
+    if (q.ok & 1) store_vertex<0>(g, i, q);
+    else geometry_range_scalar(m, g, ii, ii + 1);
+    if (q.ok & 2) store_vertex<1>(g, i + 1, q);
+    else geometry_range_scalar(m, g, ii + 1, ii + 2);
+  }
+  if (ii < e) geometry_range_scalar(m, g, ii, e); // odd tail
+}
+#else
+void geometry_range(const SimplexMesh& m, SimplexGeometry& g, std::int64_t b, std::int64_t e) {
+  geometry_range_scalar(m, g, b, e);
+}
+#endif
 } // namespace detail
 
 void compute_geometry(const SimplexMesh& m, SimplexGeometry& g) {

@@ -2,6 +2,7 @@
 #include "anatomesh/deform/simplex_mesh.hpp"
 #include "anatomesh/mesh/measures.hpp"
 #include "anatomesh/mesh/shapes.hpp"
+#include "deform/detail/internal_forces.hpp"
 #include "deform/detail/simplex_math.hpp"
 
 #include <gtest/gtest.h>
@@ -10,8 +11,10 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <random>
+#include <string>
 
 using namespace anatomesh;
 
@@ -168,4 +171,117 @@ TEST(SimplexGeometry, SmallAngleSeriesMatchLibm) {
   EXPECT_EQ(detail::simplex_atan2(0.0, 1.0), 0.0);
   EXPECT_EQ(detail::simplex_atan2(0.0, -1.0), std::atan2(0.0, -1.0)); // π: the libm branch
   std::printf("series vs libm, worst ulps: atan2 %.2f, sin %.2f, cos %.2f\n", worst_atan, worst_sin, worst_cos);
+}
+
+namespace {
+// Every field of two geometries, bit for bit (memcmp of the doubles: −0 ≠ +0, NaN = NaN of the
+// same payload); the first differing vertex of each field is reported.
+void expect_bit_identical(const SimplexGeometry& ref, const SimplexGeometry& got,
+                          std::size_t b, std::size_t e, const std::string& what) {
+  const auto field = [&](const auto& r, const auto& q, const char* name) {
+    ASSERT_EQ(r.size(), q.size()) << what << ": " << name;
+    for (std::size_t i = b; i < e; ++i)
+      if (std::memcmp(&r[i], &q[i], sizeof(r[i])) != 0) {
+        ADD_FAILURE() << what << ": field " << name << " differs first at vertex " << i;
+        return;
+      }
+  };
+  field(ref.normal, got.normal, "normal");
+  field(ref.eps, got.eps, "eps");
+  field(ref.center, got.center, "center");
+  field(ref.foot, got.foot, "foot");
+  field(ref.r, got.r, "r");
+  field(ref.h, got.h, "h");
+  field(ref.d, got.d, "d");
+  field(ref.phi, got.phi, "phi");
+  field(ref.H, got.H, "H");
+}
+
+struct FallbackCounts {
+  int degenerate = 0, libm_angle = 0, series = 0;
+};
+
+// Which branch the scalar reference took at each vertex of [b, e) (X and Y recomputed with the
+// reference's own operations).
+FallbackCounts count_branches(const SimplexGeometry& g, std::size_t b, std::size_t e) {
+  FallbackCounts n;
+  for (std::size_t i = b; i < e; ++i) {
+    const double r = g.r[i], h = g.h[i], d = g.d[i];
+    const double Y = 2.0 * r * h, X = r * r - d * d - h * h;
+    if (g.normal[i] == Vec3d::Zero()) ++n.degenerate;
+    else if (X > 0 && std::abs(Y) <= 0.125 * X) ++n.series;
+    else ++n.libm_angle;
+  }
+  return n;
+}
+
+// geometry_range (SSE2 pairs) against geometry_range_scalar on the whole mesh through
+// compute_geometry, and on ranges of odd and even length that start at odd and even vertices.
+FallbackCounts check_against_scalar(const SimplexMesh& s, const std::string& what) {
+  const auto n = static_cast<std::int64_t>(s.vertex_count());
+  SimplexGeometry ref;
+  ref.resize(s.vertex_count());
+  detail::geometry_range_scalar(s, ref, 0, n);
+  expect_bit_identical(ref, compute_geometry(s), 0, s.vertex_count(), what + ", compute_geometry");
+  const std::int64_t ranges[][2] = {{1, n}, {0, n - 1}, {3, n - 2}, {5, 6}, {7, 10}};
+  for (const auto& be : ranges) {
+    SimplexGeometry got;
+    got.resize(s.vertex_count());
+    detail::geometry_range(s, got, be[0], be[1]);
+    expect_bit_identical(ref, got, static_cast<std::size_t>(be[0]), static_cast<std::size_t>(be[1]),
+                         what + ", range [" + std::to_string(be[0]) + ", " +
+                             std::to_string(be[1]) + ")");
+  }
+  return count_branches(ref, 0, s.vertex_count());
+}
+} // namespace
+
+// The two-vertices-at-a-time SSE2 geometry pass equals the scalar code bit for bit in every
+// field, including the vertices that fall back to it (collinear neighbours, angles outside the
+// series) next to vertices that do not, and the odd last vertex of a range.
+TEST(SimplexGeometry, PairedPassIsBitIdenticalToScalar) {
+  for (int level = 2; level <= 4; ++level) {
+    const SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d(12.5, -3, 40), 30.0, level));
+    const auto n = check_against_scalar(s, "icosphere level " + std::to_string(level));
+    std::printf("icosphere level %d: %zu vertices, %d series, %d libm angle, %d degenerate\n", level,
+                s.vertex_count(), n.series, n.libm_angle, n.degenerate);
+    // φ ≈ r / R: beyond the series' atan(1/8) on the coarse sphere, inside it on the fine one.
+    if (level == 2) {
+      EXPECT_EQ(n.libm_angle, static_cast<int>(s.vertex_count()));
+    } else if (level == 4) {
+      EXPECT_EQ(n.series, static_cast<int>(s.vertex_count()));
+    }
+  }
+  // Perturbed vertices (fixed seed), far from the origin and anisotropically scaled; the larger
+  // noise folds vertices over (libm angles) beside vertices on the series.
+  std::mt19937 rng(2024);
+  for (const double noise : {0.0005, 0.004, 0.05}) {
+    SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 4));
+    std::normal_distribution<double> nd(0.0, noise);
+    for (auto& p : s.points)
+      p = Vec3d(-800 + 40 * p.x(), 1200 + 25 * p.y(), 3e3 + 60 * p.z()) +
+          40.0 * Vec3d(nd(rng), nd(rng), nd(rng));
+    const auto n = check_against_scalar(s, "perturbed, noise " + std::to_string(noise));
+    std::printf("perturbed, noise %g: %d series, %d libm angle, %d degenerate\n", noise, n.series,
+                n.libm_angle, n.degenerate);
+    EXPECT_GT(n.series, 0);
+    if (noise >= 0.05) {
+      EXPECT_GT(n.libm_angle, 10) << "the noisy mesh must exercise the fallback";
+    }
+  }
+  // Collinear and coincident neighbour triples at even and odd vertices, alone in their pair and
+  // in pairs of two degenerate vertices.
+  SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d(1, 2, 3), 5.0, 4));
+  const auto pts = [&](std::size_t i, int k) -> Vec3d& {
+    return s.points[static_cast<std::size_t>(s.neighbors[i][static_cast<std::size_t>(k)])];
+  };
+  for (const std::size_t i : {std::size_t{10}, std::size_t{41}, std::size_t{100}}) // collinear
+    pts(i, 2) = 0.25 * pts(i, 0) + 0.75 * pts(i, 1);
+  for (const std::size_t i : {std::size_t{150}, std::size_t{151}}) // coincident: w = 0 exactly
+    pts(i, 1) = pts(i, 2) = pts(i, 0);
+  const auto n = check_against_scalar(s, "degenerate neighbours");
+  std::printf("degenerate neighbours: %d series, %d libm angle, %d degenerate\n", n.series,
+              n.libm_angle, n.degenerate);
+  EXPECT_GE(n.degenerate, 5);
+  EXPECT_GT(n.series, 0);
 }

@@ -10,8 +10,16 @@
 
 namespace anatomesh::detail {
 
-/// The geometry of the vertices [b, e) into g (already sized), as compute_geometry() does.
+/// The geometry of the vertices [b, e) into g (already sized), as compute_geometry() does: two
+/// vertices at a time in SSE2 packed doubles (where the target has SSE2), bit-identical to
+/// geometry_range_scalar(), to which a vertex with collinear neighbours or with a simplex angle
+/// outside the series of simplex_atan2 (|φ| > atan(1/8) or the foot outside the circumcircle)
+/// falls back, as does the last vertex of an odd range.
 void geometry_range(const SimplexMesh& mesh, SimplexGeometry& g, std::int64_t b, std::int64_t e);
+
+/// The same geometry one vertex at a time in scalar Eigen code: the reference of geometry_range().
+void geometry_range_scalar(const SimplexMesh& mesh, SimplexGeometry& g, std::int64_t b,
+                           std::int64_t e);
 
 /// The option checks of internal_forces(); throws ParameterError.
 void check_internal_options(const SimplexMesh& mesh, const InternalForceOptions& opt,
