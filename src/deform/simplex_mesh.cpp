@@ -266,7 +266,7 @@ void geometry_range_scalar(const SimplexMesh& m, SimplexGeometry& g, std::int64_
     const double e3 = 1.0 - e1 - e2;
     const double Y = 2.0 * r * h, X = r * r - d * d - h * h;
     const double phi = detail::simplex_atan2(Y, X); // series for small angles
-    const double len = std::sqrt(X * X + Y * Y);     // sin φ = Y / len: no sin() call
+    const double len = std::sqrt(X * X + Y * Y); // sin φ = Y / len: no sin() call
     g.normal[i] = nrm;
     g.center[i] = C;
     g.foot[i] = F;
@@ -414,7 +414,9 @@ void geometry_range(const SimplexMesh& m, SimplexGeometry& g, std::int64_t b, st
     const auto i = static_cast<std::size_t>(ii);
     const Geometry2 q = geometry_pair(m, i);
     // A lane whose neighbours are collinear or whose angle needs libm's atan2 takes the scalar
-    // code, which computes the same values as the lane wherever the lane is valid.
+    // code, which computes the same values as the lane wherever the lane is valid. A NaN or
+    // infinite coordinate turns w2 or X into a NaN or ±∞ that fails these tests too, so NaNs
+    // (whose payloads could depend on operand order) always come from the scalar code.
     if (q.ok & 1) store_vertex<0>(g, i, q);
     else geometry_range_scalar(m, g, ii, ii + 1);
     if (q.ok & 2) store_vertex<1>(g, i + 1, q);
