@@ -261,8 +261,9 @@ void BM_Phases(benchmark::State& s) {
 /// The ±3 mm gradient line search alone on the converged mesh (ours run to its stopping rule
 /// first), where every vertex sits on the boundary and takes about three trilinear samples:
 /// the late-iteration cost of the search. search_us = CPU µs per GradientSearch::compute() over
-/// the whole mesh (median of the benchmark iterations, each the mean of 200 calls),
-/// ns_vertex = the same per vertex; found = the share of vertices with a boundary point.
+/// the whole mesh (median over blocks of 10 calls, 20 blocks per benchmark iteration),
+/// search_us_min = the fastest block (the least disturbed by other processes on a shared
+/// machine), ns_vertex = the median per vertex; found = the share of vertices with a boundary point.
 void BM_ConvergedSearch(benchmark::State& s) {
   const int f = static_cast<int>(s.range(0));
   threads(static_cast<int>(s.range(1)));
@@ -273,21 +274,24 @@ void BM_ConvergedSearch(benchmark::State& s) {
   compute_geometry(m, g);
   std::vector<Vec3d> fe;
   std::vector<std::uint8_t> found;
-  constexpr int kReps = 200;
+  constexpr int kBlocks = 20, kReps = 10;
   std::vector<double> tc;
   for (auto _ : s) {
     const auto w0 = clock_type::now();
-    const double c0 = cpu_now();
-    for (int k = 0; k < kReps; ++k) {
-      scene().search->compute(m, g, fe, found);
-      benchmark::DoNotOptimize(fe.data());
+    for (int blk = 0; blk < kBlocks; ++blk) {
+      const double c0 = cpu_now();
+      for (int k = 0; k < kReps; ++k) {
+        scene().search->compute(m, g, fe, found);
+        benchmark::DoNotOptimize(fe.data());
+      }
+      tc.push_back((cpu_now() - c0) / kReps);
     }
-    tc.push_back((cpu_now() - c0) / kReps);
     s.SetIterationTime(secs(w0, clock_type::now()));
   }
   s.counters["vertices"] = double(m.vertex_count());
   s.counters["iterations"] = ours.iterations_done();
   s.counters["search_us"] = 1e6 * median(tc);
+  s.counters["search_us_min"] = 1e6 * *std::min_element(tc.begin(), tc.end());
   s.counters["ns_vertex"] = 1e9 * median(tc) / double(m.vertex_count());
   s.counters["found"] = double(std::count(found.begin(), found.end(), std::uint8_t{1})) /
                         double(m.vertex_count());

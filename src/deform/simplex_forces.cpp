@@ -46,6 +46,61 @@ bool sample_scalar(const Image<float>& img, const Vec3d& x, double& out) {
   return true;
 }
 
+/// The interpolation cell of an in-grid continuous index `x` on a grid of size `s` (the cell's
+/// first corner, clamped at the upper faces; a 2D grid has one layer) and the fractions within
+/// it, in float as the gradient interpolation uses them.
+struct CellPos {
+  std::int64_t i, j, k; ///< first corner
+  float fx, fy, fz;     ///< in [0, 1]
+};
+inline CellPos locate_cell(const std::array<std::int64_t, 4>& s, const Vec3d& x) {
+  const bool flat = s[2] == 1;
+  CellPos c;
+  c.i = std::min<std::int64_t>(static_cast<std::int64_t>(x[0]), std::max<std::int64_t>(s[0] - 2, 0));
+  c.j = std::min<std::int64_t>(static_cast<std::int64_t>(x[1]), std::max<std::int64_t>(s[1] - 2, 0));
+  c.k = flat ? 0 : std::min<std::int64_t>(static_cast<std::int64_t>(x[2]), std::max<std::int64_t>(s[2] - 2, 0));
+  c.fx = static_cast<float>(x[0] - static_cast<double>(c.i));
+  c.fy = static_cast<float>(x[1] - static_cast<double>(c.j));
+  c.fz = flat ? 0.f : static_cast<float>(x[2] - static_cast<double>(c.k));
+  return c;
+}
+
+/// Trilinear interpolation of the interleaved float field `g` (grid size `s`, one padding
+/// element at the end) in cell `c`: along x, then y, then z, single-precision products and
+/// sums in that order whatever the instruction set (no fused multiply-add on this target), so
+/// every caller gets the same bits.
+inline Vec3d interpolate(const Eigen::Vector3f* g, const std::array<std::int64_t, 4>& s,
+                         const CellPos& c) {
+  const std::int64_t dx = s[0] > 1 ? 1 : 0, dy = s[1] > 1 ? s[0] : 0, dz = s[2] == 1 ? 0 : s[0] * s[1];
+  const Eigen::Vector3f* p = g + (c.k * s[1] + c.j) * s[0] + c.i;
+  const float fx = c.fx, fy = c.fy, fz = c.fz;
+#if defined(__SSE2__)
+  // Each corner loaded as four floats, the fourth lane (the next voxel's x, or the padding)
+  // ignored: three lanes at once.
+  const auto ld = [p](std::int64_t o) { return _mm_loadu_ps(p[o].data()); };
+  const auto lerp = [](__m128 a, __m128 b, __m128 wa, __m128 wb) {
+    return _mm_add_ps(_mm_mul_ps(a, wa), _mm_mul_ps(b, wb));
+  };
+  const __m128 ax = _mm_set1_ps(1 - fx), bx = _mm_set1_ps(fx);
+  const __m128 ay = _mm_set1_ps(1 - fy), by = _mm_set1_ps(fy);
+  const __m128 az = _mm_set1_ps(1 - fz), bz = _mm_set1_ps(fz);
+  const __m128 c00 = lerp(ld(0), ld(dx), ax, bx), c10 = lerp(ld(dy), ld(dy + dx), ax, bx);
+  const __m128 c01 = lerp(ld(dz), ld(dz + dx), ax, bx);
+  const __m128 c11 = lerp(ld(dz + dy), ld(dz + dy + dx), ax, bx);
+  const __m128 v = lerp(lerp(c00, c10, ay, by), lerp(c01, c11, ay, by), az, bz);
+  alignas(16) float out[4];
+  _mm_store_ps(out, v);
+  return Vec3d(out[0], out[1], out[2]);
+#else
+  const Eigen::Vector3f c00 = p[0] * (1 - fx) + p[dx] * fx;
+  const Eigen::Vector3f c10 = p[dy] * (1 - fx) + p[dy + dx] * fx;
+  const Eigen::Vector3f c01 = p[dz] * (1 - fx) + p[dz + dx] * fx;
+  const Eigen::Vector3f c11 = p[dz + dy] * (1 - fx) + p[dz + dy + dx] * fx;
+  const Eigen::Vector3f v = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz;
+  return v.cast<double>();
+#endif
+}
+
 } // namespace
 
 Regularity parse_regularity(std::string_view n) {
@@ -347,44 +402,11 @@ bool GradientSearch::may_pass_threshold(const Vec3d& x) const {
 
 bool GradientSearch::sample_index(const Vec3d& x, Vec3d& grad) const {
   const auto& s = grid_.size;
-  const bool flat = s[2] == 1;
   if (!(x[0] >= 0 && x[1] >= 0 && x[0] <= static_cast<double>(s[0] - 1) &&
         x[1] <= static_cast<double>(s[1] - 1)))
     return false;
-  if (!flat && !(x[2] >= 0 && x[2] <= static_cast<double>(s[2] - 1))) return false;
-  const auto i0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[0]), std::max<std::int64_t>(s[0] - 2, 0));
-  const auto j0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[1]), std::max<std::int64_t>(s[1] - 2, 0));
-  const auto k0 = flat ? 0 : std::min<std::int64_t>(static_cast<std::int64_t>(x[2]), std::max<std::int64_t>(s[2] - 2, 0));
-  const float fx = static_cast<float>(x[0] - static_cast<double>(i0));
-  const float fy = static_cast<float>(x[1] - static_cast<double>(j0));
-  const float fz = flat ? 0.f : static_cast<float>(x[2] - static_cast<double>(k0));
-  const std::int64_t dx = s[0] > 1 ? 1 : 0, dy = s[1] > 1 ? s[0] : 0, dz = flat ? 0 : s[0] * s[1];
-  const auto* p = g_.data() + (k0 * s[1] + j0) * s[0] + i0;
-#if defined(__SSE2__)
-  // The same single-precision products and sums as the scalar form below, three lanes at once
-  // (no fused multiply-add on this target, so the result is bit-identical).
-  const auto ld = [p](std::int64_t o) { return _mm_loadu_ps(p[o].data()); };
-  const auto lerp = [](__m128 a, __m128 b, __m128 wa, __m128 wb) {
-    return _mm_add_ps(_mm_mul_ps(a, wa), _mm_mul_ps(b, wb));
-  };
-  const __m128 ax = _mm_set1_ps(1 - fx), bx = _mm_set1_ps(fx);
-  const __m128 ay = _mm_set1_ps(1 - fy), by = _mm_set1_ps(fy);
-  const __m128 az = _mm_set1_ps(1 - fz), bz = _mm_set1_ps(fz);
-  const __m128 c00 = lerp(ld(0), ld(dx), ax, bx), c10 = lerp(ld(dy), ld(dy + dx), ax, bx);
-  const __m128 c01 = lerp(ld(dz), ld(dz + dx), ax, bx);
-  const __m128 c11 = lerp(ld(dz + dy), ld(dz + dy + dx), ax, bx);
-  const __m128 v = lerp(lerp(c00, c10, ay, by), lerp(c01, c11, ay, by), az, bz);
-  alignas(16) float out[4];
-  _mm_store_ps(out, v);
-  grad = Vec3d(out[0], out[1], out[2]);
-#else
-  const Eigen::Vector3f c00 = p[0] * (1 - fx) + p[dx] * fx;
-  const Eigen::Vector3f c10 = p[dy] * (1 - fx) + p[dy + dx] * fx;
-  const Eigen::Vector3f c01 = p[dz] * (1 - fx) + p[dz + dx] * fx;
-  const Eigen::Vector3f c11 = p[dz + dy] * (1 - fx) + p[dz + dy + dx] * fx;
-  const Eigen::Vector3f v = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz;
-  grad = v.cast<double>();
-#endif
+  if (s[2] != 1 && !(x[2] >= 0 && x[2] <= static_cast<double>(s[2] - 1))) return false;
+  grad = interpolate(g_.data(), s, locate_cell(s, x));
   return true;
 }
 
@@ -418,125 +440,178 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
   const auto in_grid = [&](const Vec3d& x) {
     return x[0] >= 0 && x[1] >= 0 && x[2] >= 0 && x[0] <= hx && x[1] <= hy && x[2] <= hz;
   };
-  const auto cell_bit = [&](const std::vector<std::uint64_t>& bits, const Vec3d& x) {
-    return this->cell_bit(bits, x);
+  const auto hot_cell = [&](const CellPos& c) {
+    const auto [w, bit] = cell_word(c.i, c.j, c.k);
+    return ((hot_[w] >> bit) & 1u) != 0;
   };
-  {
-    // Samples k = −K−1 .. K+1 of the current vertex's line, taken lazily in the nearest-first
-    // scan order (a candidate needs its two neighbours for the maximum test), so a mesh that
-    // sits on its boundary samples a handful of points instead of the whole line. `stamp`
-    // marks the samples already taken for vertex `ii`; the result is the same as sampling
-    // the whole line first.
-    constexpr std::size_t kStack = 128;
-    const auto L = static_cast<std::size_t>(2 * K + 3);
-    double mag_s[kStack];
-    std::uint8_t ok_s[kStack];
-    std::int64_t stamp_s[kStack];
-    std::vector<double> mag_v;
-    std::vector<std::uint8_t> ok_v;
-    std::vector<std::int64_t> stamp_v;
-    double* mag = mag_s;
-    std::uint8_t* ok = ok_s;
-    std::int64_t* stamp = stamp_s;
-    if (L > kStack) {
-      mag_v.resize(L);
-      ok_v.resize(L);
-      stamp_v.resize(L);
-      mag = mag_v.data();
-      ok = ok_v.data();
-      stamp = stamp_v.data();
-    }
-    std::fill(stamp, stamp + L, std::int64_t{-1});
-    // The gradient lines around vertex ii + kAhead are requested while vertex ii is searched:
-    // near the boundary every vertex reads a few samples of a 200 MB field (four cache lines
-    // each), and the loop would otherwise wait on each miss in turn. Hints only: no result
-    // depends on them.
-    constexpr std::int64_t kAhead = 6;
-    const auto prefetch = [&](std::int64_t v) {
-      const Vec3d x = world_to_index_ * (mesh.points[static_cast<std::size_t>(v)] - grid_.origin);
-      if (!in_grid(x)) return;
-      const auto& sz = grid_.size;
-      const auto i0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[0]), std::max<std::int64_t>(sz[0] - 2, 0));
-      const auto j0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[1]), std::max<std::int64_t>(sz[1] - 2, 0));
-      const auto k0 = sz[2] == 1 ? 0 : std::min<std::int64_t>(static_cast<std::int64_t>(x[2]), std::max<std::int64_t>(sz[2] - 2, 0));
-      const auto* q = g_.data() + (k0 * sz[1] + j0) * sz[0] + i0;
-      const std::int64_t dy = sz[0], dz = sz[2] > 1 ? sz[0] * sz[1] : 0;
-      __builtin_prefetch(q);
-      __builtin_prefetch(q + dy);
-      __builtin_prefetch(q + dz);
-      __builtin_prefetch(q + dz + dy);
-    };
-    for (auto ii = b; ii < std::min(e, b + kAhead); ++ii) prefetch(ii);
-    for (auto ii = b; ii < e; ++ii) {
-      const auto i = static_cast<std::size_t>(ii);
-      if (ii + kAhead < e) prefetch(ii + kAhead);
-      f[i] = Vec3d::Zero();
-      found[i] = 0;
-      const Vec3d& nrm = g.normal[i];
-      if (nrm.squaredNorm() < 0.5) continue;
-      const Vec3d balloon = opt_.balloon_mm * nrm;
-      const Vec3d x0 = world_to_index_ * (mesh.points[i] - grid_.origin);
-      const Vec3d dxk = world_to_index_ * (opt_.step_mm * nrm);
-      if (in_grid(x0)) { // the whole line cold: one or two lookups (see near_hot_, near_hot_cell_)
-        const auto ib = static_cast<std::int64_t>(x0[0]) >> 2, jb = static_cast<std::int64_t>(x0[1]) >> 2,
-                   kb = static_cast<std::int64_t>(x0[2]) >> 2;
-        const auto q = static_cast<std::size_t>(
-            (std::min(kb, bricks_[2] - 1) * bricks_[1] + std::min(jb, bricks_[1] - 1)) * bricks_[0] +
-            std::min(ib, bricks_[0] - 1));
-        if (!((near_hot_[q >> 6] >> (q & 63)) & 1u) || !cell_bit(near_hot_cell_, x0)) {
-          f[i] = balloon;
-          continue;
-        }
+  // Samples k = −K−1 .. K+1 of the current vertex's line, taken lazily in the nearest-first
+  // scan order (a candidate needs its two neighbours for the maximum test), so a mesh that
+  // sits on its boundary samples a handful of points instead of the whole line. `stamp` marks
+  // the samples already taken for vertex `ii`; the result is the same as sampling the whole
+  // line first.
+  constexpr std::size_t kStack = 128;
+  const auto L = static_cast<std::size_t>(2 * K + 3);
+  double mag_s[kStack];
+  std::uint8_t ok_s[kStack];
+  std::int64_t stamp_s[kStack];
+  std::vector<double> mag_v;
+  std::vector<std::uint8_t> ok_v;
+  std::vector<std::int64_t> stamp_v;
+  double* mag = mag_s;
+  std::uint8_t* ok = ok_s;
+  std::int64_t* stamp = stamp_s;
+  if (L > kStack) {
+    mag_v.resize(L);
+    ok_v.resize(L);
+    stamp_v.resize(L);
+    mag = mag_v.data();
+    ok = ok_v.data();
+    stamp = stamp_v.data();
+  }
+  std::fill(stamp, stamp + L, std::int64_t{-1});
+  // The gradient rows of vertex ii + kAhead's first three samples (k = −1, 0, 1: what a vertex
+  // on its boundary reads) are requested while vertex ii is searched: the loop would otherwise
+  // wait on each miss in turn. A sample's cell spans four rows of two corners (28 bytes from
+  // its first corner: two 16-byte loads), i.e. one or two cache lines a row, so both ends of
+  // each row are requested. Only for lines whose vertex cell is hot (the others take no
+  // sample there), so that a mesh far from the boundary does not fetch what it never reads.
+  // The normals of [b, e) are computed before this call. Hints only: no result depends on them.
+  // The line's start and step in continuous index, needed for that, are kept in a ring for the
+  // vertex's own turn.
+  constexpr std::int64_t kAhead = 6, kRing = 8;
+  static_assert(kAhead < kRing);
+  struct LineStart {
+    Vec3d x0, dx; ///< continuous index of the vertex, and of one step along its normal
+  };
+  std::array<LineStart, kRing> ring;
+  const std::int64_t row_y = s[0], row_z = s[2] > 1 ? s[0] * s[1] : 0;
+  const auto prefetch = [&](std::int64_t v) {
+    const auto vi = static_cast<std::size_t>(v);
+    LineStart& ls = ring[static_cast<std::size_t>(v % kRing)];
+    ls.x0 = world_to_index_ * (mesh.points[vi] - grid_.origin);
+    ls.dx = world_to_index_ * (opt_.step_mm * g.normal[vi]);
+    const Vec3d& x = ls.x0;
+    const Vec3d& d = ls.dx;
+    if (!in_grid(x) || !hot_cell(locate_cell(s, x))) return;
+    for (const Vec3d& xk : {Vec3d(x - d), x, Vec3d(x + d)}) {
+      if (!in_grid(xk)) continue;
+      const CellPos c = locate_cell(s, xk);
+      const auto* q = reinterpret_cast<const char*>(g_.data() + (c.k * s[1] + c.j) * s[0] + c.i);
+      for (const std::int64_t o : {std::int64_t{0}, row_y, row_z, row_y + row_z}) {
+        const char* r = q + o * static_cast<std::int64_t>(sizeof(Eigen::Vector3f));
+        __builtin_prefetch(r);
+        __builtin_prefetch(r + sizeof(Eigen::Vector3f) + 15); // last byte of the second load
       }
-      // Whether sample k can be a candidate: inside the grid and in a hot cell (hot_). When the
-      // whole line lies in the grid (a convex box), the bounds tests are skipped.
-      const bool inside = in_grid(x0 - K * dxk) && in_grid(x0 + K * dxk);
-      const auto hot = [&](int k) {
-        const Vec3d xk = x0 + static_cast<double>(k) * dxk;
-        return inside ? cell_bit(hot_, xk) : may_pass_threshold(xk);
-      };
-      const auto probe = [&](int k) {
-        const auto idx = static_cast<std::size_t>(k + K + 1);
-        if (stamp[idx] == ii) return idx;
-        stamp[idx] = ii;
-        const Vec3d xk = x0 + static_cast<double>(k) * dxk;
-        Vec3d gr;
-        if (!sample_index(xk, gr)) {
-          mag[idx] = -1.0;
-          ok[idx] = 0;
-          return idx;
-        }
-        const double m = gr.norm();
-        const double gn = gr.dot(nrm);
-        mag[idx] = m;
-        ok[idx] = m > opt_.threshold && sign * gn > 0 && std::abs(gn) > opt_.min_cos * m;
-        if (ok[idx] && window) { // intensity on the inner side of the candidate
-          double v = 0;
-          const Vec3d xin = xk - world_to_index_ * (woff * nrm);
-          ok[idx] = sample_scalar(intensity_, xin, v) && v >= opt_.window_low && v <= opt_.window_high;
-        }
-        return idx;
-      };
-      bool hit = false;
-      for (int step = 0; step <= 2 * K; ++step) {
-        const int k = (step % 2 == 1) ? (step + 1) / 2 : -(step / 2); // 0, 1, −1, 2, −2, ...
-        if (!hot(k)) continue;
-        const auto idx = probe(k);
-        if (!ok[idx]) continue;
-        probe(k - 1);
-        probe(k + 1);
-        const double m0 = mag[idx - 1], m1 = mag[idx], m2 = mag[idx + 1];
-        if (m1 < m0 || m1 < m2) continue; // not a local maximum of |g| along the line
-        double off = 0.0;
-        const double den = m0 - 2 * m1 + m2;
-        if (m0 >= 0 && m2 >= 0 && den < 0) off = std::clamp(0.5 * (m0 - m2) / den, -0.5, 0.5);
-        f[i] = ((k + off) * opt_.step_mm) * nrm;
-        found[i] = 1;
+    }
+  };
+  for (auto ii = b; ii < std::min(e, b + kAhead); ++ii) prefetch(ii);
+  for (auto ii = b; ii < e; ++ii) {
+    const auto i = static_cast<std::size_t>(ii);
+    if (ii + kAhead < e) prefetch(ii + kAhead);
+    f[i] = Vec3d::Zero();
+    found[i] = 0;
+    const Vec3d& nrm = g.normal[i];
+    if (nrm.squaredNorm() < 0.5) continue;
+    const Vec3d balloon = opt_.balloon_mm * nrm;
+    const Vec3d& x0 = ring[static_cast<std::size_t>(ii % kRing)].x0;
+    const Vec3d& dxk = ring[static_cast<std::size_t>(ii % kRing)].dx;
+    if (in_grid(x0)) { // the whole line cold: one or two lookups (see near_hot_, near_hot_cell_)
+      const auto ib = static_cast<std::int64_t>(x0[0]) >> 2, jb = static_cast<std::int64_t>(x0[1]) >> 2,
+                 kb = static_cast<std::int64_t>(x0[2]) >> 2;
+      const auto q = static_cast<std::size_t>(
+          (std::min(kb, bricks_[2] - 1) * bricks_[1] + std::min(jb, bricks_[1] - 1)) * bricks_[0] +
+          std::min(ib, bricks_[0] - 1));
+      if (!((near_hot_[q >> 6] >> (q & 63)) & 1u) || !cell_bit(near_hot_cell_, x0)) {
+        f[i] = balloon;
+        continue;
+      }
+    }
+    // When the whole line lies in the grid (a convex box), samples |k| ≤ K skip the bounds
+    // tests.
+    const bool inside = in_grid(x0 - K * dxk) && in_grid(x0 + K * dxk);
+    const auto xk_of = [&](int k) { return Vec3d(x0 + static_cast<double>(k) * dxk); };
+    // Whether sample k can be a candidate: inside the grid and in a hot cell (hot_).
+    const auto hot = [&](int k) {
+      const Vec3d xk = xk_of(k);
+      return inside ? cell_bit(hot_, xk) : may_pass_threshold(xk);
+    };
+    // Magnitude and candidate test of sample k (gradient `gr`; `in` = inside the grid) into
+    // the line's cache.
+    const auto classify = [&](int k, bool in, const Vec3d& gr) {
+      const auto idx = static_cast<std::size_t>(k + K + 1);
+      stamp[idx] = ii;
+      if (!in) {
+        mag[idx] = -1.0;
+        ok[idx] = 0;
+        return;
+      }
+      const double m = gr.norm();
+      const double gn = gr.dot(nrm);
+      mag[idx] = m;
+      ok[idx] = m > opt_.threshold && sign * gn > 0 && std::abs(gn) > opt_.min_cos * m;
+      if (ok[idx] && window) { // intensity on the inner side of the candidate
+        double v = 0;
+        const Vec3d xin = xk_of(k) - world_to_index_ * (woff * nrm);
+        ok[idx] = sample_scalar(intensity_, xin, v) && v >= opt_.window_low && v <= opt_.window_high;
+      }
+    };
+    const auto probe = [&](int k) {
+      const auto idx = static_cast<std::size_t>(k + K + 1);
+      if (stamp[idx] == ii) return idx;
+      const Vec3d xk = xk_of(k);
+      Vec3d gr;
+      if (inside && k >= -K && k <= K) {
+        gr = interpolate(g_.data(), s, locate_cell(s, xk));
+        classify(k, true, gr);
+      } else {
+        classify(k, sample_index(xk, gr), gr);
+      }
+      return idx;
+    };
+    // Candidate k (sample k and its neighbours taken, k a candidate) accepted when it is a
+    // local maximum of |g| along the line: the force to its parabolic refinement.
+    const auto accept = [&](int k) {
+      const auto idx = static_cast<std::size_t>(k + K + 1);
+      const double m0 = mag[idx - 1], m1 = mag[idx], m2 = mag[idx + 1];
+      if (m1 < m0 || m1 < m2) return false;
+      double off = 0.0;
+      const double den = m0 - 2 * m1 + m2;
+      if (m0 >= 0 && m2 >= 0 && den < 0) off = std::clamp(0.5 * (m0 - m2) / den, -0.5, 0.5);
+      f[i] = ((k + off) * opt_.step_mm) * nrm;
+      found[i] = 1;
+      return true;
+    };
+    // On a converged mesh nearly every line's first candidate is the vertex's own sample k = 0,
+    // and its maximum test needs k = ±1: when k = 0 is hot the three are taken together (three
+    // independent chains of loads and arithmetic that overlap instead of following one another;
+    // K ≥ 1, so all three lie in the grid). The scan below starts with k = 0, so where k = 0 is
+    // accepted it would return the same; otherwise it goes on and finds the three taken.
+    if (inside) {
+      const CellPos c0 = locate_cell(s, xk_of(0));
+      if (hot_cell(c0)) {
+        const CellPos cm = locate_cell(s, xk_of(-1)), cp = locate_cell(s, xk_of(1));
+        const Vec3d gm = interpolate(g_.data(), s, cm), g0 = interpolate(g_.data(), s, c0),
+                    gp = interpolate(g_.data(), s, cp);
+        classify(-1, true, gm);
+        classify(0, true, g0);
+        classify(1, true, gp);
+        if (ok[K + 1] && accept(0)) continue;
+      }
+    }
+    bool hit = false;
+    for (int step = 0; step <= 2 * K; ++step) {
+      const int k = (step % 2 == 1) ? (step + 1) / 2 : -(step / 2); // 0, 1, −1, 2, −2, ...
+      if (!hot(k)) continue;
+      const auto idx = probe(k);
+      if (!ok[idx]) continue;
+      probe(k - 1);
+      probe(k + 1);
+      if (accept(k)) { // else not a local maximum of |g| along the line
         hit = true;
         break;
       }
-      if (!hit) f[i] = balloon;
     }
+    if (!hit) f[i] = balloon;
   }
 }
 
