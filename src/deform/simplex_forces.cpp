@@ -473,8 +473,9 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
   // on its boundary reads) are requested while vertex ii is searched: the loop would otherwise
   // wait on each miss in turn. A sample's cell spans four rows of two corners (28 bytes from
   // its first corner: two 16-byte loads), i.e. one or two cache lines a row, so both ends of
-  // each row are requested. Only for lines whose vertex cell is hot (the others take no
-  // sample there), so that a mesh far from the boundary does not fetch what it never reads.
+  // each row are requested, and the rows of k = ±1 only where their cell is not k = 0's. Only
+  // for lines whose vertex cell is hot (the others take no sample there), so that a mesh far
+  // from the boundary does not fetch what it never reads.
   // The normals of [b, e) are computed before this call. Hints only: no result depends on them.
   // The line's start and step in continuous index, needed for that, are kept in a ring for the
   // vertex's own turn.
@@ -492,16 +493,22 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
     ls.dx = world_to_index_ * (opt_.step_mm * g.normal[vi]);
     const Vec3d& x = ls.x0;
     const Vec3d& d = ls.dx;
-    if (!in_grid(x) || !hot_cell(locate_cell(s, x))) return;
-    for (const Vec3d& xk : {Vec3d(x - d), x, Vec3d(x + d)}) {
-      if (!in_grid(xk)) continue;
-      const CellPos c = locate_cell(s, xk);
+    if (!in_grid(x)) return;
+    const CellPos c0 = locate_cell(s, x);
+    if (!hot_cell(c0)) return;
+    const auto rows = [&](const CellPos& c) {
       const auto* q = reinterpret_cast<const char*>(g_.data() + (c.k * s[1] + c.j) * s[0] + c.i);
       for (const std::int64_t o : {std::int64_t{0}, row_y, row_z, row_y + row_z}) {
         const char* r = q + o * static_cast<std::int64_t>(sizeof(Eigen::Vector3f));
         __builtin_prefetch(r);
         __builtin_prefetch(r + sizeof(Eigen::Vector3f) + 15); // last byte of the second load
       }
+    };
+    rows(c0);
+    for (const Vec3d& xk : {Vec3d(x - d), Vec3d(x + d)}) { // the neighbours' cells, if others
+      if (!in_grid(xk)) continue;
+      const CellPos c = locate_cell(s, xk);
+      if (c.i != c0.i || c.j != c0.j || c.k != c0.k) rows(c);
     }
   };
   for (auto ii = b; ii < std::min(e, b + kAhead); ++ii) prefetch(ii);

@@ -29,8 +29,12 @@
 /// lookups, and single samples in cold cells without reading the gradient; only samples near an
 /// edge pay for the eight gradient reads (SSE lanes, float). The cell bits are stored by
 /// 4×4×4-cell bricks so that a line reads one or two cache lines of them. The scan order is
-/// nearest-first and lazy: a vertex on its boundary takes three samples. All in world mm; images
-/// are sampled through the
+/// nearest-first and lazy: a vertex on its boundary takes three samples, k = −1, 0, 1, taken
+/// together (three independent chains of loads and arithmetic) with their gradient rows
+/// prefetched a few vertices ahead; at convergence (every vertex on its boundary) that is
+/// about 100 ns per vertex and search on the bench meshes (bench/deform_bench
+/// BM_ConvergedSearch). The results are bit-identical to a plain scan of every sample
+/// (tests/deform/simplex_search_test.cpp). All in world mm; images are sampled through the
 /// full index→world geometry, so anisotropic, oblique and left-handed grids are exact.
 /// Degenerate cases: vertices with a zero normal get no force; a constant image has no edge
 /// (InputError for the distance force); identical inside/outside models are refused.
