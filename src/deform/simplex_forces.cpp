@@ -495,6 +495,8 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
     const Vec3d& d = ls.dx;
     if (!in_grid(x)) return;
     const CellPos c0 = locate_cell(s, x);
+    // Its cold-line bit too, read where the vertex cell is not hot.
+    __builtin_prefetch(&near_hot_cell_[cell_word(c0.i, c0.j, c0.k).first]);
     if (!hot_cell(c0)) return;
     const auto rows = [&](const CellPos& c) {
       const auto* q = reinterpret_cast<const char*>(g_.data() + (c.k * s[1] + c.j) * s[0] + c.i);
@@ -522,17 +524,6 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
     const Vec3d balloon = opt_.balloon_mm * nrm;
     const Vec3d& x0 = ring[static_cast<std::size_t>(ii % kRing)].x0;
     const Vec3d& dxk = ring[static_cast<std::size_t>(ii % kRing)].dx;
-    if (in_grid(x0)) { // the whole line cold: one or two lookups (see near_hot_, near_hot_cell_)
-      const auto ib = static_cast<std::int64_t>(x0[0]) >> 2, jb = static_cast<std::int64_t>(x0[1]) >> 2,
-                 kb = static_cast<std::int64_t>(x0[2]) >> 2;
-      const auto q = static_cast<std::size_t>(
-          (std::min(kb, bricks_[2] - 1) * bricks_[1] + std::min(jb, bricks_[1] - 1)) * bricks_[0] +
-          std::min(ib, bricks_[0] - 1));
-      if (!((near_hot_[q >> 6] >> (q & 63)) & 1u) || !cell_bit(near_hot_cell_, x0)) {
-        f[i] = balloon;
-        continue;
-      }
-    }
     // When the whole line lies in the grid (a convex box), samples |k| ≤ K skip the bounds
     // tests.
     const bool inside = in_grid(x0 - K * dxk) && in_grid(x0 + K * dxk);
@@ -593,9 +584,11 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
     // independent chains of loads and arithmetic that overlap instead of following one another;
     // K ≥ 1, so all three lie in the grid). The scan below starts with k = 0, so where k = 0 is
     // accepted it would return the same; otherwise it goes on and finds the three taken.
+    bool hot0 = false; // sample 0 in a hot cell, so the line is not cold
     if (inside) {
       const CellPos c0 = locate_cell(s, xk_of(0));
       if (hot_cell(c0)) {
+        hot0 = true;
         const CellPos cm = locate_cell(s, xk_of(-1)), cp = locate_cell(s, xk_of(1));
         const Vec3d gm = interpolate(g_.data(), s, cm), g0 = interpolate(g_.data(), s, c0),
                     gp = interpolate(g_.data(), s, cp);
@@ -603,6 +596,19 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
         classify(0, true, g0);
         classify(1, true, gp);
         if (ok[K + 1] && accept(0)) continue;
+      }
+    }
+    // The whole line cold: one or two lookups (see near_hot_, near_hot_cell_). Not where sample
+    // 0 is hot: its cell is set in both dilated masks.
+    if (!hot0 && in_grid(x0)) {
+      const auto ib = static_cast<std::int64_t>(x0[0]) >> 2, jb = static_cast<std::int64_t>(x0[1]) >> 2,
+                 kb = static_cast<std::int64_t>(x0[2]) >> 2;
+      const auto q = static_cast<std::size_t>(
+          (std::min(kb, bricks_[2] - 1) * bricks_[1] + std::min(jb, bricks_[1] - 1)) * bricks_[0] +
+          std::min(ib, bricks_[0] - 1));
+      if (!((near_hot_[q >> 6] >> (q & 63)) & 1u) || !cell_bit(near_hot_cell_, x0)) {
+        f[i] = balloon;
+        continue;
       }
     }
     bool hit = false;
