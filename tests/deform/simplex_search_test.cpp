@@ -52,6 +52,27 @@ struct Reference {
   }
 };
 
+/// The documented choice on a fully sampled line (mag[k + K + 1], ok[k + K + 1] for
+/// k = −K−1 .. K+1; mag −1 outside the grid): the candidate nearest the vertex (0, 1, −1, 2, …)
+/// that is a local maximum of |g|, refined by a parabola through its neighbours (offset clamped
+/// to ±½ step); the balloon force when there is none. Returns whether one was found.
+bool nearest_maximum(const std::vector<double>& mag, const std::vector<bool>& ok, int K,
+                     const GradientSearchOptions& o, const Vec3d& n, Vec3d& f) {
+  for (int step = 0; step <= 2 * K; ++step) {
+    const int k = (step % 2 == 1) ? (step + 1) / 2 : -(step / 2);
+    const auto idx = static_cast<std::size_t>(k + K + 1);
+    if (!ok[idx] || mag[idx] < mag[idx - 1] || mag[idx] < mag[idx + 1]) continue;
+    double off = 0;
+    const double den = mag[idx - 1] - 2 * mag[idx] + mag[idx + 1];
+    if (mag[idx - 1] >= 0 && mag[idx + 1] >= 0 && den < 0)
+      off = std::clamp(0.5 * (mag[idx - 1] - mag[idx + 1]) / den, -0.5, 0.5);
+    f = ((k + off) * o.step_mm) * n;
+    return true;
+  }
+  f = o.balloon_mm * n;
+  return false;
+}
+
 /// The documented search, brute force: all samples k = −K−1 .. K+1, then nearest-first.
 bool reference_force(const Reference& ref, const GradientSearchOptions& o, const Vec3d& p,
                      const Vec3d& n, Vec3d& f) {
@@ -70,19 +91,7 @@ bool reference_force(const Reference& ref, const GradientSearchOptions& o, const
     const double gn = g.dot(n);
     ok[idx] = mag[idx] > o.threshold && -gn > 0 && std::abs(gn) > o.min_cos * mag[idx];
   }
-  for (int step = 0; step <= 2 * K; ++step) {
-    const int k = (step % 2 == 1) ? (step + 1) / 2 : -(step / 2);
-    const auto idx = static_cast<std::size_t>(k + K + 1);
-    if (!ok[idx] || mag[idx] < mag[idx - 1] || mag[idx] < mag[idx + 1]) continue;
-    double off = 0;
-    const double den = mag[idx - 1] - 2 * mag[idx] + mag[idx + 1];
-    if (mag[idx - 1] >= 0 && mag[idx + 1] >= 0 && den < 0)
-      off = std::clamp(0.5 * (mag[idx - 1] - mag[idx + 1]) / den, -0.5, 0.5);
-    f = ((k + off) * o.step_mm) * n;
-    return true;
-  }
-  f = o.balloon_mm * n;
-  return false;
+  return nearest_maximum(mag, ok, K, o, n, f);
 }
 
 /// The documented search, brute force and bit for bit: every sample k = −K−1 .. K+1 of the line,
@@ -169,19 +178,7 @@ struct PlainScan {
         ok[idx] = intensity_at(xk - w2i * (woff * n), v) && v >= o.window_low && v <= o.window_high;
       }
     }
-    for (int step = 0; step <= 2 * K; ++step) {
-      const int k = (step % 2 == 1) ? (step + 1) / 2 : -(step / 2);
-      const auto idx = static_cast<std::size_t>(k + K + 1);
-      if (!ok[idx] || mag[idx] < mag[idx - 1] || mag[idx] < mag[idx + 1]) continue;
-      double off = 0;
-      const double den = mag[idx - 1] - 2 * mag[idx] + mag[idx + 1];
-      if (mag[idx - 1] >= 0 && mag[idx + 1] >= 0 && den < 0)
-        off = std::clamp(0.5 * (mag[idx - 1] - mag[idx + 1]) / den, -0.5, 0.5);
-      f = ((k + off) * o.step_mm) * n;
-      return true;
-    }
-    f = o.balloon_mm * n;
-    return false;
+    return nearest_maximum(mag, ok, K, o, n, f);
   }
 };
 
