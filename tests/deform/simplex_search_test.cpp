@@ -195,6 +195,23 @@ Phantom oblique_phantom(std::int64_t size) {
   return make_phantom(PhantomKind::ellipsoid, po);
 }
 
+/// Indices of the interior voxels of the (cubic) phantom whose label differs from one of their
+/// six neighbours: the voxels next to the object's boundary.
+std::vector<std::int64_t> boundary_voxels(const Phantom& ph) {
+  const auto S = ph.labels.geometry().size[0];
+  std::vector<std::int64_t> edge;
+  for (std::int64_t k = 1; k + 1 < S; ++k)
+    for (std::int64_t j = 1; j + 1 < S; ++j)
+      for (std::int64_t i = 1; i + 1 < S; ++i) {
+        const auto v = (k * S + j) * S + i;
+        const auto l = ph.labels[v];
+        if (l != ph.labels[v + 1] || l != ph.labels[v - 1] || l != ph.labels[v + S] ||
+            l != ph.labels[v - S] || l != ph.labels[v + S * S] || l != ph.labels[v - S * S])
+          edge.push_back(v);
+      }
+  return edge;
+}
+
 /// Lines of every kind: a third anywhere over (and a little beyond) the field of view with
 /// random normals, a third within 4 mm of the labels' boundary with random normals, and a third
 /// within 0.6 mm of it with a normal near the outward one (−∇I/|∇I| for a bright object), as on
@@ -206,16 +223,7 @@ void make_lines(const Phantom& ph, const VectorImage& grad, std::size_t n, Simpl
   std::mt19937_64 rng(7);
   std::uniform_real_distribution<double> u(-0.1, 1.1);
   std::normal_distribution<double> z(0.0, 1.0);
-  std::vector<std::int64_t> edge;
-  for (std::int64_t k = 1; k + 1 < S; ++k)
-    for (std::int64_t j = 1; j + 1 < S; ++j)
-      for (std::int64_t i = 1; i + 1 < S; ++i) {
-        const auto v = (k * S + j) * S + i;
-        const auto l = ph.labels[v];
-        if (l != ph.labels[v + 1] || l != ph.labels[v - 1] || l != ph.labels[v + S] ||
-            l != ph.labels[v - S] || l != ph.labels[v + S * S] || l != ph.labels[v - S * S])
-          edge.push_back(v);
-      }
+  const std::vector<std::int64_t> edge = boundary_voxels(ph);
   ASSERT_FALSE(edge.empty());
   std::uniform_int_distribution<std::size_t> pick(0, edge.size() - 1);
   mesh.points.resize(n);
@@ -318,17 +326,8 @@ TEST(GradientSearchPruning, AgreesWithABruteForceScanThroughItk) {
   mesh.points.resize(kN);
   g.resize(kN);
   // Half of them within 4 mm of a boundary voxel of the labels, where the masks matter most.
-  std::vector<std::int64_t> edge;
   const auto S = po.size;
-  for (std::int64_t k = 1; k + 1 < S; ++k)
-    for (std::int64_t j = 1; j + 1 < S; ++j)
-      for (std::int64_t i = 1; i + 1 < S; ++i) {
-        const auto v = (k * S + j) * S + i;
-        const auto l = ph.labels[v];
-        if (l != ph.labels[v + 1] || l != ph.labels[v - 1] || l != ph.labels[v + S] ||
-            l != ph.labels[v - S] || l != ph.labels[v + S * S] || l != ph.labels[v - S * S])
-          edge.push_back(v);
-      }
+  const std::vector<std::int64_t> edge = boundary_voxels(ph);
   ASSERT_FALSE(edge.empty());
   std::uniform_int_distribution<std::size_t> pick(0, edge.size() - 1);
   for (std::size_t i = 0; i < kN; ++i) {
