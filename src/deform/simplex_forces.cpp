@@ -391,6 +391,12 @@ GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz
   near_hot_cell_ = pack(dil);
 }
 
+inline bool GradientSearch::cell_bit(const std::vector<std::uint64_t>& bits, const Vec3d& x) const {
+  const CellPos c = locate_cell(grid_.size, x); // the cell sample_index interpolates in
+  const auto [w, bit] = cell_word(c.i, c.j, c.k);
+  return ((bits[w] >> bit) & 1u) != 0;
+}
+
 bool GradientSearch::may_pass_threshold(const Vec3d& x) const {
   const auto& s = grid_.size;
   if (!(x[0] >= 0 && x[1] >= 0 && x[0] <= static_cast<double>(s[0] - 1) &&
@@ -440,7 +446,7 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
   const auto in_grid = [&](const Vec3d& x) {
     return x[0] >= 0 && x[1] >= 0 && x[2] >= 0 && x[0] <= hx && x[1] <= hy && x[2] <= hz;
   };
-  const auto hot_cell = [&](const CellPos& c) {
+  const auto hot_cell = [&](const CellPos& c) { // cell_bit(hot_, x) for a located x
     const auto [w, bit] = cell_word(c.i, c.j, c.k);
     return ((hot_[w] >> bit) & 1u) != 0;
   };

@@ -173,14 +173,7 @@ private:
   }
   /// The bit of `bits` (blocked layout) for the cell that sample_index interpolates in at an
   /// in-grid continuous index `x` (clamped at the upper faces).
-  bool cell_bit(const std::vector<std::uint64_t>& bits, const Vec3d& x) const {
-    const auto& s = grid_.size;
-    const auto i0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[0]), std::max<std::int64_t>(s[0] - 2, 0));
-    const auto j0 = std::min<std::int64_t>(static_cast<std::int64_t>(x[1]), std::max<std::int64_t>(s[1] - 2, 0));
-    const auto k0 = s[2] == 1 ? 0 : std::min<std::int64_t>(static_cast<std::int64_t>(x[2]), std::max<std::int64_t>(s[2] - 2, 0));
-    const auto [w, bit] = cell_word(i0, j0, k0);
-    return ((bits[w] >> bit) & 1u) != 0;
-  }
+  bool cell_bit(const std::vector<std::uint64_t>& bits, const Vec3d& x) const;
   std::array<std::int64_t, 3> bricks_{}; ///< bricks of 4³ cells per axis
   /// Brick bits dilated by the bricks a whole search line can reach (ceil((range/min spacing +
   /// 1)/4) per axis, one bit per brick, 32 KB for 256³ so it stays in the L1 cache): a vertex
