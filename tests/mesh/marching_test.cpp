@@ -1034,30 +1034,31 @@ TEST(MarchingCubes, AgreesWithVtkFlyingEdgesOnRealMr) {
   RecordProperty("hausdorff_smoothed_over_h", std::to_string(surface_distance(sours, sref.mesh).hausdorff / h));
 }
 
-void compare_with_vtk(const Image<float>& img, float iso, const std::string& what,
-                      double area_tol = 0.005, double volume_tol = 0.005) {
+/// Ours against vtkFlyingEdges3D on `img`: area and volume within the tolerances, the same
+/// vertices, symmetric Hausdorff and mean surface distance within the given fractions of the
+/// smallest spacing h; returns the surface distance (mm).
+SurfaceDistance compare_with_vtk(const Image<float>& img, float iso, const std::string& what,
+                                 double hausdorff_h, double mean_h, double area_tol = 0.005,
+                                 double volume_tol = 0.005) {
   const VtkSurface ref = vtk_flying_edges(img, iso);
   const TriMesh ours = marching_cubes(img.cview(), iso, {.compute_normals = false});
-  ASSERT_FALSE(ours.empty()) << what;
+  EXPECT_FALSE(ours.empty()) << what;
+  expect_closed_manifold(ours, what);
   const double h = img.geometry().spacing.minCoeff();
   EXPECT_LT(std::abs(mesh_area(ours) / ref.area - 1), area_tol) << what;
   EXPECT_LT(std::abs(std::abs(mesh_volume(ours)) / ref.volume - 1), volume_tol) << what;
   // vertices lie on the same grid edges; ours adds a few cell-centre vertices of long loops,
   // which lie inside the cell, so the VTK → ours direction is the strict one.
   EXPECT_LE(max_nearest_distance(ref.points, ours.points, h), 0.1 * h) << what;
-  std::size_t far = 0;
-  const double d = max_nearest_distance(ours.points, ref.points, h);
-  if (d > 0.1 * h) ++far;
-  EXPECT_LE(d, 0.75 * img.geometry().spacing.norm()) << what;
-  (void)far;
+  EXPECT_LE(max_nearest_distance(ours.points, ref.points, h), 0.75 * img.geometry().spacing.norm())
+      << what;
   // the surfaces themselves (exact point-to-triangle, both directions). The vertex sets agree
   // to float rounding and, in unambiguous cells, every cell has the same loops (checked on the
-  // real MR); the surfaces still differ where a non-planar loop is split along another diagonal
-  // (measured on the phantom: Hausdorff 0.21 h, all of it in unambiguous cells, mean 0.003 h),
-  // so the bound is 0.25 h on the maximum and 0.01 h on the mean.
+  // real MR); the surfaces still differ where a non-planar loop is split along another diagonal.
   const SurfaceDistance sd = surface_distance(ours, ref.mesh);
-  EXPECT_LE(sd.hausdorff, 0.25 * h) << what;
-  EXPECT_LE(sd.mean, 0.01 * h) << what;
+  EXPECT_LE(sd.hausdorff, hausdorff_h * h) << what;
+  EXPECT_LE(sd.mean, mean_h * h) << what;
+  return sd;
 }
 
 TEST(MarchingCubes, AgreesWithVtkFlyingEdgesOnAnalyticPhantoms) {
@@ -1094,16 +1095,8 @@ TEST(MarchingCubes, AgreesWithVtkFlyingEdgesOnAnalyticPhantoms) {
       g.spacing = sh.spacing;
       const Image<float> img = sample(g, [&](const Vec3d& p) { return sh.f(p, n); });
       const std::string what = std::string(sh.name) + " n=" + std::to_string(n);
-      const VtkSurface ref = vtk_flying_edges(img, 0.0f);
-      const TriMesh ours = marching_cubes(img.cview(), 0.0f, {.compute_normals = false});
-      expect_closed_manifold(ours, what);
-      const double h = g.spacing.minCoeff();
-      EXPECT_LT(std::abs(mesh_area(ours) / ref.area - 1), 0.005) << what;
-      EXPECT_LT(std::abs(std::abs(mesh_volume(ours)) / ref.volume - 1), 0.005) << what;
-      const SurfaceDistance sd = surface_distance(ours, ref.mesh);
-      EXPECT_LE(sd.hausdorff, 0.1 * h) << what;
-      EXPECT_LE(sd.mean, 0.005 * h) << what;
-      RecordProperty(what + " hausdorff/h", std::to_string(sd.hausdorff / h));
+      const SurfaceDistance sd = compare_with_vtk(img, 0.0f, what, 0.1, 0.005);
+      RecordProperty(what + " hausdorff/h", std::to_string(sd.hausdorff / g.spacing.minCoeff()));
     }
 }
 
@@ -1125,7 +1118,10 @@ TEST(MarchingCubes, AgreesWithVtkFlyingEdgesOnPhantom) {
     f += std::exp(-((rho - 0.55) * (rho - 0.55) + (u[2] + 0.3) * (u[2] + 0.3)) / (2 * 0.09 * 0.09));
     return f;
   });
-  compare_with_vtk(img, 0.5f, "blobs phantom");
+  // The loops there are split along other diagonals than VTK's where they are strongly
+  // non-planar (near saddles): measured Hausdorff 0.21 h, all of it in unambiguous cells, mean
+  // 0.003 h; hence 0.25 h on the maximum and 0.01 h on the mean.
+  compare_with_vtk(img, 0.5f, "blobs phantom", 0.25, 0.01);
 }
 
 } // namespace
