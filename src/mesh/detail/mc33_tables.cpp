@@ -937,14 +937,16 @@ bool cell_triangles(const double b[8], int cube_case, std::vector<LocalTri>& out
     interior.used |= std::uint64_t{1} << l;
     return s;
   };
-  if (e.tubes.empty()) {
+  // the tabled discs of every loop
+  auto tabled_discs = [&] {
     out.insert(out.end(), t.flat.begin() + t.flat_begin[static_cast<std::size_t>(idx)],
                t.flat.begin() + t.flat_begin[static_cast<std::size_t>(idx) + 1]);
     if (t.uses_centre[idx])
       for (std::size_t l = 0; l < e.loops.size(); ++l)
         if (e.disc_uses_centre[l]) place_centre(l);
     return interior.used != 0;
-  }
+  };
+  if (e.tubes.empty()) return tabled_discs();
   int comp[8];
   interior_components(b, comp);
   std::uint32_t consumed = 0;
@@ -956,14 +958,7 @@ bool cell_triangles(const double b[8], int cube_case, std::vector<LocalTri>& out
     consumed |= (1u << tube.loop_a) | (1u << tube.loop_b);
     if (tubes < 6) chosen[tubes++] = &tube;
   }
-  if (tubes == 0) { // the interior joins no patches: the tabled discs (the common case)
-    out.insert(out.end(), t.flat.begin() + t.flat_begin[static_cast<std::size_t>(idx)],
-               t.flat.begin() + t.flat_begin[static_cast<std::size_t>(idx) + 1]);
-    if (t.uses_centre[idx])
-      for (std::size_t l = 0; l < e.loops.size(); ++l)
-        if (e.disc_uses_centre[l]) place_centre(l);
-    return interior.used != 0;
-  }
+  if (tubes == 0) return tabled_discs(); // the interior joins no patches (the common case)
   P3 pos[kIds] = {};
   for (const auto& loop : e.loops)
     for (auto v : loop) pos[v] = edge_point(b, v);
