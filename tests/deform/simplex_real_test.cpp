@@ -8,10 +8,12 @@
 #include "anatomesh/mesh/measures.hpp"
 #include "anatomesh/mesh/shapes.hpp"
 #include "anatomesh/mesh/voxelize.hpp"
+#include "deform_fixtures.hpp"
 #include "support/paths.hpp"
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 
@@ -19,20 +21,40 @@ using namespace anatomesh;
 
 namespace {
 
-/// World centre (mm) of the nonzero voxels of a mask: where a user would click inside the head.
-Vec3d mask_centre(const Image<float>& mask) {
+/// World centre (mm) of the voxels of `img` where `in(value)`: where a user would click inside
+/// the object.
+template <class In> Vec3d centre_of(const Image<float>& img, In in) {
   Vec3d c = Vec3d::Zero();
   std::int64_t n = 0;
-  const auto& g = mask.geometry();
+  const auto& g = img.geometry();
   for (std::int64_t k = 0; k < g.size[2]; ++k)
     for (std::int64_t j = 0; j < g.size[1]; ++j)
       for (std::int64_t i = 0; i < g.size[0]; ++i)
-        if (mask(i, j, k) != 0) {
+        if (in(img(i, j, k))) {
           c += g.index_to_world(Vec3d(double(i), double(j), double(k)));
           ++n;
         }
-  return c / double(n);
+  return n > 0 ? Vec3d(c / double(n)) : Vec3d::Constant(std::nan(""));
 }
+
+/// Voxel counts and Dice of our labels (nonzero) against the reference voxels where `in(value)`.
+struct Overlap {
+  std::int64_t ours = 0, reference = 0;
+  double dice = 0;
+};
+template <class In> Overlap overlap(const Image<std::uint8_t>& labels, const Image<float>& ref, In in) {
+  Overlap o;
+  std::int64_t both = 0;
+  for (std::int64_t i = 0; i < labels.count(); ++i) {
+    o.ours += labels[i] != 0;
+    o.reference += in(ref[i]);
+    both += labels[i] != 0 && in(ref[i]);
+  }
+  o.dice = 2.0 * double(both) / double(o.ours + o.reference);
+  return o;
+}
+
+const auto nonzero = [](float v) { return v != 0; };
 
 } // namespace
 
@@ -44,11 +66,8 @@ TEST(SimplexReal, BrainExtractionOnT1) {
   const Image<float> t1 = to_float(read_image(t1_path));
   const Image<float> ref = to_float(read_image(mask_path));
   // Initial sphere: 60 mm around the centre of the brain mask (a user clicks inside the head).
-  const Vec3d c = mask_centre(ref);
   const auto& g = ref.geometry();
-  const double r0 = 60.0;
-  SimplexMesh m = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 4));
-  for (auto& p : m.points) p = c + r0 * p.normalized();
+  const SimplexMesh m = deform_test::sphere_mesh(centre_of(ref, nonzero), 60.0, 4);
   const double sigma = 1.5;
   const VectorImage grad = gradient(t1.cview(), {.sigma_mm = sigma});
   GradientSearch search(grad.c[0], grad.c[1], grad.c[2],
@@ -65,16 +84,11 @@ TEST(SimplexReal, BrainExtractionOnT1) {
   SimplexDeformer d(m, &search, opt);
   d.run();
   const auto labels = voxelize(d.mesh().to_triangles(), g);
-  std::int64_t a = 0, b = 0, both = 0;
-  for (std::int64_t i = 0; i < labels.count(); ++i) {
-    a += labels[i] != 0;
-    b += ref[i] != 0;
-    both += labels[i] != 0 && ref[i] != 0;
-  }
   if (const char* dump = std::getenv("ANATOMESH_DUMP")) write_image(AnyImage(labels), dump, {.force = true});
-  const double dsc = 2.0 * double(both) / double(a + b);
+  const Overlap ov = overlap(labels, ref, nonzero);
+  const double dsc = ov.dice;
   std::printf("brain extraction Dice %.4f (%d iterations, ours %lld voxels, mask %lld)\n", dsc,
-              d.iterations_done(), static_cast<long long>(a), static_cast<long long>(b));
+              d.iterations_done(), static_cast<long long>(ov.ours), static_cast<long long>(ov.reference));
   // Issue 5 asks for 0.90. With σ = 3 mm and a range of 8 mm the model stopped ~4 mm inside the
   // mask (Dice 0.8875): the mask reaches the inner skull through the CSF, and a wide Gaussian
   // moves the brain/CSF edge inwards. σ = 1.5 mm with a 10 mm range reaches 0.925 (the same at
@@ -98,10 +112,8 @@ TEST(SimplexReal, BrainExtractionOnT1WithAdaptation) {
   if (!std::filesystem::exists(t1_path)) GTEST_SKIP() << "insighttoolkit5-examples not installed";
   const Image<float> t1 = to_float(read_image(t1_path));
   const Image<float> ref = to_float(read_image(mask_path));
-  const Vec3d c = mask_centre(ref);
   const auto& g = ref.geometry();
-  SimplexMesh m = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 4));
-  for (auto& p : m.points) p = c + 60.0 * p.normalized();
+  const SimplexMesh m = deform_test::sphere_mesh(centre_of(ref, nonzero), 60.0, 4);
   SimplexSegmentOptions so;
   so.sigma_mm = 1.5;
   so.search = {.range_mm = 10.0, .threshold = 0.0, .polarity = Polarity::bright, .balloon_mm = 0.5};
@@ -120,13 +132,7 @@ TEST(SimplexReal, BrainExtractionOnT1WithAdaptation) {
   };
   const auto res = simplex_segment(t1, m, so);
   const auto labels = voxelize(res.mesh.to_triangles(), g);
-  std::int64_t a = 0, b = 0, both = 0;
-  for (std::int64_t i = 0; i < labels.count(); ++i) {
-    a += labels[i] != 0;
-    b += ref[i] != 0;
-    both += labels[i] != 0 && ref[i] != 0;
-  }
-  const double dsc = 2.0 * double(both) / double(a + b);
+  const double dsc = overlap(labels, ref, nonzero).dice;
   const auto e = edge_length_stats(res.mesh);
   std::printf("brain extraction with adaptation: Dice %.4f (%d iterations, %zu -> %zu vertices, "
               "%d changes, edges p05 %.2f median %.2f p95 %.2f max %.2f mm)\n",
@@ -148,23 +154,13 @@ TEST(SimplexReal, LiverOnTotalSegmentatorCt) {
     GTEST_SKIP() << "../shared/data/totalseg-ct-abdomen is not present";
   const Image<float> ct = to_float(read_image(ct_path));
   const Image<float> seg = to_float(read_image(seg_path));
-  const auto& g = seg.geometry();
-  Vec3d c = Vec3d::Zero();
-  std::int64_t n = 0;
-  for (std::int64_t k = 0; k < g.size[2]; ++k)
-    for (std::int64_t j = 0; j < g.size[1]; ++j)
-      for (std::int64_t i = 0; i < g.size[0]; ++i)
-        if (seg(i, j, k) == 5) {
-          c += g.index_to_world(Vec3d(double(i), double(j), double(k)));
-          ++n;
-        }
-  ASSERT_GT(n, 0);
-  c /= double(n);
+  const auto liver = [](float v) { return v == 5; };
+  const Vec3d c = centre_of(seg, liver);
+  ASSERT_TRUE(c.allFinite()) << "no liver voxels in " << seg_path;
   // A 25 mm sphere at the liver's centroid (a user's click), region force with inside/outside
   // models estimated from the mesh's bands, stiff model (rigidity 5), 1280 vertices (5120 give
   // 0.55: the finer mesh follows the leaks further).
-  SimplexMesh m = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 3)); // 1280 vertices
-  for (auto& p : m.points) p = c + 25.0 * p.normalized();
+  const SimplexMesh m = deform_test::sphere_mesh(c, 25.0, 3); // 1280 vertices
   SimplexSegmentOptions so;
   so.sigma_mm = 3.0;
   so.force = ExternalForceKind::region;
@@ -176,15 +172,10 @@ TEST(SimplexReal, LiverOnTotalSegmentatorCt) {
   so.deform.iterations = 200;
   const auto res = simplex_segment(ct, m, so);
   const auto labels = voxelize(res.mesh.to_triangles(), ct.geometry());
-  std::int64_t a = 0, b = 0, both = 0;
-  for (std::int64_t i = 0; i < labels.count(); ++i) {
-    a += labels[i] != 0;
-    b += seg[i] == 5;
-    both += labels[i] != 0 && seg[i] == 5;
-  }
-  const double dsc = 2.0 * double(both) / double(a + b);
+  const Overlap ov = overlap(labels, seg, liver);
+  const double dsc = ov.dice;
   std::printf("liver Dice %.4f (%d iterations, ours %lld voxels, reference %lld)\n", dsc,
-              res.iterations, static_cast<long long>(a), static_cast<long long>(b));
+              res.iterations, static_cast<long long>(ov.ours), static_cast<long long>(ov.reference));
   // Measured 0.844 (the CLI with the same options: 0.825). What limits it: the liver fills the
   // 30-slice field of view from top to bottom (the closed mesh presses against both ends and
   // folds there: no self-collision handling), and it touches stomach, kidney and muscle of
