@@ -196,6 +196,7 @@ DeformIteration SimplexDeformer::step() {
   const double c = opt_.damping;
   const bool expl = opt_.scheme == Scheme::explicit_euler;
   const double gamma = 1 - c;
+  const double inv_2mg = 1.0 / (2 - gamma); // multiplied per vertex: one division, not three
   const double mstep = opt_.max_step_mm;
   next_.resize(n);
   // Clamps the displacement of vertex i to the max step; returns its length.
@@ -224,7 +225,7 @@ DeformIteration SimplexDeformer::step() {
           for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i) {
             const Vec3d& p = mesh_.points[i];
             const Vec3d nx = expl ? Vec3d(p + (1 - c) * (p - prev_[i]) + force_of(i))
-                                  : Vec3d(((3 - gamma) * p - prev_[i] + force_of(i)) / (2 - gamma));
+                                  : Vec3d(((3 - gamma) * p - prev_[i] + force_of(i)) * inv_2mg);
             const double l = clamp_step(i, nx, next_[i]);
             s.moved.a += l;
             s.moved.b = std::max(s.moved.b, l);

@@ -485,24 +485,34 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
   // The normals of [b, e) are computed before this call. Hints only: no result depends on them.
   // The line's start and step in continuous index, needed for that, are kept in a ring for the
   // vertex's own turn.
-  constexpr std::int64_t kAhead = 6, kRing = 8;
-  static_assert(kAhead < kRing);
+  // Two stages: kFar vertices ahead the line start is computed and the cell-bit words of its
+  // vertex cell (hot_, and near_hot_cell_ read where that cell is not hot) are requested; kAhead
+  // ahead those words are read (by then in cache) to choose the gradient rows to request.
+  // Without the first stage the rows' choice waited on a miss of the 2 MB bit array.
+  constexpr std::int64_t kAhead = 6, kFar = 14, kRing = 16;
+  static_assert(kAhead < kFar && kFar < kRing);
   struct LineStart {
     Vec3d x0, dx; ///< continuous index of the vertex, and of one step along its normal
   };
   std::array<LineStart, kRing> ring;
   const std::int64_t row_y = s[0], row_z = s[2] > 1 ? s[0] * s[1] : 0;
-  const auto prefetch = [&](std::int64_t v) {
+  const auto prefetch_bits = [&](std::int64_t v) {
     const auto vi = static_cast<std::size_t>(v);
     LineStart& ls = ring[static_cast<std::size_t>(v % kRing)];
     ls.x0 = world_to_index_ * (mesh.points[vi] - grid_.origin);
     ls.dx = world_to_index_ * (opt_.step_mm * g.normal[vi]);
+    if (!in_grid(ls.x0)) return;
+    const CellPos c0 = locate_cell(s, ls.x0);
+    const std::size_t w = cell_word(c0.i, c0.j, c0.k).first;
+    __builtin_prefetch(&hot_[w]);
+    __builtin_prefetch(&near_hot_cell_[w]);
+  };
+  const auto prefetch = [&](std::int64_t v) {
+    const LineStart& ls = ring[static_cast<std::size_t>(v % kRing)];
     const Vec3d& x = ls.x0;
     const Vec3d& d = ls.dx;
     if (!in_grid(x)) return;
     const CellPos c0 = locate_cell(s, x);
-    // Its cold-line bit too, read where the vertex cell is not hot.
-    __builtin_prefetch(&near_hot_cell_[cell_word(c0.i, c0.j, c0.k).first]);
     if (!hot_cell(c0)) return;
     const auto rows = [&](const CellPos& c) {
       const auto* q = reinterpret_cast<const char*>(g_.data() + (c.k * s[1] + c.j) * s[0] + c.i);
@@ -519,9 +529,11 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
       if (c.i != c0.i || c.j != c0.j || c.k != c0.k) rows(c);
     }
   };
+  for (auto ii = b; ii < std::min(e, b + kFar); ++ii) prefetch_bits(ii);
   for (auto ii = b; ii < std::min(e, b + kAhead); ++ii) prefetch(ii);
   for (auto ii = b; ii < e; ++ii) {
     const auto i = static_cast<std::size_t>(ii);
+    if (ii + kFar < e) prefetch_bits(ii + kFar);
     if (ii + kAhead < e) prefetch(ii + kAhead);
     f[i] = Vec3d::Zero();
     found[i] = 0;

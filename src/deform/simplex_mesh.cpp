@@ -254,15 +254,18 @@ void geometry_range_scalar(const SimplexMesh& m, SimplexGeometry& g, std::int64_
     // cheaper Gram system of (u, v) was tried: it rounds differently (it cancels on skinny
     // neighbour triangles), and the adaptive segmentation of the real T1 then took other
     // refinement decisions (Dice 0.900 instead of 0.910), so the robust form stays.
+    // Reciprocals taken once and multiplied (4 divisions a vertex instead of 15: the pass is
+    // bound by the divider).
     const double wn = std::sqrt(w2);
-    const Vec3d nrm = w / wn;
-    const Vec3d C = a + (u.squaredNorm() * v.cross(w) + v.squaredNorm() * w.cross(u)) / (2.0 * w2);
+    const double inv_wn = 1.0 / wn, inv_2w2 = 0.5 / w2;
+    const Vec3d nrm = w * inv_wn;
+    const Vec3d C = a + (u.squaredNorm() * v.cross(w) + v.squaredNorm() * w.cross(u)) * inv_2w2;
     const double r = (C - a).norm();
     const double h = (P - a).dot(nrm);
     const Vec3d F = P - h * nrm;
     const double d = (F - C).norm();
-    const double e1 = nrm.dot((c - bb).cross(F - bb)) / wn;
-    const double e2 = nrm.dot((a - c).cross(F - c)) / wn;
+    const double e1 = nrm.dot((c - bb).cross(F - bb)) * inv_wn;
+    const double e2 = nrm.dot((a - c).cross(F - c)) * inv_wn;
     const double e3 = 1.0 - e1 - e2;
     const double Y = 2.0 * r * h, X = r * r - d * d - h * h;
     const double phi = detail::simplex_atan2(Y, X); // series for small angles
@@ -275,7 +278,7 @@ void geometry_range_scalar(const SimplexMesh& m, SimplexGeometry& g, std::int64_
     g.h[i] = h;
     g.d[i] = d;
     g.phi[i] = phi;
-    g.H[i] = len > 0 ? Y / len / r : 0.0;
+    g.H[i] = len > 0 ? Y / (len * r) : 0.0;
   }
 }
 
@@ -284,7 +287,7 @@ namespace {
 // Two vertices at a time: one double per lane, lane k belonging to vertex i + k. Every helper
 // performs per lane exactly the operations, in exactly the order, that Eigen's fixed-size
 // expressions perform in geometry_range_scalar (cross products as a1 b2 − a2 b1, squaredNorm and
-// dot as (x x' + y y') + z z', a vector divided by a scalar as one division per component).
+// dot as (x x' + y y') + z z', a vector times a scalar as one product per component).
 // IEEE-754 rounds +, −, ×, ÷ and √ correctly in either form, so the lanes are bit-identical to
 // the scalar code (the target has no FMA, hence no contraction on either side).
 using D2 = __m128d;
@@ -307,9 +310,6 @@ inline V2 operator-(const V2& a, const V2& b) {
 }
 inline V2 operator*(D2 s, const V2& a) {
   return {_mm_mul_pd(s, a.x), _mm_mul_pd(s, a.y), _mm_mul_pd(s, a.z)};
-}
-inline V2 operator/(const V2& a, D2 s) {
-  return {_mm_div_pd(a.x, s), _mm_div_pd(a.y, s), _mm_div_pd(a.z, s)};
 }
 inline V2 cross(const V2& a, const V2& b) {
   return {_mm_sub_pd(_mm_mul_pd(a.y, b.z), _mm_mul_pd(a.z, b.y)),
@@ -356,10 +356,10 @@ template <int k> inline void store_vertex(SimplexGeometry& g, std::size_t i, con
 inline D2 atan_series(D2 y, D2 x) {
   const D2 t = _mm_div_pd(y, x), z = _mm_mul_pd(t, t), z2 = _mm_mul_pd(z, z),
            z4 = _mm_mul_pd(z2, z2);
-  const D2 p01 = _mm_sub_pd(splat(1.0), _mm_div_pd(z, splat(3.0)));
-  const D2 p23 = _mm_sub_pd(splat(1.0 / 5.0), _mm_div_pd(z, splat(7.0)));
-  const D2 p45 = _mm_sub_pd(splat(1.0 / 9.0), _mm_div_pd(z, splat(11.0)));
-  const D2 p67 = _mm_sub_pd(splat(1.0 / 13.0), _mm_div_pd(z, splat(15.0)));
+  const D2 p01 = _mm_sub_pd(splat(1.0), _mm_mul_pd(z, splat(1.0 / 3.0)));
+  const D2 p23 = _mm_sub_pd(splat(1.0 / 5.0), _mm_mul_pd(z, splat(1.0 / 7.0)));
+  const D2 p45 = _mm_sub_pd(splat(1.0 / 9.0), _mm_mul_pd(z, splat(1.0 / 11.0)));
+  const D2 p67 = _mm_sub_pd(splat(1.0 / 13.0), _mm_mul_pd(z, splat(1.0 / 15.0)));
   const D2 lo = _mm_add_pd(p01, _mm_mul_pd(z2, p23));
   const D2 hi = _mm_add_pd(_mm_add_pd(p45, _mm_mul_pd(z2, p67)), _mm_mul_pd(z4, splat(1.0 / 17.0)));
   return _mm_mul_pd(t, _mm_add_pd(lo, _mm_mul_pd(z4, hi)));
@@ -382,17 +382,18 @@ inline Geometry2 geometry_pair(const SimplexMesh& m, std::size_t i) {
 
   Geometry2 q;
   const D2 wn = _mm_sqrt_pd(w2);
-  q.normal = w / wn;
+  const D2 inv_wn = _mm_div_pd(splat(1.0), wn), inv_2w2 = _mm_div_pd(splat(0.5), w2);
+  q.normal = inv_wn * w;
   const V2& nrm = q.normal;
-  q.center = a + (u2 * cross(v, w) + v2 * cross(w, u)) / _mm_mul_pd(splat(2.0), w2);
+  q.center = a + inv_2w2 * (u2 * cross(v, w) + v2 * cross(w, u));
   const V2& C = q.center;
   q.r = _mm_sqrt_pd(squared_norm(C - a));
   q.h = dot(P - a, nrm);
   q.foot = P - q.h * nrm;
   const V2& F = q.foot;
   q.d = _mm_sqrt_pd(squared_norm(F - C));
-  const D2 e1 = _mm_div_pd(dot(nrm, cross(c - b, F - b)), wn);
-  const D2 e2 = _mm_div_pd(dot(nrm, cross(a - c, F - c)), wn);
+  const D2 e1 = _mm_mul_pd(dot(nrm, cross(c - b, F - b)), inv_wn);
+  const D2 e2 = _mm_mul_pd(dot(nrm, cross(a - c, F - c)), inv_wn);
   q.eps = {e1, e2, _mm_sub_pd(_mm_sub_pd(splat(1.0), e1), e2)};
   const D2 Y = _mm_mul_pd(_mm_mul_pd(splat(2.0), q.r), q.h);
   const D2 X = _mm_sub_pd(_mm_sub_pd(_mm_mul_pd(q.r, q.r), _mm_mul_pd(q.d, q.d)),
@@ -402,7 +403,7 @@ inline Geometry2 geometry_pair(const SimplexMesh& m, std::size_t i) {
                                _mm_cmple_pd(abs_y, _mm_mul_pd(splat(0.125), X)));
   q.phi = atan_series(Y, X);
   const D2 len = _mm_sqrt_pd(_mm_add_pd(_mm_mul_pd(X, X), _mm_mul_pd(Y, Y)));
-  q.H = _mm_and_pd(_mm_cmpgt_pd(len, _mm_setzero_pd()), _mm_div_pd(_mm_div_pd(Y, len), q.r));
+  q.H = _mm_and_pd(_mm_cmpgt_pd(len, _mm_setzero_pd()), _mm_div_pd(Y, _mm_mul_pd(len, q.r)));
   q.ok = _mm_movemask_pd(_mm_and_pd(regular, series));
   return q;
 }
