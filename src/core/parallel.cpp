@@ -39,8 +39,15 @@ int thread_count() {
   return n > 0 ? n : tbb::info::default_concurrency();
 }
 
+struct ParallelAffinity::Impl {
+  tbb::affinity_partitioner partitioner;
+};
+ParallelAffinity::ParallelAffinity() : impl_(new Impl) {}
+ParallelAffinity::~ParallelAffinity() { delete impl_; }
+
 void parallel_for(std::int64_t begin, std::int64_t end, std::int64_t grain,
-                  const std::function<void(std::int64_t, std::int64_t)>& body) {
+                  const std::function<void(std::int64_t, std::int64_t)>& body,
+                  ParallelAffinity* affinity) {
   if (end <= begin) return;
   if (grain < 1) grain = 1;
   const std::int64_t chunks = (end - begin + grain - 1) / grain;
@@ -52,16 +59,16 @@ void parallel_for(std::int64_t begin, std::int64_t end, std::int64_t grain,
     return;
   }
   // Chunks are fixed by `grain`, independent of the thread count; TBB only schedules them.
+  const auto run = [&](const tbb::blocked_range<std::int64_t>& r) {
+    for (std::int64_t c = r.begin(); c < r.end(); ++c) {
+      const std::int64_t b = begin + c * grain;
+      body(b, std::min(end, b + grain));
+    }
+  };
   arena().execute([&] {
-    tbb::parallel_for(
-        tbb::blocked_range<std::int64_t>(0, chunks, 1),
-        [&](const tbb::blocked_range<std::int64_t>& r) {
-          for (std::int64_t c = r.begin(); c < r.end(); ++c) {
-            const std::int64_t b = begin + c * grain;
-            body(b, std::min(end, b + grain));
-          }
-        },
-        tbb::simple_partitioner());
+    const tbb::blocked_range<std::int64_t> range(0, chunks, 1);
+    if (affinity != nullptr) tbb::parallel_for(range, run, affinity->impl().partitioner);
+    else tbb::parallel_for(range, run, tbb::simple_partitioner());
   });
 }
 

@@ -118,6 +118,10 @@ struct ChunkSums {
 };
 
 constexpr std::int64_t kGrain = 1024;
+/// Vertices per chunk of the two passes of a step (explicit and implicit-damping schemes): small
+/// enough for the threads to balance the line search's varying cost, and the same in both
+/// passes, so that affinity_ runs a chunk's vertices on one thread in both.
+constexpr std::int64_t kSweep = 128;
 
 } // namespace
 
@@ -136,10 +140,10 @@ DeformIteration SimplexDeformer::step() {
     geom_.resize(n);
     f_ext_.resize(n);
     found_.resize(n);
-    parallel_for(0, ni, 128, [&](std::int64_t b, std::int64_t e) {
+    parallel_for(0, ni, kSweep, [&](std::int64_t b, std::int64_t e) {
       detail::geometry_range(mesh_, geom_, b, e);
       search_->compute_range(mesh_, geom_, b, e, f_ext_.data(), found_.data());
-    });
+    }, affinity_.get());
   } else if (search_ != nullptr) {
     compute_geometry(mesh_, geom_);
     search_->compute(mesh_, geom_, f_ext_, found_);
@@ -217,7 +221,7 @@ DeformIteration SimplexDeformer::step() {
       ChunkSums found, moved;
     };
     const Both both = parallel_reduce(
-        0, ni, kGrain, Both{},
+        0, ni, kSweep, Both{},
         [&](std::int64_t b, std::int64_t e) {
           Both s;
           found_sums(b, e, s.found);
@@ -238,7 +242,8 @@ DeformIteration SimplexDeformer::step() {
           x.moved.a += y.moved.a;
           x.moved.b = std::max(x.moved.b, y.moved.b);
           return x;
-        });
+        },
+        affinity_.get());
     found = both.found;
     moved = both.moved;
     prev_.swap(mesh_.points); // prev_ = the positions of this iteration

@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cmath>
 #include <fstream>
 #include <numeric>
@@ -75,6 +76,42 @@ TEST(Parallel, DeterministicReductionAnyThreadCount) {
   const double s1 = sum_with(1), s2 = sum_with(2), s4 = sum_with(4);
   EXPECT_EQ(s1, s2);
   EXPECT_EQ(s1, s4);
+  set_threads(0);
+}
+
+// With a ParallelAffinity the body still sees exactly the fixed chunks, each once, on every
+// loop that reuses it (also when the chunk count changes between loops), and a reduction gives
+// the same bits as without it.
+TEST(Parallel, AffinityKeepsTheFixedChunks) {
+  ParallelAffinity affinity;
+  for (const int threads : {1, 2, 4}) {
+    set_threads(threads);
+    for (const std::int64_t n : {std::int64_t{1000}, std::int64_t{1000}, std::int64_t{77}, std::int64_t{5000}}) {
+      std::vector<std::atomic<int>> seen(static_cast<std::size_t>(n));
+      std::atomic<int> bad{0};
+      parallel_for(0, n, 128, [&](std::int64_t b, std::int64_t e) {
+        if (b % 128 != 0 || e != std::min(b + 128, n)) ++bad;
+        for (auto i = b; i < e; ++i) ++seen[static_cast<std::size_t>(i)];
+      }, &affinity);
+      EXPECT_EQ(bad.load(), 0) << threads << " threads, n " << n;
+      for (std::int64_t i = 0; i < n; ++i)
+        ASSERT_EQ(seen[static_cast<std::size_t>(i)].load(), 1) << "item " << i << ", n " << n;
+    }
+    std::vector<double> v(100000);
+    for (std::size_t i = 0; i < v.size(); ++i) v[i] = std::sin(static_cast<double>(i)) * 1e-3;
+    auto sum = [&](ParallelAffinity* a) {
+      return parallel_reduce<double>(
+          0, static_cast<std::int64_t>(v.size()), 1000, 0.0,
+          [&](std::int64_t b, std::int64_t e) {
+            double s = 0;
+            for (auto i = b; i < e; ++i) s += v[static_cast<std::size_t>(i)];
+            return s;
+          },
+          [](double x, double y) { return x + y; }, a);
+    };
+    EXPECT_EQ(sum(nullptr), sum(&affinity));
+    EXPECT_EQ(sum(&affinity), sum(&affinity));
+  }
   set_threads(0);
 }
 

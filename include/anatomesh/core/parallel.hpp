@@ -16,16 +16,37 @@ void set_threads(int n);
 /// The number of threads in use (1 when serial).
 int thread_count();
 
+/// Remembers which thread ran which chunks of a loop, so that the next loop over the same number
+/// of chunks given the same object runs them on the same threads where it can (TBB's
+/// affinity_partitioner; threads still steal chunks to balance). Loops that work on the same
+/// items one after the other (an iterative solver's passes over the same vertices) then find
+/// them in the cache of the core that last wrote them instead of moving them between cores.
+/// Scheduling only: results never depend on it. Not thread-safe: one loop at a time.
+class ParallelAffinity {
+public:
+  ParallelAffinity();
+  ~ParallelAffinity();
+  ParallelAffinity(const ParallelAffinity&) = delete;
+  ParallelAffinity& operator=(const ParallelAffinity&) = delete;
+  struct Impl;
+  Impl& impl() { return *impl_; }
+
+private:
+  Impl* impl_;
+};
+
 /// Calls `body(chunk_begin, chunk_end)` for fixed chunks of at most `grain` items covering
 /// [begin, end), possibly concurrently. `body` must be safe to run concurrently on disjoint chunks.
+/// `affinity` (optional) schedules the chunks as the last loop given it did.
 void parallel_for(std::int64_t begin, std::int64_t end, std::int64_t grain,
-                  const std::function<void(std::int64_t, std::int64_t)>& body);
+                  const std::function<void(std::int64_t, std::int64_t)>& body,
+                  ParallelAffinity* affinity = nullptr);
 
 /// Maps each fixed chunk to a value with `map(chunk_begin, chunk_end)` and returns the values in
 /// chunk order, so that the caller can merge them deterministically.
 template <class T, class Map>
 std::vector<T> parallel_map_chunks(std::int64_t begin, std::int64_t end, std::int64_t grain,
-                                   Map&& map) {
+                                   Map&& map, ParallelAffinity* affinity = nullptr) {
   if (grain < 1) grain = 1;
   const std::int64_t n = end > begin ? end - begin : 0;
   const std::int64_t chunks = (n + grain - 1) / grain;
@@ -36,15 +57,15 @@ std::vector<T> parallel_map_chunks(std::int64_t begin, std::int64_t end, std::in
       const std::int64_t e = b + grain < end ? b + grain : end;
       out[static_cast<std::size_t>(c)] = map(b, e);
     }
-  });
+  }, affinity);
   return out;
 }
 
 /// Deterministic reduction: per-chunk `map`, then `combine` left to right in chunk order.
 template <class T, class Map, class Combine>
 T parallel_reduce(std::int64_t begin, std::int64_t end, std::int64_t grain, T init, Map&& map,
-                  Combine&& combine) {
-  auto parts = parallel_map_chunks<T>(begin, end, grain, map);
+                  Combine&& combine, ParallelAffinity* affinity = nullptr) {
+  auto parts = parallel_map_chunks<T>(begin, end, grain, map, affinity);
   for (auto& p : parts) init = combine(init, p);
   return init;
 }

@@ -34,10 +34,12 @@
 /// chunks (parallel_for / parallel_reduce), all buffers are allocated once, and the sums of the
 /// trace are reduced in chunk order, so the result is bit-identical for any thread count.
 
+#include "anatomesh/core/parallel.hpp"
 #include "anatomesh/core/progress.hpp"
 #include "anatomesh/deform/simplex_forces.hpp"
 #include "anatomesh/register/transforms.hpp"
 
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -112,6 +114,9 @@ private:
   std::vector<Vec3d> f_int_, f_ext_;
   std::vector<Vec3d> next_, rhs_, from_, to_; ///< per-iteration buffers, allocated once
   std::vector<std::uint8_t> found_;
+  /// The passes of a step run the same chunks of vertices on the same threads, step after step
+  /// (scheduling only; shared by copies).
+  std::shared_ptr<ParallelAffinity> affinity_ = std::make_shared<ParallelAffinity>();
   std::vector<DeformIteration> trace_;
   std::size_t stage_ = 0;
   int stage_iter_ = 0, quiet_iters_ = 0;
