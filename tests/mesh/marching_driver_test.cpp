@@ -84,7 +84,7 @@ long minor_faults() {
 
 TEST(MarchingCubesDriver, PartsWeldAtSeamsForAnyThreadCountAndRepeatedCalls) {
   // one part per thread (runs of whole slabs of equal estimated cost), the first straight into
-  // the mesh's arrays and the others copied behind it; the same mesh for 1, 2 and 3 threads and
+  // the mesh's arrays and the others copied behind it; the same mesh for 1–4 threads and
   // for a second call (which reuses this thread's cached work buffers), every crossed edge one
   // vertex (a seam welded twice or not at all would change the count or open the surface)
   const Image<float> img = wavy_field();
@@ -97,11 +97,14 @@ TEST(MarchingCubesDriver, PartsWeldAtSeamsForAnyThreadCountAndRepeatedCalls) {
     const TriMesh two = marching_cubes(img.cview(), 0.1f, {.cap = cap, .slab_layers = 5});
     set_threads(3);
     const TriMesh three = marching_cubes(img.cview(), 0.1f, {.cap = cap, .slab_layers = 5});
+    set_threads(4);
+    const TriMesh four = marching_cubes(img.cview(), 0.1f, {.cap = cap, .slab_layers = 5});
     set_threads(0);
     const std::string what = cap ? "cap" : "no cap";
     expect_same(one, again, what + ", repeated call");
     expect_same(one, two, what + ", 2 threads");
     expect_same(one, three, what + ", 3 threads");
+    expect_same(one, four, what + ", 4 threads");
     ASSERT_GT(crossings, 200000) << "the field must give a large output";
     // MC33 adds a few cell-interior vertices beyond the crossed edges
     EXPECT_GE(static_cast<std::int64_t>(one.points.size()), crossings) << what;
