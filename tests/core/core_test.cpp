@@ -59,19 +59,26 @@ TEST(Image, CastRoundsAndClamps) {
   EXPECT_DOUBLE_EQ(s.max, 300.0);
 }
 
-TEST(Parallel, DeterministicReductionAnyThreadCount) {
+namespace {
+/// sin(i)·1e-3 for i < 100000, summed in chunks of 1000 by parallel_reduce.
+double chunked_sine_sum(ParallelAffinity* affinity = nullptr) {
   std::vector<double> v(100000);
   for (std::size_t i = 0; i < v.size(); ++i) v[i] = std::sin(static_cast<double>(i)) * 1e-3;
+  return parallel_reduce<double>(
+      0, static_cast<std::int64_t>(v.size()), 1000, 0.0,
+      [&](std::int64_t b, std::int64_t e) {
+        double s = 0;
+        for (auto i = b; i < e; ++i) s += v[static_cast<std::size_t>(i)];
+        return s;
+      },
+      [](double a, double b) { return a + b; }, affinity);
+}
+} // namespace
+
+TEST(Parallel, DeterministicReductionAnyThreadCount) {
   auto sum_with = [&](int threads) {
     set_threads(threads);
-    return parallel_reduce<double>(
-        0, static_cast<std::int64_t>(v.size()), 1000, 0.0,
-        [&](std::int64_t b, std::int64_t e) {
-          double s = 0;
-          for (auto i = b; i < e; ++i) s += v[static_cast<std::size_t>(i)];
-          return s;
-        },
-        [](double a, double b) { return a + b; });
+    return chunked_sine_sum();
   };
   const double s1 = sum_with(1), s2 = sum_with(2), s4 = sum_with(4);
   EXPECT_EQ(s1, s2);
@@ -97,20 +104,9 @@ TEST(Parallel, AffinityKeepsTheFixedChunks) {
       for (std::int64_t i = 0; i < n; ++i)
         ASSERT_EQ(seen[static_cast<std::size_t>(i)].load(), 1) << "item " << i << ", n " << n;
     }
-    std::vector<double> v(100000);
-    for (std::size_t i = 0; i < v.size(); ++i) v[i] = std::sin(static_cast<double>(i)) * 1e-3;
-    auto sum = [&](ParallelAffinity* a) {
-      return parallel_reduce<double>(
-          0, static_cast<std::int64_t>(v.size()), 1000, 0.0,
-          [&](std::int64_t b, std::int64_t e) {
-            double s = 0;
-            for (auto i = b; i < e; ++i) s += v[static_cast<std::size_t>(i)];
-            return s;
-          },
-          [](double x, double y) { return x + y; }, a);
-    };
-    EXPECT_EQ(sum(nullptr), sum(&affinity));
-    EXPECT_EQ(sum(&affinity), sum(&affinity));
+    const double plain = chunked_sine_sum();
+    EXPECT_EQ(plain, chunked_sine_sum(&affinity));
+    EXPECT_EQ(plain, chunked_sine_sum(&affinity));
   }
   set_threads(0);
 }
