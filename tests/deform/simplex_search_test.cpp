@@ -296,15 +296,7 @@ TEST(GradientSearchExact, EqualsAPlainFloatScanBitForBit) {
 }
 
 TEST(GradientSearchPruning, AgreesWithABruteForceScanThroughItk) {
-  PhantomOptions po;
-  po.size = 48;
-  po.noise_sigma = 4.0;
-  po.seed = 11;
-  po.spacing = Vec3d(1.0, 1.25, 0.8);
-  po.direction = Eigen::AngleAxisd(0.6, Vec3d(1, -2, 3).normalized()).toRotationMatrix() *
-                 Vec3d(1, -1, 1).asDiagonal(); // oblique, left-handed
-  po.origin = Vec3d(-12.0, 30.0, 5.0);
-  const Phantom ph = make_phantom(PhantomKind::ellipsoid, po);
+  const Phantom ph = oblique_phantom(48);
   const VectorImage grad = gradient(ph.image.cview(), {.sigma_mm = 1.0});
   double mx = 0;
   for (std::int64_t v = 0; v < grad.c[0].count(); ++v)
@@ -326,7 +318,7 @@ TEST(GradientSearchPruning, AgreesWithABruteForceScanThroughItk) {
   mesh.points.resize(kN);
   g.resize(kN);
   // Half of them within 4 mm of a boundary voxel of the labels, where the masks matter most.
-  const auto S = po.size;
+  const auto S = geo.size[0];
   const std::vector<std::int64_t> edge = boundary_voxels(ph);
   ASSERT_FALSE(edge.empty());
   std::uniform_int_distribution<std::size_t> pick(0, edge.size() - 1);
