@@ -115,8 +115,8 @@ private:
   std::vector<Vec3d> next_, rhs_, from_, to_; ///< per-iteration buffers, allocated once
   std::vector<std::uint8_t> found_;
   /// The passes of a step run the same chunks of vertices on the same threads, step after step
-  /// (scheduling only; shared by copies).
-  std::shared_ptr<ParallelAffinity> affinity_ = std::make_shared<ParallelAffinity>();
+  /// (scheduling only).
+  std::unique_ptr<ParallelAffinity> affinity_ = std::make_unique<ParallelAffinity>();
   std::vector<DeformIteration> trace_;
   std::size_t stage_ = 0;
   int stage_iter_ = 0, quiet_iters_ = 0;
