@@ -493,6 +493,8 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
   static_assert(kAhead < kFar && kFar < kRing);
   struct LineStart {
     Vec3d x0, dx; ///< continuous index of the vertex, and of one step along its normal
+    bool in;      ///< x0 inside the grid
+    CellPos c0;   ///< where `in`: the cell of x0 (locate_cell), for its bits
   };
   std::array<LineStart, kRing> ring;
   const std::int64_t row_y = s[0], row_z = s[2] > 1 ? s[0] * s[1] : 0;
@@ -501,8 +503,10 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
     LineStart& ls = ring[static_cast<std::size_t>(v % kRing)];
     ls.x0 = world_to_index_ * (mesh.points[vi] - grid_.origin);
     ls.dx = world_to_index_ * (opt_.step_mm * g.normal[vi]);
-    if (!in_grid(ls.x0)) return;
-    const CellPos c0 = locate_cell(s, ls.x0);
+    ls.in = in_grid(ls.x0);
+    if (!ls.in) return;
+    ls.c0 = locate_cell(s, ls.x0);
+    const CellPos& c0 = ls.c0;
     const std::size_t w = cell_word(c0.i, c0.j, c0.k).first;
     __builtin_prefetch(&hot_[w]);
     __builtin_prefetch(&near_hot_cell_[w]);
@@ -511,8 +515,8 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
     const LineStart& ls = ring[static_cast<std::size_t>(v % kRing)];
     const Vec3d& x = ls.x0;
     const Vec3d& d = ls.dx;
-    if (!in_grid(x)) return;
-    const CellPos c0 = locate_cell(s, x);
+    if (!ls.in) return;
+    const CellPos& c0 = ls.c0;
     if (!hot_cell(c0)) return;
     const auto rows = [&](const CellPos& c) {
       const auto* q = reinterpret_cast<const char*>(g_.data() + (c.k * s[1] + c.j) * s[0] + c.i);
@@ -540,8 +544,24 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
     const Vec3d& nrm = g.normal[i];
     if (nrm.squaredNorm() < 0.5) continue;
     const Vec3d balloon = opt_.balloon_mm * nrm;
-    const Vec3d& x0 = ring[static_cast<std::size_t>(ii % kRing)].x0;
-    const Vec3d& dxk = ring[static_cast<std::size_t>(ii % kRing)].dx;
+    const LineStart& line = ring[static_cast<std::size_t>(ii % kRing)];
+    const Vec3d& x0 = line.x0;
+    const Vec3d& dxk = line.dx;
+    // The whole line cold: one or two lookups (see near_hot_, near_hot_cell_), the vertex cell's
+    // bits requested kFar vertices ahead. Never where sample 0's cell is hot, as it is set in
+    // both dilated masks; so this test may come first and the rest is only for the other lines.
+    if (line.in) {
+      const auto ib = static_cast<std::int64_t>(x0[0]) >> 2, jb = static_cast<std::int64_t>(x0[1]) >> 2,
+                 kb = static_cast<std::int64_t>(x0[2]) >> 2;
+      const auto q = static_cast<std::size_t>(
+          (std::min(kb, bricks_[2] - 1) * bricks_[1] + std::min(jb, bricks_[1] - 1)) * bricks_[0] +
+          std::min(ib, bricks_[0] - 1));
+      const auto [w, bit] = cell_word(line.c0.i, line.c0.j, line.c0.k);
+      if (!((near_hot_[q >> 6] >> (q & 63)) & 1u) || !((near_hot_cell_[w] >> bit) & 1u)) {
+        f[i] = balloon;
+        continue;
+      }
+    }
     // When the whole line lies in the grid (a convex box), samples |k| ≤ K skip the bounds
     // tests.
     const bool inside = in_grid(x0 - K * dxk) && in_grid(x0 + K * dxk);
@@ -602,32 +622,15 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
     // independent chains of loads and arithmetic that overlap instead of following one another;
     // K ≥ 1, so all three lie in the grid). The scan below starts with k = 0, so where k = 0 is
     // accepted it would return the same; otherwise it goes on and finds the three taken.
-    bool hot0 = false; // sample 0 in a hot cell, so the line is not cold
-    if (inside) {
+    if (inside && hot_cell(line.c0)) { // (inside implies line.in)
       const CellPos c0 = locate_cell(s, xk_of(0));
-      if (hot_cell(c0)) {
-        hot0 = true;
-        const CellPos cm = locate_cell(s, xk_of(-1)), cp = locate_cell(s, xk_of(1));
-        const Vec3d gm = interpolate(g_.data(), s, cm), g0 = interpolate(g_.data(), s, c0),
-                    gp = interpolate(g_.data(), s, cp);
-        classify(-1, true, gm);
-        classify(0, true, g0);
-        classify(1, true, gp);
-        if (ok[K + 1] && accept(0)) continue;
-      }
-    }
-    // The whole line cold: one or two lookups (see near_hot_, near_hot_cell_). Not where sample
-    // 0 is hot: its cell is set in both dilated masks.
-    if (!hot0 && in_grid(x0)) {
-      const auto ib = static_cast<std::int64_t>(x0[0]) >> 2, jb = static_cast<std::int64_t>(x0[1]) >> 2,
-                 kb = static_cast<std::int64_t>(x0[2]) >> 2;
-      const auto q = static_cast<std::size_t>(
-          (std::min(kb, bricks_[2] - 1) * bricks_[1] + std::min(jb, bricks_[1] - 1)) * bricks_[0] +
-          std::min(ib, bricks_[0] - 1));
-      if (!((near_hot_[q >> 6] >> (q & 63)) & 1u) || !cell_bit(near_hot_cell_, x0)) {
-        f[i] = balloon;
-        continue;
-      }
+      const CellPos cm = locate_cell(s, xk_of(-1)), cp = locate_cell(s, xk_of(1));
+      const Vec3d gm = interpolate(g_.data(), s, cm), g0 = interpolate(g_.data(), s, c0),
+                  gp = interpolate(g_.data(), s, cp);
+      classify(-1, true, gm);
+      classify(0, true, g0);
+      classify(1, true, gp);
+      if (ok[K + 1] && accept(0)) continue;
     }
     bool hit = false;
     for (int step = 0; step <= 2 * K; ++step) {
