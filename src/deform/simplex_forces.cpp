@@ -10,9 +10,8 @@
 #include "deform/detail/simplex_math.hpp"
 
 #include <algorithm>
-#if defined(__SSE2__)
-#include <emmintrin.h>
-#endif
+#include "deform/detail/simd2.hpp"
+
 #include <array>
 #include <cmath>
 #include <limits>
@@ -154,9 +153,10 @@ void check_internal_options(const SimplexMesh& mesh, const InternalForceOptions&
     throw ParameterError("curvature-adaptive metric: the gain must be in [0, 1)");
 }
 
-void internal_forces_range(const SimplexMesh& mesh, const SimplexGeometry& g,
-                           const Neighborhoods& nbh, const InternalForceOptions& opt,
-                           const SimplexReference* ref, std::int64_t b, std::int64_t e, Vec3d* f) {
+void internal_forces_range_scalar(const SimplexMesh& mesh, const SimplexGeometry& g,
+                                  const Neighborhoods& nbh, const InternalForceOptions& opt,
+                                  const SimplexReference* ref, std::int64_t b, std::int64_t e,
+                                  Vec3d* f) {
   const bool shape = opt.regularity == Regularity::shape;
   const bool memory = shape || opt.shape_memory;
   const bool adaptive = !memory && opt.curvature_gain > 0;
@@ -232,6 +232,96 @@ void internal_forces_range(const SimplexMesh& mesh, const SimplexGeometry& g,
     const double L = simplex_height_sc(r, g.d[i], sin_star, cos_star);
     f[i] = f_tg + (L - g.h[i]) * nrm;
   }
+}
+
+#if defined(__SSE2__)
+namespace {
+using namespace simd2;
+
+/// simplex_sincos's series for |φ| ≤ 1/2, in the same operation order.
+inline void sincos_series(D2 phi, D2& s, D2& c) {
+  const D2 z = _mm_mul_pd(phi, phi), z2 = _mm_mul_pd(z, z), z4 = _mm_mul_pd(z2, z2);
+  const auto term = [&](double a, double b) { return _mm_sub_pd(splat(a), _mm_mul_pd(z, splat(b))); };
+  const D2 s01 = term(1.0, 1.0 / 6.0), s23 = term(1.0 / 120.0, 1.0 / 5040.0);
+  const D2 s45 = term(1.0 / 362880.0, 1.0 / 39916800.0);
+  const D2 s67 = term(1.0 / 6227020800.0, 1.0 / 1307674368000.0);
+  s = _mm_mul_pd(phi, _mm_add_pd(_mm_add_pd(s01, _mm_mul_pd(z2, s23)),
+                                 _mm_mul_pd(z4, _mm_add_pd(s45, _mm_mul_pd(z2, s67)))));
+  const D2 c01 = term(1.0, 0.5), c23 = term(1.0 / 24.0, 1.0 / 720.0);
+  const D2 c45 = term(1.0 / 40320.0, 1.0 / 3628800.0);
+  const D2 c67 = term(1.0 / 479001600.0, 1.0 / 87178291200.0);
+  const D2 hi = _mm_add_pd(_mm_add_pd(c45, _mm_mul_pd(z2, c67)), _mm_mul_pd(z4, splat(1.0 / 20922789888000.0)));
+  c = _mm_add_pd(_mm_add_pd(c01, _mm_mul_pd(z2, c23)), _mm_mul_pd(z4, hi));
+}
+
+/// The C1 / C2 branch of internal_forces_range_scalar (uniform metric, no shape memory) for the
+/// vertices i and i + 1; returns the mask of the lanes it holds for (r > 0, the series for sin
+/// and cos of φ*, the height's square root and quotient regular): the others take the scalar code.
+inline int internal_pair(const SimplexMesh& m, const SimplexGeometry& g, const Neighborhoods& nbh,
+                         bool c2, std::size_t i, Vec3d* f) {
+  const auto& n0 = m.neighbors[i];
+  const auto& n1 = m.neighbors[i + 1];
+  auto pt = [&](std::int32_t j) -> const Vec3d& { return m.points[static_cast<std::size_t>(j)]; };
+  const V2 a = load2(pt(n0[0]), pt(n1[0])), b = load2(pt(n0[1]), pt(n1[1])),
+           c = load2(pt(n0[2]), pt(n1[2]));
+  const V2 Ft = splat(1.0 / 3.0) * ((a + b) + c);
+  const V2 f_tg = Ft - load2(g.foot[i], g.foot[i + 1]);
+  const D2 r = _mm_loadu_pd(&g.r[i]), d = _mm_loadu_pd(&g.d[i]), h = _mm_loadu_pd(&g.h[i]);
+  D2 sn = _mm_setzero_pd(), cs = splat(1.0);
+  D2 ok = _mm_cmpgt_pd(r, _mm_setzero_pd());
+  if (c2) {
+    // the lanes' sums in registers (a store of two doubles read back as one vector would stall)
+    const auto lane_sum = [&](std::size_t v, double& count) {
+      const auto o0 = nbh.offsets[v], o1 = nbh.offsets[v + 1];
+      double acc = 0;
+      for (auto q = o0; q < o1; ++q) acc += g.phi[static_cast<std::size_t>(nbh.items[static_cast<std::size_t>(q)])];
+      count = o1 > o0 ? static_cast<double>(o1 - o0) : 1.0; // (no items: sum 0, mean 0)
+      return acc;
+    };
+    double n0c = 0, n1c = 0;
+    const double s0 = lane_sum(i, n0c), s1 = lane_sum(i + 1, n1c);
+    const D2 mean = _mm_div_pd(_mm_set_pd(s1, s0), _mm_set_pd(n1c, n0c));
+    ok = _mm_and_pd(ok, _mm_cmple_pd(_mm_andnot_pd(splat(-0.0), mean), splat(0.5)));
+    sincos_series(mean, sn, cs);
+  }
+  // simplex_height_sc
+  const D2 r2 = _mm_mul_pd(r, r);
+  const D2 kk = _mm_sub_pd(r2, _mm_mul_pd(d, d));
+  const D2 ks = _mm_mul_pd(kk, sn);
+  const D2 arg = _mm_add_pd(_mm_mul_pd(_mm_mul_pd(r2, cs), cs), _mm_mul_pd(ks, sn));
+  const D2 den = _mm_add_pd(_mm_sqrt_pd(arg), _mm_mul_pd(r, cs));
+  ok = _mm_and_pd(ok, _mm_cmpge_pd(arg, _mm_setzero_pd()));
+  ok = _mm_and_pd(ok, _mm_cmpgt_pd(_mm_andnot_pd(splat(-0.0), den), splat(1e-300)));
+  const D2 L = _mm_div_pd(ks, den);
+  const V2 out = f_tg + _mm_sub_pd(L, h) * load2(g.normal[i], g.normal[i + 1]);
+  const int mask = _mm_movemask_pd(ok);
+  if (mask & 1) store_lane<0>(f[i], out);
+  if (mask & 2) store_lane<1>(f[i + 1], out);
+  return mask;
+}
+} // namespace
+#endif
+
+void internal_forces_range(const SimplexMesh& mesh, const SimplexGeometry& g,
+                           const Neighborhoods& nbh, const InternalForceOptions& opt,
+                           const SimplexReference* ref, std::int64_t b, std::int64_t e, Vec3d* f) {
+#if defined(__SSE2__)
+  const bool plain = !(opt.regularity == Regularity::shape || opt.shape_memory) && !(opt.curvature_gain > 0);
+  if (plain && (opt.regularity == Regularity::c1 || opt.regularity == Regularity::c2)) {
+    // Two vertices at a time; a lane the pair does not hold for takes the scalar code, which
+    // computes the same bits wherever the lane is valid.
+    const bool c2 = opt.regularity == Regularity::c2;
+    std::int64_t ii = b;
+    for (; ii + 1 < e; ii += 2) {
+      const int mask = internal_pair(mesh, g, nbh, c2, static_cast<std::size_t>(ii), f);
+      if (!(mask & 1)) internal_forces_range_scalar(mesh, g, nbh, opt, ref, ii, ii + 1, f);
+      if (!(mask & 2)) internal_forces_range_scalar(mesh, g, nbh, opt, ref, ii + 1, ii + 2, f);
+    }
+    if (ii < e) internal_forces_range_scalar(mesh, g, nbh, opt, ref, ii, e, f);
+    return;
+  }
+#endif
+  internal_forces_range_scalar(mesh, g, nbh, opt, ref, b, e, f);
 }
 
 } // namespace detail

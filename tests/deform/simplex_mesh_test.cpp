@@ -9,6 +9,7 @@
 
 #include <Eigen/Geometry>
 
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -284,4 +285,81 @@ TEST(SimplexGeometry, PairedPassIsBitIdenticalToScalar) {
               n.libm_angle, n.degenerate);
   EXPECT_GE(n.degenerate, 5);
   EXPECT_GT(n.series, 0);
+}
+
+namespace {
+/// Compares internal_forces_range with internal_forces_range_scalar bit for bit on `s` for every
+/// continuity, several rigidities and ranges; returns how many vertices of the C2 rigidity-1
+/// neighbourhoods need the fallback (|φ*| > 1/2 or r ≤ 0).
+int check_internal_against_scalar(const SimplexMesh& s, const std::string& what) {
+  const SimplexGeometry g = compute_geometry(s);
+  const auto n = static_cast<std::int64_t>(s.vertex_count());
+  int fallback = 0;
+  for (const int rigidity : {1, 2, 3}) {
+    const Neighborhoods nbh = Neighborhoods::build(s, rigidity);
+    if (rigidity == 1)
+      for (std::size_t i = 0; i < s.vertex_count(); ++i) {
+        double sum = 0;
+        const auto o0 = nbh.offsets[i], o1 = nbh.offsets[i + 1];
+        for (auto k = o0; k < o1; ++k) sum += g.phi[static_cast<std::size_t>(nbh.items[static_cast<std::size_t>(k)])];
+        if (!(g.r[i] > 0) || (o1 > o0 && std::abs(sum / (o1 - o0)) > 0.5)) ++fallback;
+      }
+    for (const Regularity reg : {Regularity::c0, Regularity::c1, Regularity::c2, Regularity::g2}) {
+      InternalForceOptions opt;
+      opt.regularity = reg;
+      std::vector<Vec3d> ref(s.vertex_count(), Vec3d::Constant(-7.0));
+      detail::internal_forces_range_scalar(s, g, nbh, opt, nullptr, 0, n, ref.data());
+      for (const auto& be : {std::array<std::int64_t, 2>{0, n}, std::array<std::int64_t, 2>{1, n},
+                             std::array<std::int64_t, 2>{0, n - 1}, std::array<std::int64_t, 2>{5, 6}}) {
+        std::vector<Vec3d> got(s.vertex_count(), Vec3d::Constant(-7.0));
+        detail::internal_forces_range(s, g, nbh, opt, nullptr, be[0], be[1], got.data());
+        for (auto i = be[0]; i < be[1]; ++i) {
+          const auto k = static_cast<std::size_t>(i);
+          if (std::memcmp(ref[k].data(), got[k].data(), sizeof(Vec3d)) != 0) {
+            ADD_FAILURE() << what << ", rigidity " << rigidity << ", regularity " << static_cast<int>(reg)
+                          << ", vertex " << i << ": " << ref[k].transpose() << " vs " << got[k].transpose();
+            return -1;
+          }
+        }
+      }
+    }
+  }
+  return fallback;
+}
+} // namespace
+
+// The two-vertices-at-a-time SSE2 internal-force pass (C1 and C2 with the uniform metric) equals
+// the scalar code bit for bit, with vertices that fall back to it (large simplex angles,
+// collinear neighbours) beside vertices that do not, and odd ranges; the other continuities
+// take the scalar code itself.
+TEST(SimplexInternalForces, PairedPassIsBitIdenticalToScalar) {
+  for (int level = 1; level <= 4; ++level) {
+    const SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d(12.5, -3, 40), 30.0, level));
+    const int fb = check_internal_against_scalar(s, "icosphere level " + std::to_string(level));
+    std::printf("icosphere level %d: %zu vertices, %d need the fallback\n", level, s.vertex_count(), fb);
+    if (level == 4) {
+      EXPECT_EQ(fb, 0);
+    }
+  }
+  std::mt19937 rng(7);
+  for (const double noise : {0.004, 0.08}) {
+    SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 4));
+    std::normal_distribution<double> nd(0.0, noise);
+    for (auto& p : s.points)
+      p = Vec3d(-800 + 40 * p.x(), 1200 + 25 * p.y(), 3e3 + 60 * p.z()) + 40.0 * Vec3d(nd(rng), nd(rng), nd(rng));
+    const int fb = check_internal_against_scalar(s, "perturbed, noise " + std::to_string(noise));
+    std::printf("perturbed, noise %g: %d need the fallback\n", noise, fb);
+    if (noise > 0.05) {
+      EXPECT_GT(fb, 0) << "the noisy mesh must exercise the fallback";
+    }
+  }
+  SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d(1, 2, 3), 5.0, 4));
+  const auto pts = [&](std::size_t i, int k) -> Vec3d& {
+    return s.points[static_cast<std::size_t>(s.neighbors[i][static_cast<std::size_t>(k)])];
+  };
+  for (const std::size_t i : {std::size_t{10}, std::size_t{41}, std::size_t{100}}) // collinear
+    pts(i, 2) = 0.25 * pts(i, 0) + 0.75 * pts(i, 1);
+  for (const std::size_t i : {std::size_t{150}, std::size_t{151}}) // coincident
+    pts(i, 1) = pts(i, 2) = pts(i, 0);
+  EXPECT_GT(check_internal_against_scalar(s, "degenerate neighbours"), 0);
 }

@@ -26,10 +26,21 @@ void check_internal_options(const SimplexMesh& mesh, const InternalForceOptions&
                             const SimplexReference* reference);
 
 /// f_int of the vertices [b, e) into f[b], …, f[e − 1] (what internal_forces() computes for
-/// them; the options must have passed check_internal_options).
+/// them; the options must have passed check_internal_options). With C1 or C2 continuity and the
+/// uniform metric (no shape memory, no curvature adaptation) two vertices at a time in SSE2
+/// packed doubles, bit-identical to internal_forces_range_scalar(), to which a vertex falls
+/// back where r ≤ 0, |φ*| > 1/2 (sin and cos from libm) or the height's square root or quotient
+/// is irregular, as does the last vertex of an odd range.
 void internal_forces_range(const SimplexMesh& mesh, const SimplexGeometry& g,
                            const Neighborhoods& nbh, const InternalForceOptions& opt,
                            const SimplexReference* reference, std::int64_t b, std::int64_t e,
                            Vec3d* f);
+
+/// The same one vertex at a time in scalar Eigen code (every continuity and metric): the
+/// reference of internal_forces_range().
+void internal_forces_range_scalar(const SimplexMesh& mesh, const SimplexGeometry& g,
+                                  const Neighborhoods& nbh, const InternalForceOptions& opt,
+                                  const SimplexReference* reference, std::int64_t b,
+                                  std::int64_t e, Vec3d* f);
 
 } // namespace anatomesh::detail
