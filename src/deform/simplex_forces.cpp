@@ -639,8 +639,10 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
     const Vec3d& dxk = line.dx;
     // The whole line cold: one or two lookups (see near_hot_, near_hot_cell_), the vertex cell's
     // bits requested kFar vertices ahead. Never where sample 0's cell is hot, as it is set in
-    // both dilated masks; so this test may come first and the rest is only for the other lines.
-    if (line.in) {
+    // both dilated masks; so this test may come first (skipped where that cell is hot, as on a
+    // converged mesh) and the rest is only for the other lines.
+    const bool hot_c0 = line.in && hot_cell(line.c0);
+    if (line.in && !hot_c0) {
       const auto ib = static_cast<std::int64_t>(x0[0]) >> 2, jb = static_cast<std::int64_t>(x0[1]) >> 2,
                  kb = static_cast<std::int64_t>(x0[2]) >> 2;
       const auto q = static_cast<std::size_t>(
@@ -712,7 +714,7 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
     // independent chains of loads and arithmetic that overlap instead of following one another;
     // K ≥ 1, so all three lie in the grid). The scan below starts with k = 0, so where k = 0 is
     // accepted it would return the same; otherwise it goes on and finds the three taken.
-    if (inside && hot_cell(line.c0)) { // (inside implies line.in)
+    if (inside && hot_c0) {
       const CellPos c0 = locate_cell(s, xk_of(0));
       const CellPos cm = locate_cell(s, xk_of(-1)), cp = locate_cell(s, xk_of(1));
       const Vec3d gm = interpolate(g_.data(), s, cm), g0 = interpolate(g_.data(), s, c0),
