@@ -43,7 +43,9 @@ struct ParallelAffinity::Impl {
   tbb::affinity_partitioner partitioner;
 };
 ParallelAffinity::ParallelAffinity() : impl_(new Impl) {}
-ParallelAffinity::~ParallelAffinity() { delete impl_; }
+ParallelAffinity::~ParallelAffinity() {
+  delete impl_;
+}
 
 void parallel_for(std::int64_t begin, std::int64_t end, std::int64_t grain,
                   const std::function<void(std::int64_t, std::int64_t)>& body,
@@ -67,8 +69,10 @@ void parallel_for(std::int64_t begin, std::int64_t end, std::int64_t grain,
   };
   arena().execute([&] {
     const tbb::blocked_range<std::int64_t> range(0, chunks, 1);
-    if (affinity != nullptr) tbb::parallel_for(range, run, affinity->impl().partitioner);
-    else tbb::parallel_for(range, run, tbb::simple_partitioner());
+    if (affinity != nullptr)
+      tbb::parallel_for(range, run, affinity->impl().partitioner);
+    else
+      tbb::parallel_for(range, run, tbb::simple_partitioner());
   });
 }
 

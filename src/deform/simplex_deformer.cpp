@@ -140,10 +140,13 @@ DeformIteration SimplexDeformer::step() {
     geom_.resize(n);
     f_ext_.resize(n);
     found_.resize(n);
-    parallel_for(0, ni, kSweep, [&](std::int64_t b, std::int64_t e) {
-      detail::geometry_range(mesh_, geom_, b, e);
-      search_->compute_range(mesh_, geom_, b, e, f_ext_.data(), found_.data());
-    }, affinity_.get());
+    parallel_for(
+        0, ni, kSweep,
+        [&](std::int64_t b, std::int64_t e) {
+          detail::geometry_range(mesh_, geom_, b, e);
+          search_->compute_range(mesh_, geom_, b, e, f_ext_.data(), found_.data());
+        },
+        affinity_.get());
   } else if (search_ != nullptr) {
     compute_geometry(mesh_, geom_);
     search_->compute(mesh_, geom_, f_ext_, found_);

@@ -6,12 +6,12 @@
 #include "anatomesh/image/distance.hpp"
 #include "anatomesh/image/filters.hpp"
 #include "anatomesh/mesh/voxelize.hpp"
+
 #include "deform/detail/internal_forces.hpp"
+#include "deform/detail/simd2.hpp"
 #include "deform/detail/simplex_math.hpp"
 
 #include <algorithm>
-#include "deform/detail/simd2.hpp"
-
 #include <array>
 #include <cmath>
 #include <limits>
@@ -241,7 +241,9 @@ using namespace simd2;
 /// simplex_sincos's series for |φ| ≤ 1/2, in the same operation order.
 inline void sincos_series(D2 phi, D2& s, D2& c) {
   const D2 z = _mm_mul_pd(phi, phi), z2 = _mm_mul_pd(z, z), z4 = _mm_mul_pd(z2, z2);
-  const auto term = [&](double a, double b) { return _mm_sub_pd(splat(a), _mm_mul_pd(z, splat(b))); };
+  const auto term = [&](double a, double b) {
+    return _mm_sub_pd(splat(a), _mm_mul_pd(z, splat(b)));
+  };
   const D2 s01 = term(1.0, 1.0 / 6.0), s23 = term(1.0 / 120.0, 1.0 / 5040.0);
   const D2 s45 = term(1.0 / 362880.0, 1.0 / 39916800.0);
   const D2 s67 = term(1.0 / 6227020800.0, 1.0 / 1307674368000.0);
@@ -250,7 +252,8 @@ inline void sincos_series(D2 phi, D2& s, D2& c) {
   const D2 c01 = term(1.0, 0.5), c23 = term(1.0 / 24.0, 1.0 / 720.0);
   const D2 c45 = term(1.0 / 40320.0, 1.0 / 3628800.0);
   const D2 c67 = term(1.0 / 479001600.0, 1.0 / 87178291200.0);
-  const D2 hi = _mm_add_pd(_mm_add_pd(c45, _mm_mul_pd(z2, c67)), _mm_mul_pd(z4, splat(1.0 / 20922789888000.0)));
+  const D2 hi = _mm_add_pd(_mm_add_pd(c45, _mm_mul_pd(z2, c67)),
+                           _mm_mul_pd(z4, splat(1.0 / 20922789888000.0)));
   c = _mm_add_pd(_mm_add_pd(c01, _mm_mul_pd(z2, c23)), _mm_mul_pd(z4, hi));
 }
 
@@ -274,7 +277,8 @@ inline int internal_pair(const SimplexMesh& m, const SimplexGeometry& g, const N
     const auto lane_sum = [&](std::size_t v, double& count) {
       const auto o0 = nbh.offsets[v], o1 = nbh.offsets[v + 1];
       double acc = 0;
-      for (auto q = o0; q < o1; ++q) acc += g.phi[static_cast<std::size_t>(nbh.items[static_cast<std::size_t>(q)])];
+      for (auto q = o0; q < o1; ++q)
+        acc += g.phi[static_cast<std::size_t>(nbh.items[static_cast<std::size_t>(q)])];
       count = o1 > o0 ? static_cast<double>(o1 - o0) : 1.0; // (no items: sum 0, mean 0)
       return acc;
     };
@@ -306,7 +310,8 @@ void internal_forces_range(const SimplexMesh& mesh, const SimplexGeometry& g,
                            const Neighborhoods& nbh, const InternalForceOptions& opt,
                            const SimplexReference* ref, std::int64_t b, std::int64_t e, Vec3d* f) {
 #if defined(__SSE2__)
-  const bool plain = !(opt.regularity == Regularity::shape || opt.shape_memory) && !(opt.curvature_gain > 0);
+  const bool plain =
+      !(opt.regularity == Regularity::shape || opt.shape_memory) && !(opt.curvature_gain > 0);
   if (plain && (opt.regularity == Regularity::c1 || opt.regularity == Regularity::c2)) {
     // Two vertices at a time; a lane the pair does not hold for takes the scalar code, which
     // computes the same bits wherever the lane is valid.
@@ -623,7 +628,8 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
       if (c.i != c0.i || c.j != c0.j || c.k != c0.k) rows(c);
     }
   };
-  for (auto ii = b; ii < std::min(e, b + kFar); ++ii) prefetch_bits(ii);
+  for (auto ii = b; ii < std::min(e, b + kFar); ++ii)
+    prefetch_bits(ii);
   for (auto ii = b; ii < std::min(e, b + kAhead); ++ii) prefetch(ii);
   for (auto ii = b; ii < e; ++ii) {
     const auto i = static_cast<std::size_t>(ii);
@@ -638,12 +644,13 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
     const Vec3d& x0 = line.x0;
     const Vec3d& dxk = line.dx;
     // The whole line cold: one or two lookups (see near_hot_, near_hot_cell_), the vertex cell's
-    // bits requested kFar vertices ahead. Never where sample 0's cell is hot, as it is set in
-    // both dilated masks; so this test may come first (skipped where that cell is hot, as on a
-    // converged mesh) and the rest is only for the other lines.
+    // bits requested kFar vertices ahead. Only where that cell is not hot (where it is, as on a
+    // converged mesh, both dilated masks are set), and before the rest, which only the other
+    // lines need.
     const bool hot_c0 = line.in && hot_cell(line.c0);
     if (line.in && !hot_c0) {
-      const auto ib = static_cast<std::int64_t>(x0[0]) >> 2, jb = static_cast<std::int64_t>(x0[1]) >> 2,
+      const auto ib = static_cast<std::int64_t>(x0[0]) >> 2,
+                 jb = static_cast<std::int64_t>(x0[1]) >> 2,
                  kb = static_cast<std::int64_t>(x0[2]) >> 2;
       const auto q = static_cast<std::size_t>(
           (std::min(kb, bricks_[2] - 1) * bricks_[1] + std::min(jb, bricks_[1] - 1)) * bricks_[0] +

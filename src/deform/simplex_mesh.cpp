@@ -2,16 +2,15 @@
 
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/parallel.hpp"
+
 #include "deform/detail/internal_forces.hpp"
+#include "deform/detail/simd2.hpp"
 #include "deform/detail/simplex_math.hpp"
 
 #include <Eigen/Geometry>
-
 #include <algorithm>
 #include <cmath>
 #include <string>
-
-#include "deform/detail/simd2.hpp"
 
 namespace anatomesh {
 namespace {

@@ -3,6 +3,7 @@
 #include "anatomesh/core/parallel.hpp"
 #include "anatomesh/core/progress.hpp"
 #include "anatomesh/image/image.hpp"
+
 #include "support/paths.hpp"
 
 #include <gtest/gtest.h>
@@ -68,7 +69,8 @@ double chunked_sine_sum(ParallelAffinity* affinity = nullptr) {
       0, static_cast<std::int64_t>(v.size()), 1000, 0.0,
       [&](std::int64_t b, std::int64_t e) {
         double s = 0;
-        for (auto i = b; i < e; ++i) s += v[static_cast<std::size_t>(i)];
+        for (auto i = b; i < e; ++i)
+          s += v[static_cast<std::size_t>(i)];
         return s;
       },
       [](double a, double b) { return a + b; }, affinity);
@@ -93,13 +95,18 @@ TEST(Parallel, AffinityKeepsTheFixedChunks) {
   ParallelAffinity affinity;
   for (const int threads : {1, 2, 4}) {
     set_threads(threads);
-    for (const std::int64_t n : {std::int64_t{1000}, std::int64_t{1000}, std::int64_t{77}, std::int64_t{5000}}) {
+    for (const std::int64_t n :
+         {std::int64_t{1000}, std::int64_t{1000}, std::int64_t{77}, std::int64_t{5000}}) {
       std::vector<std::atomic<int>> seen(static_cast<std::size_t>(n));
       std::atomic<int> bad{0};
-      parallel_for(0, n, 128, [&](std::int64_t b, std::int64_t e) {
-        if (b % 128 != 0 || e != std::min(b + 128, n)) ++bad;
-        for (auto i = b; i < e; ++i) ++seen[static_cast<std::size_t>(i)];
-      }, &affinity);
+      parallel_for(
+          0, n, 128,
+          [&](std::int64_t b, std::int64_t e) {
+            if (b % 128 != 0 || e != std::min(b + 128, n)) ++bad;
+            for (auto i = b; i < e; ++i)
+              ++seen[static_cast<std::size_t>(i)];
+          },
+          &affinity);
       EXPECT_EQ(bad.load(), 0) << threads << " threads, n " << n;
       for (std::int64_t i = 0; i < n; ++i)
         ASSERT_EQ(seen[static_cast<std::size_t>(i)].load(), 1) << "item " << i << ", n " << n;

@@ -2,13 +2,13 @@
 #include "anatomesh/deform/simplex_mesh.hpp"
 #include "anatomesh/mesh/measures.hpp"
 #include "anatomesh/mesh/shapes.hpp"
+
 #include "deform/detail/internal_forces.hpp"
 #include "deform/detail/simplex_math.hpp"
 
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
-
 #include <array>
 #include <cmath>
 #include <cstdio>
@@ -301,7 +301,8 @@ int check_internal_against_scalar(const SimplexMesh& s, const std::string& what)
       for (std::size_t i = 0; i < s.vertex_count(); ++i) {
         double sum = 0;
         const auto o0 = nbh.offsets[i], o1 = nbh.offsets[i + 1];
-        for (auto k = o0; k < o1; ++k) sum += g.phi[static_cast<std::size_t>(nbh.items[static_cast<std::size_t>(k)])];
+        for (auto k = o0; k < o1; ++k)
+          sum += g.phi[static_cast<std::size_t>(nbh.items[static_cast<std::size_t>(k)])];
         if (!(g.r[i] > 0) || (o1 > o0 && std::abs(sum / (o1 - o0)) > 0.5)) ++fallback;
       }
     for (const Regularity reg : {Regularity::c0, Regularity::c1, Regularity::c2, Regularity::g2}) {
@@ -309,15 +310,17 @@ int check_internal_against_scalar(const SimplexMesh& s, const std::string& what)
       opt.regularity = reg;
       std::vector<Vec3d> ref(s.vertex_count(), Vec3d::Constant(-7.0));
       detail::internal_forces_range_scalar(s, g, nbh, opt, nullptr, 0, n, ref.data());
-      for (const auto& be : {std::array<std::int64_t, 2>{0, n}, std::array<std::int64_t, 2>{1, n},
-                             std::array<std::int64_t, 2>{0, n - 1}, std::array<std::int64_t, 2>{5, 6}}) {
+      for (const auto& be :
+           {std::array<std::int64_t, 2>{0, n}, std::array<std::int64_t, 2>{1, n},
+            std::array<std::int64_t, 2>{0, n - 1}, std::array<std::int64_t, 2>{5, 6}}) {
         std::vector<Vec3d> got(s.vertex_count(), Vec3d::Constant(-7.0));
         detail::internal_forces_range(s, g, nbh, opt, nullptr, be[0], be[1], got.data());
         for (auto i = be[0]; i < be[1]; ++i) {
           const auto k = static_cast<std::size_t>(i);
           if (std::memcmp(ref[k].data(), got[k].data(), sizeof(Vec3d)) != 0) {
-            ADD_FAILURE() << what << ", rigidity " << rigidity << ", regularity " << static_cast<int>(reg)
-                          << ", vertex " << i << ": " << ref[k].transpose() << " vs " << got[k].transpose();
+            ADD_FAILURE() << what << ", rigidity " << rigidity << ", regularity "
+                          << static_cast<int>(reg) << ", vertex " << i << ": " << ref[k].transpose()
+                          << " vs " << got[k].transpose();
             return -1;
           }
         }
@@ -336,7 +339,8 @@ TEST(SimplexInternalForces, PairedPassIsBitIdenticalToScalar) {
   for (int level = 1; level <= 4; ++level) {
     const SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d(12.5, -3, 40), 30.0, level));
     const int fb = check_internal_against_scalar(s, "icosphere level " + std::to_string(level));
-    std::printf("icosphere level %d: %zu vertices, %d need the fallback\n", level, s.vertex_count(), fb);
+    std::printf("icosphere level %d: %zu vertices, %d need the fallback\n", level, s.vertex_count(),
+                fb);
     if (level == 4) {
       EXPECT_EQ(fb, 0);
     }
@@ -346,7 +350,8 @@ TEST(SimplexInternalForces, PairedPassIsBitIdenticalToScalar) {
     SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 4));
     std::normal_distribution<double> nd(0.0, noise);
     for (auto& p : s.points)
-      p = Vec3d(-800 + 40 * p.x(), 1200 + 25 * p.y(), 3e3 + 60 * p.z()) + 40.0 * Vec3d(nd(rng), nd(rng), nd(rng));
+      p = Vec3d(-800 + 40 * p.x(), 1200 + 25 * p.y(), 3e3 + 60 * p.z()) +
+          40.0 * Vec3d(nd(rng), nd(rng), nd(rng));
     const int fb = check_internal_against_scalar(s, "perturbed, noise " + std::to_string(noise));
     std::printf("perturbed, noise %g: %d need the fallback\n", noise, fb);
     if (noise > 0.05) {

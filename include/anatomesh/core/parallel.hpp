@@ -51,13 +51,16 @@ std::vector<T> parallel_map_chunks(std::int64_t begin, std::int64_t end, std::in
   const std::int64_t n = end > begin ? end - begin : 0;
   const std::int64_t chunks = (n + grain - 1) / grain;
   std::vector<T> out(static_cast<std::size_t>(chunks));
-  parallel_for(0, chunks, 1, [&](std::int64_t c0, std::int64_t c1) {
-    for (std::int64_t c = c0; c < c1; ++c) {
-      const std::int64_t b = begin + c * grain;
-      const std::int64_t e = b + grain < end ? b + grain : end;
-      out[static_cast<std::size_t>(c)] = map(b, e);
-    }
-  }, affinity);
+  parallel_for(
+      0, chunks, 1,
+      [&](std::int64_t c0, std::int64_t c1) {
+        for (std::int64_t c = c0; c < c1; ++c) {
+          const std::int64_t b = begin + c * grain;
+          const std::int64_t e = b + grain < end ? b + grain : end;
+          out[static_cast<std::size_t>(c)] = map(b, e);
+        }
+      },
+      affinity);
   return out;
 }
 

@@ -40,7 +40,7 @@ void internal_forces_range(const SimplexMesh& mesh, const SimplexGeometry& g,
 /// reference of internal_forces_range().
 void internal_forces_range_scalar(const SimplexMesh& mesh, const SimplexGeometry& g,
                                   const Neighborhoods& nbh, const InternalForceOptions& opt,
-                                  const SimplexReference* reference, std::int64_t b,
-                                  std::int64_t e, Vec3d* f);
+                                  const SimplexReference* reference, std::int64_t b, std::int64_t e,
+                                  Vec3d* f);
 
 } // namespace anatomesh::detail

@@ -20,7 +20,9 @@ struct V2 { // two 3-vectors, x = (x of lane 0, x of lane 1), …
   D2 x, y, z;
 };
 
-inline D2 splat(double s) { return _mm_set1_pd(s); }
+inline D2 splat(double s) {
+  return _mm_set1_pd(s);
+}
 inline V2 load2(const Vec3d& p0, const Vec3d& p1) {
   const D2 xy0 = _mm_loadu_pd(p0.data()), xy1 = _mm_loadu_pd(p1.data());
   return {_mm_unpacklo_pd(xy0, xy1), _mm_unpackhi_pd(xy0, xy1),
@@ -43,16 +45,22 @@ inline V2 cross(const V2& a, const V2& b) {
 inline D2 dot(const V2& a, const V2& b) {
   return _mm_add_pd(_mm_add_pd(_mm_mul_pd(a.x, b.x), _mm_mul_pd(a.y, b.y)), _mm_mul_pd(a.z, b.z));
 }
-inline D2 squared_norm(const V2& a) { return dot(a, a); }
+inline D2 squared_norm(const V2& a) {
+  return dot(a, a);
+}
 
 /// Lane k of a into o.
 template <int k> inline void store_lane(double& o, D2 a) {
-  if constexpr (k == 0) _mm_store_sd(&o, a);
-  else _mm_storeh_pd(&o, a);
+  if constexpr (k == 0)
+    _mm_store_sd(&o, a);
+  else
+    _mm_storeh_pd(&o, a);
 }
 template <int k> inline void store_lane(Vec3d& o, const V2& a) {
-  if constexpr (k == 0) _mm_storeu_pd(o.data(), _mm_unpacklo_pd(a.x, a.y));
-  else _mm_storeu_pd(o.data(), _mm_unpackhi_pd(a.x, a.y));
+  if constexpr (k == 0)
+    _mm_storeu_pd(o.data(), _mm_unpacklo_pd(a.x, a.y));
+  else
+    _mm_storeu_pd(o.data(), _mm_unpackhi_pd(a.x, a.y));
   store_lane<k>(o.data()[2], a.z);
 }
 
