@@ -3,6 +3,7 @@
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/parallel.hpp"
 #include "deform/detail/internal_forces.hpp"
+#include "deform/detail/simd2.hpp"
 
 #include <Eigen/IterativeLinearSolvers>
 #include <Eigen/SparseCore>
@@ -125,6 +126,71 @@ constexpr std::int64_t kSweep = 128;
 
 } // namespace
 
+namespace detail {
+
+StepLengths explicit_update_range_scalar(const Vec3d* points, const Vec3d* prev,
+                                         const Vec3d* f_int, const Vec3d* f_ext, double damping,
+                                         double alpha, double beta, double max_step,
+                                         std::int64_t b, std::int64_t e, Vec3d* next) {
+  StepLengths s;
+  for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i) {
+    const Vec3d& p = points[i];
+    const Vec3d local = alpha * f_int[i] + beta * f_ext[i];
+    const Vec3d nx = p + (1 - damping) * (p - prev[i]) + local;
+    Vec3d dp = nx - p;
+    const double len = dp.norm();
+    if (len > max_step) dp *= max_step / len;
+    next[i] = p + dp;
+    const double l = std::min(len, max_step);
+    s.sum += l;
+    s.max = std::max(s.max, l);
+  }
+  return s;
+}
+
+StepLengths explicit_update_range(const Vec3d* points, const Vec3d* prev, const Vec3d* f_int,
+                                  const Vec3d* f_ext, double damping, double alpha, double beta,
+                                  double max_step, std::int64_t b, std::int64_t e, Vec3d* next) {
+#if defined(__SSE2__)
+  using namespace simd2;
+  StepLengths s;
+  const D2 keep = splat(1 - damping), a = splat(alpha), be = splat(beta), ms = splat(max_step);
+  std::int64_t ii = b;
+  for (; ii + 1 < e; ii += 2) {
+    const auto i = static_cast<std::size_t>(ii);
+    const V2 p = load2(points[i], points[i + 1]);
+    const V2 local = a * load2(f_int[i], f_int[i + 1]) + be * load2(f_ext[i], f_ext[i + 1]);
+    const V2 nx = (p + keep * (p - load2(prev[i], prev[i + 1]))) + local;
+    const V2 dp = nx - p;
+    const D2 len = _mm_sqrt_pd(squared_norm(dp));
+    // dp · (max_step / len) where len > max_step, dp · 1 (itself, exactly) elsewhere
+    const D2 clamp = _mm_cmpgt_pd(len, ms);
+    const D2 factor = _mm_or_pd(_mm_and_pd(clamp, _mm_div_pd(ms, len)), _mm_andnot_pd(clamp, splat(1.0)));
+    const V2 out = p + factor * dp;
+    store_lane<0>(next[i], out);
+    store_lane<1>(next[i + 1], out);
+    const D2 l = _mm_min_pd(ms, len); // std::min(len, max_step), NaN included
+    const double l0 = _mm_cvtsd_f64(l), l1 = _mm_cvtsd_f64(_mm_unpackhi_pd(l, l));
+    s.sum += l0;
+    s.sum += l1;
+    s.max = std::max(s.max, l0);
+    s.max = std::max(s.max, l1);
+  }
+  if (ii < e) {
+    const StepLengths t = explicit_update_range_scalar(points, prev, f_int, f_ext, damping, alpha,
+                                                       beta, max_step, ii, e, next);
+    s.sum += t.sum;
+    s.max = std::max(s.max, t.max);
+  }
+  return s;
+#else
+  return explicit_update_range_scalar(points, prev, f_int, f_ext, damping, alpha, beta, max_step,
+                                      b, e, next);
+#endif
+}
+
+} // namespace detail
+
 DeformIteration SimplexDeformer::step() {
   const DeformStage& st = opt_.schedule[std::min(stage_, opt_.schedule.size() - 1)];
   const auto n = mesh_.vertex_count();
@@ -229,6 +295,14 @@ DeformIteration SimplexDeformer::step() {
           Both s;
           found_sums(b, e, s.found);
           detail::internal_forces_range(mesh_, geom_, nbh_, iopt, &reference_, b, e, f_int_.data());
+          if (expl && !global) { // the common case, two vertices at a time
+            const detail::StepLengths u = detail::explicit_update_range(
+                mesh_.points.data(), prev_.data(), f_int_.data(), f_ext_.data(), c, opt_.alpha,
+                opt_.beta, mstep, b, e, next_.data());
+            s.moved.a = u.sum;
+            s.moved.b = u.max;
+            return s;
+          }
           for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i) {
             const Vec3d& p = mesh_.points[i];
             const Vec3d nx = expl ? Vec3d(p + (1 - c) * (p - prev_[i]) + force_of(i))

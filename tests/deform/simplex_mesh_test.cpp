@@ -368,3 +368,40 @@ TEST(SimplexInternalForces, PairedPassIsBitIdenticalToScalar) {
     pts(i, 1) = pts(i, 2) = pts(i, 0);
   EXPECT_GT(check_internal_against_scalar(s, "degenerate neighbours"), 0);
 }
+
+// The two-vertices-at-a-time explicit update equals the scalar one bit for bit: positions and
+// the sum and maximum of the step lengths, with clamped and unclamped vertices side by side, a
+// vertex at rest, and odd ranges.
+TEST(SimplexUpdate, PairedExplicitUpdateIsBitIdenticalToScalar) {
+  constexpr std::size_t n = 1001;
+  std::mt19937 rng(5);
+  std::normal_distribution<double> nd(0.0, 1.0);
+  std::vector<Vec3d> p(n), prev(n), fi(n), fe(n);
+  int clamped = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    p[i] = Vec3d(-300 + 600 * nd(rng), 40 * nd(rng), 1e3 + nd(rng));
+    const double scale = (i % 3 == 0) ? 2.0 : 0.05; // every third vertex moves more than max_step
+    prev[i] = p[i] - scale * Vec3d(nd(rng), nd(rng), nd(rng));
+    fi[i] = scale * Vec3d(nd(rng), nd(rng), nd(rng));
+    fe[i] = scale * Vec3d(nd(rng), nd(rng), nd(rng));
+  }
+  prev[7] = p[7]; // at rest: no displacement
+  fi[7] = fe[7] = Vec3d::Zero();
+  for (const auto& be : {std::array<std::int64_t, 2>{0, std::int64_t{n}}, std::array<std::int64_t, 2>{1, std::int64_t{n}},
+                         std::array<std::int64_t, 2>{3, 4}}) {
+    std::vector<Vec3d> ref(n, Vec3d::Constant(-9.0)), got(n, Vec3d::Constant(-9.0));
+    const auto r = detail::explicit_update_range_scalar(p.data(), prev.data(), fi.data(), fe.data(), 0.35, 0.3,
+                                                        0.5, 1.0, be[0], be[1], ref.data());
+    const auto g = detail::explicit_update_range(p.data(), prev.data(), fi.data(), fe.data(), 0.35, 0.3, 0.5,
+                                                 1.0, be[0], be[1], got.data());
+    EXPECT_EQ(std::memcmp(&r.sum, &g.sum, sizeof(double)), 0) << r.sum << " vs " << g.sum;
+    EXPECT_EQ(std::memcmp(&r.max, &g.max, sizeof(double)), 0) << r.max << " vs " << g.max;
+    for (std::size_t i = 0; i < n; ++i)
+      ASSERT_EQ(std::memcmp(ref[i].data(), got[i].data(), sizeof(Vec3d)), 0)
+          << "vertex " << i << ": " << ref[i].transpose() << " vs " << got[i].transpose();
+    if (be[1] - be[0] > 2)
+      for (auto i = be[0]; i < be[1]; ++i)
+        clamped += (ref[static_cast<std::size_t>(i)] - p[static_cast<std::size_t>(i)]).norm() > 0.999999;
+  }
+  EXPECT_GT(clamped, 300) << "the clamp must be exercised";
+}

@@ -43,4 +43,24 @@ void internal_forces_range_scalar(const SimplexMesh& mesh, const SimplexGeometry
                                   const SimplexReference* reference, std::int64_t b, std::int64_t e,
                                   Vec3d* f);
 
+/// The sum and the largest of the step lengths of an update (mm), summed in vertex order.
+struct StepLengths {
+  double sum = 0, max = 0;
+};
+
+/// One explicit Newtonian step of the vertices [b, e) under local forces only (no global
+/// transform): next[i] = p + (1 − damping)(p − prev[i]) + α f_int[i] + β f_ext[i] with
+/// p = points[i], the displacement clamped to `max_step` (mm). Two vertices at a time in SSE2
+/// packed doubles, bit-identical to explicit_update_range_scalar(), which is the deformer's
+/// scalar update; the last vertex of an odd range takes the scalar code.
+StepLengths explicit_update_range(const Vec3d* points, const Vec3d* prev, const Vec3d* f_int,
+                                  const Vec3d* f_ext, double damping, double alpha, double beta,
+                                  double max_step, std::int64_t b, std::int64_t e, Vec3d* next);
+
+/// The same one vertex at a time in scalar Eigen code: the reference of explicit_update_range().
+StepLengths explicit_update_range_scalar(const Vec3d* points, const Vec3d* prev,
+                                         const Vec3d* f_int, const Vec3d* f_ext, double damping,
+                                         double alpha, double beta, double max_step,
+                                         std::int64_t b, std::int64_t e, Vec3d* next);
+
 } // namespace anatomesh::detail
