@@ -1,8 +1,9 @@
 #pragma once
-// The per-vertex kernels of simplex_mesh.cpp (geometry) and simplex_forces.cpp (internal force)
-// over a range of vertices, so that the deformer can run them inside its own passes (geometry
-// with a per-vertex external force, the internal force with the update) instead of one sweep
-// over the vertices each.
+// The per-vertex kernels of simplex_mesh.cpp (geometry), simplex_forces.cpp (internal force)
+// and simplex_deformer.cpp (explicit update) over a range of vertices, so that the deformer can
+// run them inside its own passes (geometry with a per-vertex external force, the internal force
+// with the update) instead of one sweep over the vertices each. Each has an SSE2 form that
+// takes two vertices at a time and a scalar reference it equals bit for bit.
 
 #include "anatomesh/deform/simplex_forces.hpp"
 
