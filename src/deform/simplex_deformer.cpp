@@ -128,10 +128,10 @@ constexpr std::int64_t kSweep = 128;
 
 namespace detail {
 
-StepLengths explicit_update_range_scalar(const Vec3d* points, const Vec3d* prev,
-                                         const Vec3d* f_int, const Vec3d* f_ext, double damping,
-                                         double alpha, double beta, double max_step,
-                                         std::int64_t b, std::int64_t e, Vec3d* next) {
+StepLengths explicit_update_range_scalar(const Vec3d* points, const Vec3d* prev, const Vec3d* f_int,
+                                         const Vec3d* f_ext, double damping, double alpha,
+                                         double beta, double max_step, std::int64_t b,
+                                         std::int64_t e, Vec3d* next) {
   StepLengths s;
   for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i) {
     const Vec3d& p = points[i];
@@ -165,7 +165,8 @@ StepLengths explicit_update_range(const Vec3d* points, const Vec3d* prev, const 
     const D2 len = _mm_sqrt_pd(squared_norm(dp));
     // dp · (max_step / len) where len > max_step, dp · 1 (itself, exactly) elsewhere
     const D2 clamp = _mm_cmpgt_pd(len, ms);
-    const D2 factor = _mm_or_pd(_mm_and_pd(clamp, _mm_div_pd(ms, len)), _mm_andnot_pd(clamp, splat(1.0)));
+    const D2 factor =
+        _mm_or_pd(_mm_and_pd(clamp, _mm_div_pd(ms, len)), _mm_andnot_pd(clamp, splat(1.0)));
     const V2 out = p + factor * dp;
     store_lane<0>(next[i], out);
     store_lane<1>(next[i + 1], out);
@@ -184,8 +185,8 @@ StepLengths explicit_update_range(const Vec3d* points, const Vec3d* prev, const 
   }
   return s;
 #else
-  return explicit_update_range_scalar(points, prev, f_int, f_ext, damping, alpha, beta, max_step,
-                                      b, e, next);
+  return explicit_update_range_scalar(points, prev, f_int, f_ext, damping, alpha, beta, max_step, b,
+                                      e, next);
 #endif
 }
 

@@ -387,13 +387,14 @@ TEST(SimplexUpdate, PairedExplicitUpdateIsBitIdenticalToScalar) {
   }
   prev[7] = p[7]; // at rest: no displacement
   fi[7] = fe[7] = Vec3d::Zero();
-  for (const auto& be : {std::array<std::int64_t, 2>{0, std::int64_t{n}}, std::array<std::int64_t, 2>{1, std::int64_t{n}},
-                         std::array<std::int64_t, 2>{3, 4}}) {
+  for (const auto& be :
+       {std::array<std::int64_t, 2>{0, std::int64_t{n}},
+        std::array<std::int64_t, 2>{1, std::int64_t{n}}, std::array<std::int64_t, 2>{3, 4}}) {
     std::vector<Vec3d> ref(n, Vec3d::Constant(-9.0)), got(n, Vec3d::Constant(-9.0));
-    const auto r = detail::explicit_update_range_scalar(p.data(), prev.data(), fi.data(), fe.data(), 0.35, 0.3,
-                                                        0.5, 1.0, be[0], be[1], ref.data());
-    const auto g = detail::explicit_update_range(p.data(), prev.data(), fi.data(), fe.data(), 0.35, 0.3, 0.5,
-                                                 1.0, be[0], be[1], got.data());
+    const auto r = detail::explicit_update_range_scalar(
+        p.data(), prev.data(), fi.data(), fe.data(), 0.35, 0.3, 0.5, 1.0, be[0], be[1], ref.data());
+    const auto g = detail::explicit_update_range(p.data(), prev.data(), fi.data(), fe.data(), 0.35,
+                                                 0.3, 0.5, 1.0, be[0], be[1], got.data());
     EXPECT_EQ(std::memcmp(&r.sum, &g.sum, sizeof(double)), 0) << r.sum << " vs " << g.sum;
     EXPECT_EQ(std::memcmp(&r.max, &g.max, sizeof(double)), 0) << r.max << " vs " << g.max;
     for (std::size_t i = 0; i < n; ++i)
@@ -401,7 +402,8 @@ TEST(SimplexUpdate, PairedExplicitUpdateIsBitIdenticalToScalar) {
           << "vertex " << i << ": " << ref[i].transpose() << " vs " << got[i].transpose();
     if (be[1] - be[0] > 2)
       for (auto i = be[0]; i < be[1]; ++i)
-        clamped += (ref[static_cast<std::size_t>(i)] - p[static_cast<std::size_t>(i)]).norm() > 0.999999;
+        clamped +=
+            (ref[static_cast<std::size_t>(i)] - p[static_cast<std::size_t>(i)]).norm() > 0.999999;
   }
   EXPECT_GT(clamped, 300) << "the clamp must be exercised";
 }

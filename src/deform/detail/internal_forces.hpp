@@ -59,9 +59,9 @@ StepLengths explicit_update_range(const Vec3d* points, const Vec3d* prev, const 
                                   double max_step, std::int64_t b, std::int64_t e, Vec3d* next);
 
 /// The same one vertex at a time in scalar Eigen code: the reference of explicit_update_range().
-StepLengths explicit_update_range_scalar(const Vec3d* points, const Vec3d* prev,
-                                         const Vec3d* f_int, const Vec3d* f_ext, double damping,
-                                         double alpha, double beta, double max_step,
-                                         std::int64_t b, std::int64_t e, Vec3d* next);
+StepLengths explicit_update_range_scalar(const Vec3d* points, const Vec3d* prev, const Vec3d* f_int,
+                                         const Vec3d* f_ext, double damping, double alpha,
+                                         double beta, double max_step, std::int64_t b,
+                                         std::int64_t e, Vec3d* next);
 
 } // namespace anatomesh::detail
