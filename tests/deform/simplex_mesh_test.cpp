@@ -237,6 +237,33 @@ FallbackCounts check_against_scalar(const SimplexMesh& s, const std::string& wha
 }
 } // namespace
 
+namespace {
+/// The dual of a level-4 unit icosphere moved far from the origin, scaled anisotropically and
+/// perturbed by Gaussian noise of `noise` (× 40 mm) from `rng`: larger noise folds vertices over.
+SimplexMesh perturbed_sphere(std::mt19937& rng, double noise) {
+  SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 4));
+  std::normal_distribution<double> nd(0.0, noise);
+  for (auto& p : s.points)
+    p = Vec3d(-800 + 40 * p.x(), 1200 + 25 * p.y(), 3e3 + 60 * p.z()) +
+        40.0 * Vec3d(nd(rng), nd(rng), nd(rng));
+  return s;
+}
+
+/// A level-4 sphere with collinear (vertices 10, 41, 100) and coincident (150, 151) neighbour
+/// triples at even and odd vertices, alone in their pair and in pairs of two degenerate vertices.
+SimplexMesh degenerate_sphere() {
+  SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d(1, 2, 3), 5.0, 4));
+  const auto pts = [&](std::size_t i, int k) -> Vec3d& {
+    return s.points[static_cast<std::size_t>(s.neighbors[i][static_cast<std::size_t>(k)])];
+  };
+  for (const std::size_t i : {std::size_t{10}, std::size_t{41}, std::size_t{100}}) // collinear
+    pts(i, 2) = 0.25 * pts(i, 0) + 0.75 * pts(i, 1);
+  for (const std::size_t i : {std::size_t{150}, std::size_t{151}}) // coincident: w = 0 exactly
+    pts(i, 1) = pts(i, 2) = pts(i, 0);
+  return s;
+}
+} // namespace
+
 // The two-vertices-at-a-time SSE2 geometry pass equals the scalar code bit for bit in every
 // field, including the vertices that fall back to it (collinear neighbours, angles outside the
 // series) next to vertices that do not, and the odd last vertex of a range.
@@ -257,11 +284,7 @@ TEST(SimplexGeometry, PairedPassIsBitIdenticalToScalar) {
   // noise folds vertices over (libm angles) beside vertices on the series.
   std::mt19937 rng(2024);
   for (const double noise : {0.0005, 0.004, 0.05}) {
-    SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 4));
-    std::normal_distribution<double> nd(0.0, noise);
-    for (auto& p : s.points)
-      p = Vec3d(-800 + 40 * p.x(), 1200 + 25 * p.y(), 3e3 + 60 * p.z()) +
-          40.0 * Vec3d(nd(rng), nd(rng), nd(rng));
+    const SimplexMesh s = perturbed_sphere(rng, noise);
     const auto n = check_against_scalar(s, "perturbed, noise " + std::to_string(noise));
     std::printf("perturbed, noise %g: %d series, %d libm angle, %d degenerate\n", noise, n.series,
                 n.libm_angle, n.degenerate);
@@ -270,17 +293,8 @@ TEST(SimplexGeometry, PairedPassIsBitIdenticalToScalar) {
       EXPECT_GT(n.libm_angle, 10) << "the noisy mesh must exercise the fallback";
     }
   }
-  // Collinear and coincident neighbour triples at even and odd vertices, alone in their pair and
-  // in pairs of two degenerate vertices.
-  SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d(1, 2, 3), 5.0, 4));
-  const auto pts = [&](std::size_t i, int k) -> Vec3d& {
-    return s.points[static_cast<std::size_t>(s.neighbors[i][static_cast<std::size_t>(k)])];
-  };
-  for (const std::size_t i : {std::size_t{10}, std::size_t{41}, std::size_t{100}}) // collinear
-    pts(i, 2) = 0.25 * pts(i, 0) + 0.75 * pts(i, 1);
-  for (const std::size_t i : {std::size_t{150}, std::size_t{151}}) // coincident: w = 0 exactly
-    pts(i, 1) = pts(i, 2) = pts(i, 0);
-  const auto n = check_against_scalar(s, "degenerate neighbours");
+  // Collinear and coincident neighbour triples.
+  const auto n = check_against_scalar(degenerate_sphere(), "degenerate neighbours");
   std::printf("degenerate neighbours: %d series, %d libm angle, %d degenerate\n", n.series,
               n.libm_angle, n.degenerate);
   EXPECT_GE(n.degenerate, 5);
@@ -347,26 +361,14 @@ TEST(SimplexInternalForces, PairedPassIsBitIdenticalToScalar) {
   }
   std::mt19937 rng(7);
   for (const double noise : {0.004, 0.08}) {
-    SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 1.0, 4));
-    std::normal_distribution<double> nd(0.0, noise);
-    for (auto& p : s.points)
-      p = Vec3d(-800 + 40 * p.x(), 1200 + 25 * p.y(), 3e3 + 60 * p.z()) +
-          40.0 * Vec3d(nd(rng), nd(rng), nd(rng));
+    const SimplexMesh s = perturbed_sphere(rng, noise);
     const int fb = check_internal_against_scalar(s, "perturbed, noise " + std::to_string(noise));
     std::printf("perturbed, noise %g: %d need the fallback\n", noise, fb);
     if (noise > 0.05) {
       EXPECT_GT(fb, 0) << "the noisy mesh must exercise the fallback";
     }
   }
-  SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d(1, 2, 3), 5.0, 4));
-  const auto pts = [&](std::size_t i, int k) -> Vec3d& {
-    return s.points[static_cast<std::size_t>(s.neighbors[i][static_cast<std::size_t>(k)])];
-  };
-  for (const std::size_t i : {std::size_t{10}, std::size_t{41}, std::size_t{100}}) // collinear
-    pts(i, 2) = 0.25 * pts(i, 0) + 0.75 * pts(i, 1);
-  for (const std::size_t i : {std::size_t{150}, std::size_t{151}}) // coincident
-    pts(i, 1) = pts(i, 2) = pts(i, 0);
-  EXPECT_GT(check_internal_against_scalar(s, "degenerate neighbours"), 0);
+  EXPECT_GT(check_internal_against_scalar(degenerate_sphere(), "degenerate neighbours"), 0);
 }
 
 // The two-vertices-at-a-time explicit update equals the scalar one bit for bit: positions and
