@@ -106,7 +106,7 @@ SimplexSegmentResult simplex_segment(const Image<float>& image, SimplexMesh mesh
       dl.iterations = std::max(1, d.iterations - final_iters);
       // The new deformer starts from rest. Carrying the previous positions through the
       // adaptation as well (new vertices taking their parents' mean velocity) was measured in
-      // the tests (session 5): adaptive brain Dice 0.9097 → 0.9075, prolate 0.9439 → 0.9433,
+      // the tests: adaptive brain Dice 0.9097 → 0.9075, prolate 0.9439 → 0.9433,
       // curvature-driven 0.9405 → 0.9379, area-driven 0.9204 → 0.9242; not kept.
       def = std::make_unique<SimplexDeformer>(mesh, force.get(), dl);
       SimplexMesh rm = mesh;
