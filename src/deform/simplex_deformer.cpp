@@ -127,6 +127,16 @@ constexpr std::int64_t kSweep = 128;
 } // namespace
 
 namespace detail {
+namespace {
+/// p + (nx − p) with the displacement clamped to `max_step` into out; returns its length.
+inline double clamped_move(const Vec3d& p, const Vec3d& nx, double max_step, Vec3d& out) {
+  Vec3d dp = nx - p;
+  const double len = dp.norm();
+  if (len > max_step) dp *= max_step / len;
+  out = p + dp;
+  return std::min(len, max_step);
+}
+} // namespace
 
 StepLengths explicit_update_range_scalar(const Vec3d* points, const Vec3d* prev, const Vec3d* f_int,
                                          const Vec3d* f_ext, double damping, double alpha,
@@ -137,11 +147,7 @@ StepLengths explicit_update_range_scalar(const Vec3d* points, const Vec3d* prev,
     const Vec3d& p = points[i];
     const Vec3d local = alpha * f_int[i] + beta * f_ext[i];
     const Vec3d nx = p + (1 - damping) * (p - prev[i]) + local;
-    Vec3d dp = nx - p;
-    const double len = dp.norm();
-    if (len > max_step) dp *= max_step / len;
-    next[i] = p + dp;
-    const double l = std::min(len, max_step);
+    const double l = clamped_move(p, nx, max_step, next[i]);
     s.sum += l;
     s.max = std::max(s.max, l);
   }
@@ -275,12 +281,7 @@ DeformIteration SimplexDeformer::step() {
   next_.resize(n);
   // Clamps the displacement of vertex i to the max step; returns its length.
   const auto clamp_step = [&](std::size_t i, const Vec3d& nx, Vec3d& out) {
-    const Vec3d& p = mesh_.points[i];
-    Vec3d dp = nx - p;
-    const double len = dp.norm();
-    if (len > mstep) dp *= mstep / len;
-    out = p + dp;
-    return std::min(len, mstep);
+    return detail::clamped_move(mesh_.points[i], nx, mstep, out);
   };
   ChunkSums found, moved;
   if (!semi) {
