@@ -17,6 +17,8 @@
 //    ours_s, itk_s, iterations, ratio, and the Dice of both against the exact labels.
 //  - ConvergedSearch: ours only, the CPU µs of one gradient line search over the converged mesh
 //    (every vertex on the boundary: the search's late-iteration cost).
+//  - ThreadSpeedup: ours only, 1 against 2 threads, and the ceiling that two independent
+//    single-threaded copies running at once set on this machine (see there).
 //  - Phases: ours only, the CPU ms of each phase of a step (geometry, internal, external force)
 //    and of a whole step, to see where an iteration's time goes.
 // Wall seconds and process CPU seconds (ours_cpu_*, itk_cpu_*, cpu_ratio) are both reported: on
@@ -50,6 +52,7 @@
 #include <ctime>
 #include <map>
 #include <memory>
+#include <thread>
 #include <vector>
 
 using namespace anatomesh;
@@ -322,6 +325,48 @@ void BM_OursSteps(benchmark::State& s) {
   s.counters["ours_cpu_ms_it"] = 1e3 * median(co);
 }
 
+/// Our 2-thread speed-up against what this machine allows. Every iteration runs 20 steps from
+/// the initial sphere on 1 thread (t1), on 2 threads (t2), and as two single-threaded copies at
+/// once on two std::threads (each its own deformer on the same image; times ta, tb), so that slow
+/// drifts hit all three alike. speedup = t1 / t2. The copies share nothing but the image, the
+/// caches and the memory and never synchronise, so no 2-thread deformer doing the same work can
+/// beat them: copies_ceiling = t1 (1/ta + 1/tb) is the speed-up of ideally balanced work,
+/// copies_static = 2 t1 / max(ta, tb) that of two fixed halves. Medians over the iterations.
+void BM_ThreadSpeedup(benchmark::State& s) {
+  const int f = static_cast<int>(s.range(0));
+  const SimplexMesh init = initial_mesh(f);
+  constexpr int kIters = 20;
+  auto twenty = [&] {
+    SimplexDeformer ours(init, scene().search.get(), our_options(kIters));
+    const auto t0 = clock_type::now();
+    for (int k = 0; k < kIters; ++k)
+      ours.step();
+    return secs(t0, clock_type::now());
+  };
+  std::vector<double> t1, t2, bal, fixed;
+  for (auto _ : s) {
+    threads(1);
+    t1.push_back(twenty());
+    threads(2);
+    t2.push_back(twenty());
+    threads(1);
+    double ta = 0, tb = 0;
+    std::thread first([&] { ta = twenty(); });
+    std::thread second([&] { tb = twenty(); });
+    first.join();
+    second.join();
+    bal.push_back(t1.back() * (1 / ta + 1 / tb));
+    fixed.push_back(2 * t1.back() / std::max(ta, tb));
+    s.SetIterationTime(t1.back() + t2.back() + std::max(ta, tb));
+  }
+  s.counters["vertices"] = double(init.vertex_count());
+  s.counters["ours_1t_ms_it"] = 1e3 * median(t1) / kIters;
+  s.counters["ours_2t_ms_it"] = 1e3 * median(t2) / kIters;
+  s.counters["speedup"] = median(t1) / median(t2);
+  s.counters["copies_ceiling"] = median(bal);
+  s.counters["copies_static"] = median(fixed);
+}
+
 void BM_Convergence(benchmark::State& s) {
   const int f = static_cast<int>(s.range(0));
   threads(static_cast<int>(s.range(1)));
@@ -383,5 +428,13 @@ BENCHMARK(BM_Convergence)->Apply(args)->Iterations(3);
 BENCHMARK(BM_Phases)->Apply(args)->Iterations(3);
 BENCHMARK(BM_OursSteps)->Apply(args)->Iterations(5);
 BENCHMARK(BM_ConvergedSearch)->Apply(args)->Iterations(5);
+BENCHMARK(BM_ThreadSpeedup)
+    ->ArgName("freq")
+    ->Arg(10)
+    ->Arg(22)
+    ->Arg(45)
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(15);
 
 BENCHMARK_MAIN();

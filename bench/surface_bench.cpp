@@ -40,6 +40,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <thread>
 
 // vtkSMPTools.h of VTK 9.1 does not compile as C++20 (template-id constructors); only its
 // static Initialize(int) is needed, declared here as in that header.
@@ -218,13 +219,22 @@ std::size_t stream_count(const Input& in) {
 }
 
 /// Our 2-thread speed-up measured robustly: every iteration runs ours on 1 thread, then on 2,
-/// then the input stream (stream_count) on 1 and on 2, so that slow drifts of this shared
-/// machine hit all four alike; reports the medians and their ratios.
+/// then the input stream (stream_count) on 1 and on 2, then two single-threaded extractions of
+/// the same input at once on two std::threads (copies), so that slow drifts of this shared
+/// machine hit all alike; reports the medians and their ratios.
+///
+/// The copies bound what any 2-thread extraction can gain on this machine: they share nothing
+/// but the input, the caches and the memory, and need no synchronisation, so a parallel
+/// extraction doing the same work cannot beat them. copies_ceiling = t1 (1/ta + 1/tb), ta and
+/// tb the two copies' times, is the speed-up of ideally balanced work; copies_static =
+/// 2 t1 / max(ta, tb) that of two fixed halves. On the 2-vCPU test machine the two vCPUs run
+/// the copies at different speeds (one near the single-thread time, the other up to ~40 %
+/// slower: their shared last-level cache), so the ceiling there is well below 2.
 void thread_speedup(benchmark::State& state, const std::string& name) {
   Input& in = input(name);
   if (skip(state, in)) return;
   using clock = std::chrono::steady_clock;
-  std::vector<double> o1, o2, o2w, s1, s2;
+  std::vector<double> o1, o2, o2w, s1, s2, ceil_bal, ceil_static;
   std::size_t tris = 0, above = 0;
   auto timed = [](auto&& f) {
     const auto t0 = clock::now();
@@ -244,7 +254,21 @@ void thread_speedup(benchmark::State& state, const std::string& name) {
     o2w.push_back(timed(extract));
     o2.push_back(timed(extract));
     s2.push_back(timed([&] { above = stream_count(in); }));
-    state.SetIterationTime(o1.back() + o2.back() + s1.back() + s2.back());
+    anatomesh::set_threads(1);
+    double ta = 0, tb = 0;
+    auto copy = [&](double& t) {
+      t = timed([&] {
+        auto mesh = anatomesh::marching_cubes(in.image.cview(), in.iso, {.compute_normals = false, .slab_layers = 8});
+        benchmark::DoNotOptimize(mesh.points.data());
+      });
+    };
+    std::thread first(copy, std::ref(ta));
+    std::thread second(copy, std::ref(tb));
+    first.join();
+    second.join();
+    ceil_bal.push_back(o1.back() * (1 / ta + 1 / tb));
+    ceil_static.push_back(2 * o1.back() / std::max(ta, tb));
+    state.SetIterationTime(o1.back() + o2.back() + s1.back() + s2.back() + std::max(ta, tb));
   }
   anatomesh::set_threads(0);
   using anatomesh::bench::median;
@@ -255,6 +279,8 @@ void thread_speedup(benchmark::State& state, const std::string& name) {
   state.counters["stream_1t_ms"] = 1e3 * median(s1);
   state.counters["stream_2t_ms"] = 1e3 * median(s2);
   state.counters["stream_speedup"] = median(s1) / median(s2);
+  state.counters["copies_ceiling"] = median(ceil_bal);
+  state.counters["copies_static"] = median(ceil_static);
   state.counters["triangles"] = double(tris);
   benchmark::DoNotOptimize(above);
 }
