@@ -586,9 +586,14 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
   // Without the first stage the rows' choice waited on a miss of the 2 MB bit array.
   constexpr std::int64_t kAhead = 6, kFar = 14, kRing = 16;
   static_assert(kAhead < kFar && kFar < kRing);
+  // The brick test comes first, in the first stage: near_hot_ (one bit per brick of 4³ cells,
+  // 32 KB for 256³) stays in cache, and a line whose brick is not near a hot one is cold
+  // without reading the cell-resolution arrays at all (its vertex cell is not hot either: a
+  // brick's bit includes its own cells). Only the other lines request their words.
   struct LineStart {
     Vec3d x0, dx; ///< continuous index of the vertex, and of one step along its normal
     bool in;      ///< x0 inside the grid
+    bool near;    ///< where `in`: the brick of x0 is near a hot one (near_hot_)
     CellPos c0;   ///< where `in`: the cell of x0 (locate_cell), for its bits
   };
   std::array<LineStart, kRing> ring;
@@ -600,6 +605,14 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
     ls.dx = world_to_index_ * (opt_.step_mm * g.normal[vi]);
     ls.in = in_grid(ls.x0);
     if (!ls.in) return;
+    const auto ib = static_cast<std::int64_t>(ls.x0[0]) >> 2,
+               jb = static_cast<std::int64_t>(ls.x0[1]) >> 2,
+               kb = static_cast<std::int64_t>(ls.x0[2]) >> 2;
+    const auto q = static_cast<std::size_t>(
+        (std::min(kb, bricks_[2] - 1) * bricks_[1] + std::min(jb, bricks_[1] - 1)) * bricks_[0] +
+        std::min(ib, bricks_[0] - 1));
+    ls.near = ((near_hot_[q >> 6] >> (q & 63)) & 1u) != 0;
+    if (!ls.near) return;
     ls.c0 = locate_cell(s, ls.x0);
     const CellPos& c0 = ls.c0;
     const std::size_t w = cell_word(c0.i, c0.j, c0.k).first;
@@ -610,7 +623,7 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
     const LineStart& ls = ring[static_cast<std::size_t>(v % kRing)];
     const Vec3d& x = ls.x0;
     const Vec3d& d = ls.dx;
-    if (!ls.in) return;
+    if (!ls.in || !ls.near) return;
     const CellPos& c0 = ls.c0;
     if (!hot_cell(c0)) return;
     const auto rows = [&](const CellPos& c) {
@@ -643,20 +656,18 @@ void GradientSearch::compute_range(const SimplexMesh& mesh, const SimplexGeometr
     const LineStart& line = ring[static_cast<std::size_t>(ii % kRing)];
     const Vec3d& x0 = line.x0;
     const Vec3d& dxk = line.dx;
-    // The whole line cold: one or two lookups (see near_hot_, near_hot_cell_), the vertex cell's
-    // bits requested kFar vertices ahead. Only where that cell is not hot (where it is, as on a
-    // converged mesh, both dilated masks are set), and before the rest, which only the other
-    // lines need.
+    // The whole line cold: its brick's bit (near_hot_, read kFar vertices ahead), else, where
+    // the vertex cell is not hot (where it is, as on a converged mesh, both dilated masks are
+    // set), the cell-resolution mask (near_hot_cell_, its word requested kFar vertices ahead).
+    // Before the rest, which only the other lines need.
+    if (line.in && !line.near) {
+      f[i] = balloon;
+      continue;
+    }
     const bool hot_c0 = line.in && hot_cell(line.c0);
     if (line.in && !hot_c0) {
-      const auto ib = static_cast<std::int64_t>(x0[0]) >> 2,
-                 jb = static_cast<std::int64_t>(x0[1]) >> 2,
-                 kb = static_cast<std::int64_t>(x0[2]) >> 2;
-      const auto q = static_cast<std::size_t>(
-          (std::min(kb, bricks_[2] - 1) * bricks_[1] + std::min(jb, bricks_[1] - 1)) * bricks_[0] +
-          std::min(ib, bricks_[0] - 1));
       const auto [w, bit] = cell_word(line.c0.i, line.c0.j, line.c0.k);
-      if (!((near_hot_[q >> 6] >> (q & 63)) & 1u) || !((near_hot_cell_[w] >> bit) & 1u)) {
+      if (!((near_hot_cell_[w] >> bit) & 1u)) {
         f[i] = balloon;
         continue;
       }

@@ -295,6 +295,74 @@ TEST(GradientSearchExact, EqualsAPlainFloatScanBitForBit) {
   }
 }
 
+TEST(GradientSearchExact, BrickPruningOnALargeFieldEqualsAPlainScan) {
+  // On the small phantoms above nearly every brick is near the boundary, so the brick test that
+  // settles most lines of a real search (a mesh far from its boundary) rarely decides there.
+  // Here a sphere fills a fraction of a larger oblique field: deep inside it and towards the
+  // corners whole bricks are cold, and lines from 0 to 14 mm off the boundary cross from the
+  // brick-pruned band through the cell-pruned one into lines that sample. Bit for bit as above.
+  PhantomOptions po;
+  po.size = 96;
+  po.noise_sigma = 2.0;
+  po.seed = 5;
+  po.spacing = Vec3d(1.0, 0.9, 1.2);
+  po.direction = Eigen::AngleAxisd(0.4, Vec3d(2, 1, -1).normalized()).toRotationMatrix();
+  po.origin = Vec3d(7.0, -20.0, 3.0);
+  const Phantom ph = make_phantom(PhantomKind::sphere, po);
+  const VectorImage grad = gradient(ph.image.cview(), {.sigma_mm = 1.0});
+  const auto& geo = ph.image.geometry();
+  const auto S = geo.size[0];
+  const std::vector<std::int64_t> edge = boundary_voxels(ph);
+  ASSERT_FALSE(edge.empty());
+  std::mt19937_64 rng(17);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::normal_distribution<double> z(0.0, 1.0);
+  std::uniform_int_distribution<std::size_t> pick(0, edge.size() - 1);
+  constexpr std::size_t kN = 12000;
+  SimplexMesh mesh;
+  SimplexGeometry g;
+  mesh.points.resize(kN);
+  g.resize(kN);
+  for (std::size_t i = 0; i < kN; ++i) {
+    const Vec3d rnd = Vec3d(z(rng), z(rng), z(rng)).normalized();
+    if (i % 4 == 0) { // anywhere in (and a little beyond) the field of view
+      mesh.points[i] = geo.index_to_world(Vec3d((1.1 * u(rng) - 0.05) * double(S - 1),
+                                                (1.1 * u(rng) - 0.05) * double(S - 1),
+                                                (1.1 * u(rng) - 0.05) * double(S - 1)));
+    } else { // 0..14 mm off a boundary voxel
+      const auto v = edge[pick(rng)];
+      mesh.points[i] =
+          geo.index_to_world(Vec3d(double(v % S), double((v / S) % S), double(v / (S * S)))) +
+          14.0 * u(rng) * Vec3d(z(rng), z(rng), z(rng)).normalized();
+    }
+    g.normal[i] = rnd;
+  }
+  for (const GradientSearchOptions& opt :
+       {GradientSearchOptions{.range_mm = 3.0, .polarity = Polarity::bright, .balloon_mm = 1.0},
+        GradientSearchOptions{.range_mm = 6.0, .step_mm = 0.3, .polarity = Polarity::dark}}) {
+    const GradientSearch search(grad.c[0], grad.c[1], grad.c[2], opt);
+    const PlainScan plain(grad, nullptr);
+    std::vector<Vec3d> f;
+    std::vector<std::uint8_t> found;
+    search.compute(mesh, g, f, found);
+    int nfound = 0, differ = 0;
+    for (std::size_t i = 0; i < kN; ++i) {
+      Vec3d fr;
+      const bool fd = plain.force(search.options(), mesh.points[i], g.normal[i], fr);
+      nfound += fd;
+      if ((fd != (found[i] != 0) || f[i] != fr) && ++differ <= 3)
+        ADD_FAILURE() << "range " << opt.range_mm << ": line " << i << " found " << int(found[i])
+                      << " f (" << f[i].transpose() << "), plain scan " << fd << " ("
+                      << fr.transpose() << ")";
+    }
+    std::printf("range %.0f mm: %d of %zu lines found, %d differ\n", opt.range_mm, nfound, kN,
+                differ);
+    EXPECT_EQ(differ, 0);
+    EXPECT_GT(nfound, 1000);
+    EXPECT_LT(nfound, 6000);
+  }
+}
+
 TEST(GradientSearchPruning, AgreesWithABruteForceScanThroughItk) {
   const Phantom ph = oblique_phantom(48);
   const VectorImage grad = gradient(ph.image.cview(), {.sigma_mm = 1.0});
