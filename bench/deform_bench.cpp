@@ -9,7 +9,9 @@
 // ITK's (interleaved, so that load from the other engineers' processes hits both alike); the
 // counters are medians over the iterations:
 //  - PerIteration: 20 deformation iterations of each, from the initial sphere;
-//    ours_ms_it, itk_ms_it = milliseconds per iteration, ratio = itk / ours (> 1: we are faster).
+//    ours_ms_it, itk_ms_it = milliseconds per iteration, ratio = itk / ours (> 1: we are faster),
+//    ratio_paired = the median of the ratios of each pair (ours and ITK timed back to back; a
+//    small mesh runs several pairs per benchmark iteration, `pairs` in all).
 //    Our external force is a line search (±3 mm, 15 samples per vertex), ITK's one gradient
 //    lookup; PerIterationShortRange runs ours with ±0.5 mm (5 samples) to compare like with like.
 //  - Convergence: ours runs until its stopping rule holds (mean displacement < 0.02 mm for 3
@@ -181,31 +183,41 @@ void per_iteration(benchmark::State& s, const GradientSearch* search) {
   threads(static_cast<int>(s.range(1)));
   const SimplexMesh init = initial_mesh(f);
   constexpr int kIters = 20;
-  std::vector<double> to, tp, co, cp;
+  // Pairs (ours, then ITK) per benchmark iteration: about 20,000 vertices' worth, so that the
+  // small meshes, whose pair takes milliseconds, give enough pairs for steady medians.
+  const int pairs = std::max(1, 20000 / static_cast<int>(init.vertex_count()));
+  std::vector<double> to, tp, co, cp, rp;
   for (auto _ : s) {
-    SimplexDeformer ours(init, search, our_options(kIters));
-    const double c0 = cpu_now();
-    const auto t0 = clock_type::now();
-    for (int k = 0; k < kIters; ++k)
-      ours.step();
-    const auto t1 = clock_type::now();
-    const double c1 = cpu_now();
-    auto df = itk_filter(init, kIters);
-    const double c2 = cpu_now();
-    const auto t2 = clock_type::now();
-    df->Update();
-    const auto t3 = clock_type::now();
-    const double c3 = cpu_now();
-    to.push_back(secs(t0, t1) / kIters);
-    tp.push_back(secs(t2, t3) / kIters);
-    co.push_back((c1 - c0) / kIters);
-    cp.push_back((c3 - c2) / kIters);
-    s.SetIterationTime(secs(t0, t1) + secs(t2, t3));
+    double wall = 0;
+    for (int pair = 0; pair < pairs; ++pair) {
+      SimplexDeformer ours(init, search, our_options(kIters));
+      const double c0 = cpu_now();
+      const auto t0 = clock_type::now();
+      for (int k = 0; k < kIters; ++k)
+        ours.step();
+      const auto t1 = clock_type::now();
+      const double c1 = cpu_now();
+      auto df = itk_filter(init, kIters);
+      const double c2 = cpu_now();
+      const auto t2 = clock_type::now();
+      df->Update();
+      const auto t3 = clock_type::now();
+      const double c3 = cpu_now();
+      to.push_back(secs(t0, t1) / kIters);
+      tp.push_back(secs(t2, t3) / kIters);
+      co.push_back((c1 - c0) / kIters);
+      cp.push_back((c3 - c2) / kIters);
+      rp.push_back(tp.back() / to.back());
+      wall += secs(t0, t1) + secs(t2, t3);
+    }
+    s.SetIterationTime(wall);
   }
+  s.counters["pairs"] = double(to.size());
   s.counters["vertices"] = double(init.vertex_count());
   s.counters["ours_ms_it"] = 1e3 * median(to);
   s.counters["itk_ms_it"] = 1e3 * median(tp);
   s.counters["ratio"] = median(tp) / median(to);
+  s.counters["ratio_paired"] = median(rp);
   s.counters["ours_us_vertex_it"] = 1e6 * median(to) / double(init.vertex_count());
   s.counters["ours_cpu_ms_it"] = 1e3 * median(co);
   s.counters["itk_cpu_ms_it"] = 1e3 * median(cp);
