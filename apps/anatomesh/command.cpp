@@ -188,6 +188,11 @@ void Context::warn(const std::string& msg) const {
 
 void Context::check_output(const fs::path& path) const { check_output_path(path, options_.force); }
 
+void Context::check_output_with_sidecar(const fs::path& path) const {
+  check_output(path);
+  check_output(fs::path(path.string() + ".json"));
+}
+
 void Context::write_sidecar(const fs::path& output, const std::vector<fs::path>& inputs,
                             const nlohmann::json& parameters, const nlohmann::json& metrics,
                             const std::string& coordinate_system) const {

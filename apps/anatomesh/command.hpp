@@ -17,7 +17,8 @@
 ///   - time its phases with `auto t = ctx.time(Phase::read);` (scoped, accumulating), so that the
 ///     --json summary carries "seconds": {"read", "compute", "write"} and "threads";
 ///   - check outputs before computing (`ctx.check_output(path)`: refuses an existing file without
-///     --force), write them atomically (the io writers do; pass `.force = ctx.force()`), and write a
+///     --force; `ctx.check_output_with_sidecar(path)` for an output with a sidecar), write them
+///     atomically (the io writers do; pass `.force = ctx.force()`), and write a
 ///     provenance sidecar `<output>.json` with `ctx.write_sidecar(...)`;
 ///   - throw anatomesh::ParameterError / InputError / ... with a one-line message naming the
 ///     parameter (and its range) or the file. Never print the error yourself.
@@ -163,6 +164,9 @@ public:
   /// Refuses (IoError) an output whose folder is missing, or which exists without --force.
   /// Call for every output before the expensive work.
   void check_output(const std::filesystem::path& path) const;
+  /// check_output for `path` and for its provenance sidecar `<path>.json`: the sidecar is
+  /// written after the output, so an existing one must stop the command before either exists.
+  void check_output_with_sidecar(const std::filesystem::path& path) const;
 
   /// Writes the provenance sidecar `<output>.json` (command line, version, input SHA-256,
   /// parameters, coordinate system, metrics); honours --force.

@@ -3,6 +3,7 @@
 #include "anatomesh/io/image_io.hpp"
 #include "anatomesh/io/mesh_io.hpp"
 #include "anatomesh/mesh/shapes.hpp"
+
 #include "itk_geometry_ref.hpp"
 #include "support/paths.hpp"
 
@@ -16,6 +17,7 @@
 #include <regex>
 #include <set>
 #include <sstream>
+#include <vector>
 
 namespace fs = std::filesystem;
 
@@ -392,6 +394,61 @@ TEST(CliExitCodes, ExistingOutputWithoutForceIsUntouched) {
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(slurp(out), "keep me");
   EXPECT_EQ(geometry(read_image(out)).size[0], 8);
+}
+
+TEST(CliExitCodes, ExistingSidecarStopsTheCommandBeforeAnyOutput) {
+  // Each output's provenance sidecar <output>.json is written after the output itself: an
+  // existing sidecar (without --force) must be refused before anything is written, or the
+  // command would fail leaving its output behind.
+  const auto dir = test::scratch_dir("CliSidecarFirst");
+  const auto img = dir / "p.nii.gz", lab = dir / "p_labels.nii.gz";
+  ASSERT_EQ(
+      run_cli("phantom sphere " + q(img) + " --size 24 --labels " + q(lab) + " --quiet").exit_code,
+      0);
+  auto stale = [](const fs::path& p) {
+    std::ofstream f(p);
+    f << "{}";
+  };
+  auto expect_refused = [&](const std::string& args, const fs::path& sidecar,
+                            const std::vector<fs::path>& never) {
+    stale(sidecar);
+    const auto r = run_cli(args);
+    EXPECT_EQ(r.exit_code, 1) << args << "\n" << r.err;
+    EXPECT_EQ(count_lines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find(sidecar.filename().string()), std::string::npos) << r.err;
+    for (const auto& p : never)
+      EXPECT_FALSE(fs::exists(p)) << args << ": " << p;
+    EXPECT_EQ(slurp(sidecar), "{}");
+    expect_no_temp_files(dir);
+    fs::remove(sidecar);
+  };
+  // surface: the mesh's own sidecar, and the sidecar of one per-label file of --split
+  const auto mesh = dir / "s.vtp";
+  expect_refused("surface " + q(img) + " " + q(mesh) + " --iso 50 --quiet", dir / "s.vtp.json",
+                 {mesh});
+  fs::create_directories(dir / "split");
+  expect_refused("surface " + q(lab) + " " + q(mesh) + " --labels all --split " + q(dir / "split") +
+                     " --quiet",
+                 dir / "split" / "s_1.vtp.json", {mesh, dir / "split" / "s_1.vtp"});
+  // phantom: the label map's sidecar stops the image too
+  const auto img2 = dir / "q.nii.gz", lab2 = dir / "q_labels.nii.gz";
+  expect_refused("phantom sphere " + q(img2) + " --size 8 --labels " + q(lab2) + " --quiet",
+                 dir / "q_labels.nii.gz.json", {img2, lab2});
+  // segment em: an existing probability map (no sidecar of its own) stops the gain field, the
+  // corrected image, the other maps and the labels
+  const auto em = dir / "em.nii.gz", bias = dir / "bias.nii.gz", prob = dir / "prob_";
+  const std::string em_args = "segment em " + q(img) + " " + q(em) + " --classes 2 --bias-field " +
+                              q(bias) + " --probabilities " + q(prob) + " --quiet";
+  expect_refused(em_args, dir / "prob_2.nii.gz", {em, bias, dir / "prob_1.nii.gz"});
+  expect_refused(em_args, dir / "em.nii.gz.json",
+                 {em, bias, dir / "prob_1.nii.gz", dir / "prob_2.nii.gz"});
+  // and with nothing in the way, every output and sidecar is written
+  const auto r = run_cli("surface " + q(lab) + " " + q(mesh) + " --labels all --split " +
+                         q(dir / "split") + " --quiet");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  for (const auto& p : {mesh, fs::path(mesh.string() + ".json"), dir / "split" / "s_1.vtp",
+                        dir / "split" / "s_1.vtp.json"})
+    EXPECT_TRUE(fs::exists(p)) << p;
 }
 
 TEST(CliExitCodes, TruncatedInputLeavesNoPartialOutput) {

@@ -27,8 +27,7 @@ public:
   }
 
   void run(Context& ctx) override {
-    ctx.check_output(out_);
-    ctx.check_output(fs::path(out_ + ".json"));
+    ctx.check_output_with_sidecar(out_);
     Image<float> in;
     {
       auto t = ctx.time(Phase::read);

@@ -56,8 +56,7 @@ public:
       throw ParameterError("--pixel-type applies to images only");
     std::optional<PixelType> target;
     if (!pixel_type_.empty()) target = parse_pixel_type(pixel_type_, "--pixel-type");
-    ctx.check_output(out_);
-    ctx.check_output(fs::path(out_ + ".json"));
+    ctx.check_output_with_sidecar(out_);
 
     nlohmann::json j = ctx.summary();
     j["input"] = in_;

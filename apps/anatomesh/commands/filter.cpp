@@ -78,8 +78,7 @@ public:
     std::error_code ec;
     if (!fs::exists(in_, ec)) throw IoError("'" + in_ + "' does not exist");
     check_options();
-    ctx.check_output(out_);
-    ctx.check_output(fs::path(out_ + ".json"));
+    ctx.check_output_with_sidecar(out_);
     AnyImage img;
     {
       auto t = ctx.time(Phase::read);

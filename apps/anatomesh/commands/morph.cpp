@@ -39,8 +39,7 @@ public:
     if (!ball && radius_) throw ParameterError("--radius does not apply to 'morph " + op_ + "'");
     if (ball && connectivity_)
       throw ParameterError("--connectivity does not apply to 'morph " + op_ + "'");
-    ctx.check_output(out_);
-    ctx.check_output(fs::path(out_ + ".json"));
+    ctx.check_output_with_sidecar(out_);
     AnyImage img;
     {
       auto t = ctx.time(Phase::read);

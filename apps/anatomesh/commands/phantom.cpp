@@ -63,11 +63,9 @@ public:
     o.frames = frames_;
     o.planes = planes_;
 
-    ctx.check_output(out_);
-    ctx.check_output(fs::path(out_ + ".json"));
+    ctx.check_output_with_sidecar(out_);
     if (!labels_.empty()) {
-      ctx.check_output(labels_);
-      ctx.check_output(fs::path(labels_ + ".json"));
+      ctx.check_output_with_sidecar(labels_);
       if (fs::absolute(labels_) == fs::absolute(out_))
         throw ParameterError("--labels must name a different file than OUT");
     }

@@ -128,10 +128,12 @@ public:
       run_simplex(ctx, simplex_args_);
       return;
     }
-    ctx.check_output(out_);
-    ctx.check_output(fs::path(out_ + ".json"));
+    ctx.check_output_with_sidecar(out_);
     for (const auto* p : {&bias_out_, &corrected_out_})
       if (!p->empty()) ctx.check_output(*p);
+    if (em_->parsed() && !prob_prefix_.empty())
+      for (int k = 1; k <= std::min(classes_, 16); ++k)
+        ctx.check_output(prob_file(k)); // 2..16 checked later
     Image<float> img;
     {
       auto t = ctx.time(Phase::read);
@@ -263,10 +265,13 @@ private:
     if (!corrected_out_.empty())
       write_image(AnyImage(r.corrected), corrected_out_, {.force = ctx.force()});
     for (std::size_t k = 0; k < r.probabilities.size(); ++k)
-      write_image(AnyImage(r.probabilities[k]), prob_prefix_ + std::to_string(k + 1) + ".nii.gz",
+      write_image(AnyImage(r.probabilities[k]), prob_file(static_cast<int>(k) + 1),
                   {.force = ctx.force()});
     out = std::move(r.labels);
   }
+
+  /// The probability map of class k (1-based) for --probabilities PREFIX.
+  std::string prob_file(int k) const { return prob_prefix_ + std::to_string(k) + ".nii.gz"; }
 
   CLI::App *threshold_ = nullptr, *grow_ = nullptr, *confidence_ = nullptr, *em_ = nullptr,
            *simplex_ = nullptr;

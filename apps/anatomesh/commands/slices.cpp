@@ -57,8 +57,7 @@ public:
       for (auto& ch : ext) ch = char(std::tolower(static_cast<unsigned char>(ch)));
       if (ext != ".png") throw ParameterError("OUT '" + out_ + "' must be a .png file");
     }
-    ctx.check_output(out_);
-    ctx.check_output(fs::path(out_ + ".json"));
+    ctx.check_output_with_sidecar(out_);
 
     Image<float> img;
     Image<std::int32_t> lab;

@@ -210,7 +210,7 @@ public:
   }
 
   void run(Context& ctx) override {
-    ctx.check_output(out_);
+    ctx.check_output_with_sidecar(out_);
     const bool label_input = label_.has_value() || labels_.has_value();
     // Options that do not go together are refused before the image is read.
     if (labels_) {
@@ -388,7 +388,8 @@ private:
         files.push_back(std::move(p));
       }
       if (fs::is_directory(split_))
-        for (const auto& p : files) ctx.check_output(p);
+        for (const auto& p : files)
+          ctx.check_output_with_sidecar(p);
     }
     if (!keeps_attributes(out_))
       ctx.warn("'" + out_ + "' cannot store the face attributes label_high/label_low; write .vtp "
