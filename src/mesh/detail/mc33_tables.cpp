@@ -413,9 +413,13 @@ int face_mask(const double b[8], int cube_case) {
   return mask;
 }
 
-void interior_components(const double b[8], int comp[8]) {
+namespace {
+/// The z-sweep's events in [0, 1], sorted: 0, the crossings of the four vertical edges, the
+/// roots of the slice's saddle discriminant D(t) = q0 q2 − q1 q3 (q_c = b[c] + (b[c + 4] −
+/// b[c]) t), and 1. Between two events neither the signs of the slice's corners nor the saddle
+/// decision change. Returns their count (at most 8).
+int sweep_events(const double b[8], double events[16]) {
   // Sweep in z: slice corners 0..3 (bottom order) interpolate b[c] and b[c + 4].
-  double events[16];
   int ne = 0;
   events[ne++] = 0.0;
   for (int c = 0; c < 4; ++c) {
@@ -456,6 +460,64 @@ void interior_components(const double b[8], int comp[8]) {
   }
   events[ne++] = 1.0;
   std::sort(events, events + ne);
+  return ne;
+}
+
+/// The signs of the slice at height t (q_c > 0), the four corners' values in q.
+void slice_at(const double b[8], double t, double q[4], int s[4]) {
+  for (int c = 0; c < 4; ++c) {
+    q[c] = b[c] + (b[c + 4] - b[c]) * t;
+    s[c] = q[c] > 0 ? 1 : -1;
+  }
+}
+} // namespace
+
+void interior_components(const double b[8], int comp[8]) {
+  // The reference's graph (interior_components_reference) has a node per slice corner and
+  // interval; a corner's nodes of equal sign in consecutive intervals are joined. q_c is
+  // linear in t and its rounded value monotone, so along a vertical edge the sign changes at
+  // most once: the edge's nodes form at most two runs, each joined in itself. Here each run is
+  // one node (corner c, run r: id c + 4 r; r = 1 once the sign differs from the first
+  // interval's) and only the slice's own links are made, between the runs alive in that
+  // interval. The bottom corner c is run 0 of edge c, the top corner c + 4 the run of the last
+  // interval: the same partition of the eight corners as the reference, in a fifth of the
+  // nodes and unions.
+  double events[16];
+  const int ne = sweep_events(b, events);
+  SmallSets<8> sets;
+  int first[4] = {0, 0, 0, 0}, run[4] = {0, 1, 2, 3};
+  bool any = false;
+  for (int k = 0; k + 1 < ne; ++k) {
+    if (!(events[k + 1] > events[k])) continue;
+    const double t = 0.5 * (events[k] + events[k + 1]);
+    double q[4];
+    int s[4];
+    slice_at(b, t, q, s);
+    if (!any) std::copy(s, s + 4, first);
+    any = true;
+    for (int c = 0; c < 4; ++c)
+      run[c] = c + (s[c] != first[c] ? 4 : 0);
+    for (int c = 0; c < 4; ++c)
+      if (s[c] == s[(c + 1) % 4]) sets.unite(run[c], run[(c + 1) % 4]);
+    if (s[0] == s[2] && s[1] == s[3] && s[0] != s[1]) {
+      const double d02 = q[0] * q[2], d13 = q[1] * q[3];
+      const bool join_pos = s[0] > 0 ? d02 > d13 : d13 > d02;
+      if ((s[0] > 0) == join_pos)
+        sets.unite(run[0], run[2]);
+      else
+        sets.unite(run[1], run[3]);
+    }
+  }
+  for (int c = 0; c < 4; ++c) {
+    comp[c] = sets.find(c);
+    comp[c + 4] = sets.find(run[c]);
+  }
+}
+
+void interior_components_reference(const double b[8], int comp[8]) {
+  // Sweep in z: slice corners 0..3 (bottom order) interpolate b[c] and b[c + 4].
+  double events[16];
+  const int ne = sweep_events(b, events);
   // nodes: 8 cube corners + 4 per interval (at most 7 intervals)
   SmallSets<8 + 4 * 8> sets;
   int prev_sign[4] = {0, 0, 0, 0};
@@ -465,10 +527,7 @@ void interior_components(const double b[8], int comp[8]) {
     const double t = 0.5 * (events[k] + events[k + 1]);
     double q[4];
     int s[4];
-    for (int c = 0; c < 4; ++c) {
-      q[c] = b[c] + (b[c + 4] - b[c]) * t;
-      s[c] = q[c] > 0 ? 1 : -1;
-    }
+    slice_at(b, t, q, s);
     const int base = 8 + 4 * intervals;
     for (int c = 0; c < 4; ++c) {
       if (s[c] == s[(c + 1) % 4]) sets.unite(base + c, base + (c + 1) % 4);

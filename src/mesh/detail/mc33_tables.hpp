@@ -87,4 +87,8 @@ bool cell_triangles(const double b[8], int cube_case, std::vector<LocalTri>& out
 /// share an id.
 void interior_components(const double b[8], int comp[8]);
 
+/// The same partition from the plain graph of the z-sweep (a node per slice corner and
+/// interval): the reference that interior_components is tested against.
+void interior_components_reference(const double b[8], int comp[8]);
+
 } // namespace anatomesh::detail::mc33
