@@ -50,6 +50,7 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <chrono>
 #include <ctime>
 #include <map>
@@ -348,8 +349,14 @@ void BM_ThreadSpeedup(benchmark::State& s) {
   const int f = static_cast<int>(s.range(0));
   const SimplexMesh init = initial_mesh(f);
   constexpr int kIters = 20;
-  auto twenty = [&] {
+  // `ready`: the copies start their clocks together, once both deformers are made and both
+  // threads run (on a 2-vCPU machine a thread may wait a while for the other vCPU).
+  std::atomic<int> ready{0};
+  auto twenty = [&](int together) {
     SimplexDeformer ours(init, scene().search.get(), our_options(kIters));
+    ++ready;
+    while (ready.load() < together) {
+    }
     const auto t0 = clock_type::now();
     for (int k = 0; k < kIters; ++k)
       ours.step();
@@ -358,13 +365,14 @@ void BM_ThreadSpeedup(benchmark::State& s) {
   std::vector<double> t1, t2, bal, fixed;
   for (auto _ : s) {
     threads(1);
-    t1.push_back(twenty());
+    t1.push_back(twenty(0));
     threads(2);
-    t2.push_back(twenty());
+    t2.push_back(twenty(0));
     threads(1);
     double ta = 0, tb = 0;
-    std::thread first([&] { ta = twenty(); });
-    std::thread second([&] { tb = twenty(); });
+    ready = 0;
+    std::thread first([&] { ta = twenty(2); });
+    std::thread second([&] { tb = twenty(2); });
     first.join();
     second.join();
     bal.push_back(t1.back() * (1 / ta + 1 / tb));
