@@ -481,10 +481,22 @@ void interior_components(const double b[8], int comp[8]) {
   // interval's) and only the slice's own links are made, between the runs alive in that
   // interval. The bottom corner c is run 0 of edge c, the top corner c + 4 the run of the last
   // interval: the same partition of the eight corners as the reference, in a fifth of the
-  // nodes and unions.
+  // nodes and unions. comp holds component labels 0..7.
   double events[16];
   const int ne = sweep_events(b, events);
-  SmallSets<8> sets;
+  // The eight run nodes' component labels, one byte each in a register (node x: byte x), so
+  // that a union relabels with a few word operations instead of chasing parents in memory.
+  constexpr std::uint64_t kOnes = 0x0101010101010101ull, kLow7 = 0x7f7f7f7f7f7f7f7full;
+  std::uint64_t label = 0x0706050403020100ull;
+  const auto of = [&](int x) { return (label >> (8 * x)) & 0xff; };
+  const auto unite = [&](int x, int y) {
+    const std::uint64_t lx = of(x), ly = of(y);
+    if (lx == ly) return;
+    const std::uint64_t d = label ^ (ly * kOnes); // zero bytes: the nodes labelled ly
+    const std::uint64_t zero = ~(((d & kLow7) + kLow7) | d | kLow7); // 0x80 in each zero byte
+    const std::uint64_t bytes = (zero >> 7) * 0xff;
+    label = (label & ~bytes) | ((lx * kOnes) & bytes);
+  };
   int first[4] = {0, 0, 0, 0}, run[4] = {0, 1, 2, 3};
   bool any = false;
   for (int k = 0; k + 1 < ne; ++k) {
@@ -498,19 +510,19 @@ void interior_components(const double b[8], int comp[8]) {
     for (int c = 0; c < 4; ++c)
       run[c] = c + (s[c] != first[c] ? 4 : 0);
     for (int c = 0; c < 4; ++c)
-      if (s[c] == s[(c + 1) % 4]) sets.unite(run[c], run[(c + 1) % 4]);
+      if (s[c] == s[(c + 1) % 4]) unite(run[c], run[(c + 1) % 4]);
     if (s[0] == s[2] && s[1] == s[3] && s[0] != s[1]) {
       const double d02 = q[0] * q[2], d13 = q[1] * q[3];
       const bool join_pos = s[0] > 0 ? d02 > d13 : d13 > d02;
       if ((s[0] > 0) == join_pos)
-        sets.unite(run[0], run[2]);
+        unite(run[0], run[2]);
       else
-        sets.unite(run[1], run[3]);
+        unite(run[1], run[3]);
     }
   }
   for (int c = 0; c < 4; ++c) {
-    comp[c] = sets.find(c);
-    comp[c + 4] = sets.find(run[c]);
+    comp[c] = static_cast<int>(of(c));
+    comp[c + 4] = static_cast<int>(of(run[c]));
   }
 }
 
@@ -630,36 +642,81 @@ bool zipper_from(const P3* pos, const std::vector<std::int8_t>& a,
                  std::vector<LocalTri>& out) {
   const int p = static_cast<int>(a.size()), q = static_cast<int>(bl.size());
   if (p > 12 || q > 12) return false;
-  auto tri_ok = [&](int x, int y, int z) {
-    return view == nullptr || side(pos[x], pos[y], pos[z], *view) == want;
+  // Fixed-size buffers and no integer division in the programme: this runs for every viewpoint
+  // and ring that choose_tube tries (hundreds of times for a cell with a tunnel). Every start
+  // offset of b meets the same vertex pairs and triangles again, so the diagonal lengths,
+  // refusals and facing tests are memoised by loop position (ai into a, bj into br), each
+  // computed once, when first needed, by the same expression.
+  std::array<std::int8_t, 12> br{};
+  std::copy(bl.rbegin(), bl.rend(), br.begin());
+  int ai_of[13], bj_of[13]; // loop positions of A(i) = a[i mod p] and B(j) = br[(j + off) mod q]
+  for (int i = 0; i <= p; ++i)
+    ai_of[i] = i % p;
+  double len_m[12][12];
+  std::int8_t refused_m[12][12], a_step_m[12][12], b_step_m[12][12]; // -1: not yet known
+  for (int i = 0; i < p; ++i) {
+    std::fill(len_m[i], len_m[i] + q, -1.0);
+    std::fill(refused_m[i], refused_m[i] + q, std::int8_t{-1});
+    std::fill(a_step_m[i], a_step_m[i] + q, std::int8_t{-1});
+    std::fill(b_step_m[i], b_step_m[i] + q, std::int8_t{-1});
+  }
+  const auto id_a = [&](int ai) { return static_cast<int>(a[static_cast<std::size_t>(ai)]); };
+  const auto id_b = [&](int bj) { return static_cast<int>(br[static_cast<std::size_t>(bj)]); };
+  const auto memo = [](std::int8_t& m, auto&& f) {
+    if (m < 0) m = f() ? 1 : 0;
+    return m != 0;
   };
-  auto len = [&](int x, int y) { return std::sqrt(norm2(pos[x] - pos[y])); };
-  auto refused = [&](int x, int y) {
-    return chords == Chords::upper ? share_lower_face(x, y) : share_face(x, y);
+  const auto len = [&](int ai, int bj) {
+    double& m = len_m[ai][bj];
+    if (m < 0) m = std::sqrt(norm2(pos[id_a(ai)] - pos[id_b(bj)]));
+    return m;
   };
-  const std::vector<std::int8_t> br(bl.rbegin(), bl.rend());
-  auto A = [&](int i) { return static_cast<int>(a[static_cast<std::size_t>(i % p)]); };
+  const auto refused = [&](int ai, int bj) {
+    return memo(refused_m[ai][bj], [&] {
+      return chords == Chords::upper ? share_lower_face(id_a(ai), id_b(bj))
+                                     : share_face(id_a(ai), id_b(bj));
+    });
+  };
+  // the a-step triangle (a[ai − 1], a[ai], br[bj]) and the b-step one (br[bj], br[bj − 1], a[ai])
+  // face `want` as seen from the viewpoint
+  const auto a_step_ok = [&](int ai, int bj) {
+    return view == nullptr || memo(a_step_m[ai][bj], [&] {
+             return side(pos[id_a(ai == 0 ? p - 1 : ai - 1)], pos[id_a(ai)], pos[id_b(bj)],
+                         *view) == want;
+           });
+  };
+  const auto b_step_ok = [&](int ai, int bj) {
+    return view == nullptr || memo(b_step_m[ai][bj], [&] {
+             return side(pos[id_b(bj)], pos[id_b(bj == 0 ? q - 1 : bj - 1)], pos[id_a(ai)],
+                         *view) == want;
+           });
+  };
   double best = 1e300;
-  std::vector<LocalTri> best_tris;
+  std::array<LocalTri, 24> best_tris{}, tris{}; // a zipper has p + q ≤ 24 triangles
+  int best_n = 0;
   constexpr double kInf = 1e300;
   for (int off = 0; off < q; ++off) {
-    auto B = [&](int j) { return static_cast<int>(br[static_cast<std::size_t>((j + off) % q)]); };
-    if (refused(A(0), B(0))) continue;
+    for (int j = 0; j <= q; ++j)
+      bj_of[j] = (j + off) % q;
+    if (refused(0, bj_of[0])) continue;
     double cost[13][13];
     std::int8_t from[13][13]; // 1: reached by an a-step, 2: by a b-step
-    for (auto& r : cost) std::fill(std::begin(r), std::end(r), kInf);
-    cost[0][0] = len(A(0), B(0));
+    for (int i = 0; i <= p; ++i)
+      std::fill(cost[i], cost[i] + q + 1, kInf);
+    cost[0][0] = len(0, bj_of[0]);
     bool alive = true; // some state of the previous row is reachable
     for (int i = 0; i <= p && alive; ++i) {
       alive = i == 0;
+      const int ai = ai_of[i];
       for (int j = 0; j <= q; ++j) {
         if (i == 0 && j == 0) continue;
-        const bool diag_ok = (i == p && j == q) || !refused(A(i), B(j));
+        const int bj = bj_of[j];
+        const bool diag_ok = (i == p && j == q) || !refused(ai, bj);
         double c1 = kInf, c2 = kInf;
-        if (i > 0 && cost[i - 1][j] < kInf && tri_ok(A(i - 1), A(i), B(j))) c1 = cost[i - 1][j];
-        if (j > 0 && cost[i][j - 1] < kInf && tri_ok(B(j), B(j - 1), A(i))) c2 = cost[i][j - 1];
+        if (i > 0 && cost[i - 1][j] < kInf && a_step_ok(ai, bj)) c1 = cost[i - 1][j];
+        if (j > 0 && cost[i][j - 1] < kInf && b_step_ok(ai, bj)) c2 = cost[i][j - 1];
         if (!diag_ok || (c1 == kInf && c2 == kInf)) continue;
-        const double d = (i == p && j == q) ? 0.0 : len(A(i), B(j));
+        const double d = (i == p && j == q) ? 0.0 : len(ai, bj);
         if (c1 <= c2) {
           cost[i][j] = c1 + d;
           from[i][j] = 1;
@@ -672,33 +729,34 @@ bool zipper_from(const P3* pos, const std::vector<std::int8_t>& a,
     }
     if (!(cost[p][q] < best)) continue;
     // walk back; reject paths that repeat a diagonal (the tube would pinch)
-    std::vector<LocalTri> tris;
+    int n = 0;
     std::array<bool, 13 * 13> seen{};
     bool simple = true;
     int i = p, j = q;
+    const auto A = [&](int k) { return static_cast<std::int8_t>(id_a(ai_of[k])); };
+    const auto B = [&](int k) { return static_cast<std::int8_t>(id_b(bj_of[k])); };
     while (i > 0 || j > 0) {
       if (i < p || j < q) {
-        bool& d = seen[static_cast<std::size_t>((i % p) * 13 + (j % q))];
+        bool& d = seen[static_cast<std::size_t>(ai_of[i] * 13 + (j == q ? 0 : j))];
         if (d) simple = false;
         d = true;
       }
       if (from[i][j] == 1) {
-        tris.push_back({static_cast<std::int8_t>(A(i - 1)), static_cast<std::int8_t>(A(i)),
-                        static_cast<std::int8_t>(B(j))});
+        tris[static_cast<std::size_t>(n++)] = {A(i - 1), A(i), B(j)};
         --i;
       } else {
-        tris.push_back({static_cast<std::int8_t>(B(j)), static_cast<std::int8_t>(B(j - 1)),
-                        static_cast<std::int8_t>(A(i))});
+        tris[static_cast<std::size_t>(n++)] = {B(j), B(j - 1), A(i)};
         --j;
       }
     }
     if (seen[0]) simple = false;
     if (!simple) continue;
     best = cost[p][q];
-    best_tris = std::move(tris);
+    best_tris = tris;
+    best_n = n;
   }
-  if (best_tris.empty()) return false;
-  out.insert(out.end(), best_tris.rbegin(), best_tris.rend());
+  if (best_n == 0) return false;
+  out.insert(out.end(), std::make_reverse_iterator(best_tris.begin() + best_n), best_tris.rend());
   return true;
 }
 
