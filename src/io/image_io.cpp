@@ -620,12 +620,17 @@ AnyImage read_image(const fs::path& path, const ImageReadOptions& opt) {
   return std::move(read_image_ex(path, opt).image);
 }
 
-void write_image(const AnyImage& image, const fs::path& path, const ImageWriteOptions& opt) {
+void check_image_output_format(const fs::path& path) {
   const Format f = format_of(path);
   if (f == Format::unknown || f == Format::dicom)
     throw FormatError("cannot write " + quoted(path) +
                       ": unknown or unsupported output format (known: .nii, .nii.gz, .nrrd, .nhdr, "
                       ".mha, .mhd, .png, .tif, .tiff)");
+}
+
+void write_image(const AnyImage& image, const fs::path& path, const ImageWriteOptions& opt) {
+  check_image_output_format(path);
+  const Format f = format_of(path);
   const ImageGeometry& g = geometry(image);
   const PixelType pt = pixel_type(image);
   if (f == Format::png) {

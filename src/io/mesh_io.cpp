@@ -585,11 +585,15 @@ TriMesh read_mesh(const fs::path& path, const MeshReadOptions& options) {
   return read_mesh_ex(path, options).mesh;
 }
 
-void write_mesh(const TriMesh& mesh, const fs::path& path, const MeshWriteOptions& options) {
-  const std::string ext = lower_extension(path);
+void check_mesh_output_format(const fs::path& path) {
   if (!is_mesh_path(path))
-    throw FormatError(quoted(path) + ": unknown mesh extension '" + ext + "' (known: " + kKnown +
-                      ")");
+    throw FormatError(quoted(path) + ": unknown mesh extension '" + lower_extension(path) +
+                      "' (known: " + kKnown + ")");
+}
+
+void write_mesh(const TriMesh& mesh, const fs::path& path, const MeshWriteOptions& options) {
+  check_mesh_output_format(path);
+  const std::string ext = lower_extension(path);
   mesh.validate("mesh to write to " + quoted(path));
   if (mesh.empty())
     throw InputError("mesh to write to " + quoted(path) + " has no triangles");

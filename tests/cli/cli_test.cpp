@@ -451,6 +451,36 @@ TEST(CliExitCodes, ExistingSidecarStopsTheCommandBeforeAnyOutput) {
     EXPECT_TRUE(fs::exists(p)) << p;
 }
 
+TEST(CliExitCodes, LaterOutputWithAnUnknownFormatStopsTheCommandFirst) {
+  // A command with several outputs checks every output's format before the work: a second
+  // output named with an unknown extension must not fail after the first was written.
+  const auto dir = test::scratch_dir("CliLaterFormat");
+  const auto img = dir / "p.nii.gz";
+  ASSERT_EQ(run_cli("phantom sphere " + q(img) + " --size 24 --quiet").exit_code, 0);
+  auto expect_refused = [&](const std::string& args, const std::string& bad,
+                            const std::vector<fs::path>& never) {
+    const auto r = run_cli(args);
+    EXPECT_EQ(r.exit_code, 1) << args << "\n" << r.err;
+    EXPECT_EQ(count_lines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find(bad), std::string::npos) << r.err;
+    for (const auto& p : never)
+      EXPECT_FALSE(fs::exists(p)) << args << ": " << p;
+    expect_no_temp_files(dir);
+  };
+  const auto mesh = dir / "m.vtp";
+  expect_refused("segment simplex " + q(img) + " " + q(mesh) +
+                     " --init sphere:12,12,12,5 --iterations 3 --labels-out " + q(dir / "l.xyz") +
+                     " --quiet",
+                 "l.xyz", {mesh, fs::path(mesh.string() + ".json")});
+  const auto em = dir / "em.nii.gz", bias = dir / "bias.nii.gz";
+  expect_refused("segment em " + q(img) + " " + q(em) + " --classes 2 --bias-field " + q(bias) +
+                     " --corrected " + q(dir / "c.xyz") + " --quiet",
+                 "c.xyz", {em, bias});
+  expect_refused("phantom sphere " + q(dir / "q.nii.gz") + " --size 8 --labels " +
+                     q(dir / "q.xyz") + " --quiet",
+                 "q.xyz", {dir / "q.nii.gz"});
+}
+
 TEST(CliExitCodes, TruncatedInputLeavesNoPartialOutput) {
   const auto dir = test::scratch_dir("CliTruncated");
   ImageGeometry g;

@@ -64,8 +64,10 @@ public:
     o.planes = planes_;
 
     ctx.check_output_with_sidecar(out_);
+    check_image_output_format(out_);
     if (!labels_.empty()) {
       ctx.check_output_with_sidecar(labels_);
+      check_image_output_format(labels_);
       if (fs::absolute(labels_) == fs::absolute(out_))
         throw ParameterError("--labels must name a different file than OUT");
     }

@@ -74,4 +74,8 @@ void write_mesh(const TriMesh& mesh, const std::filesystem::path& path,
 
 bool is_mesh_path(const std::filesystem::path& path);
 
+/// Throws write_mesh's FormatError when the extension of `path` is not a mesh format: for
+/// commands that check every output before the work.
+void check_mesh_output_format(const std::filesystem::path& path);
+
 } // namespace anatomesh
