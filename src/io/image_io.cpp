@@ -628,11 +628,15 @@ void check_image_output_format(const fs::path& path) {
                       ".mha, .mhd, .png, .tif, .tiff)");
 }
 
-void write_image(const AnyImage& image, const fs::path& path, const ImageWriteOptions& opt) {
+void check_image_writable(const AnyImage& image, const fs::path& path,
+                          const ImageWriteOptions& opt) {
+  check_image_writable(geometry(image), pixel_type(image), path, opt);
+}
+
+void check_image_writable(const ImageGeometry& g, PixelType pt, const fs::path& path,
+                          const ImageWriteOptions& opt) {
   check_image_output_format(path);
   const Format f = format_of(path);
-  const ImageGeometry& g = geometry(image);
-  const PixelType pt = pixel_type(image);
   if (f == Format::png) {
     if (g.dimension != 2)
       throw ParameterError("cannot write " + quoted(path) + ": PNG holds 2D images only (this one is " +
@@ -649,6 +653,11 @@ void write_image(const AnyImage& image, const fs::path& path, const ImageWriteOp
     throw ParameterError("cannot write " + quoted(path) +
                          ": a 2D image whose direction leaves the x–y plane cannot be stored in a 2D file");
   check_output_path(path, opt.force);
+}
+
+void write_image(const AnyImage& image, const fs::path& path, const ImageWriteOptions& opt) {
+  check_image_writable(image, path, opt);
+  const Format f = format_of(path);
   const bool compress = opt.compress || f == Format::nifti_gz;
   try {
     if (f == Format::mhd || f == Format::nhdr) {

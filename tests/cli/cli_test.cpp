@@ -456,7 +456,8 @@ TEST(CliExitCodes, LaterOutputWithAnUnknownFormatStopsTheCommandFirst) {
   // output named with an unknown extension must not fail after the first was written.
   const auto dir = test::scratch_dir("CliLaterFormat");
   const auto img = dir / "p.nii.gz";
-  ASSERT_EQ(run_cli("phantom sphere " + q(img) + " --size 24 --quiet").exit_code, 0);
+  ASSERT_EQ(run_cli("phantom sphere " + q(img) + " --size 24 --noise 8 --quiet").exit_code,
+            0); // noise: EM needs more than one value
   auto expect_refused = [&](const std::string& args, const std::string& bad,
                             const std::vector<fs::path>& never) {
     const auto r = run_cli(args);
@@ -479,6 +480,20 @@ TEST(CliExitCodes, LaterOutputWithAnUnknownFormatStopsTheCommandFirst) {
   expect_refused("phantom sphere " + q(dir / "q.nii.gz") + " --size 8 --labels " +
                      q(dir / "q.xyz") + " --quiet",
                  "q.xyz", {dir / "q.nii.gz"});
+  // a known format that cannot hold the output (PNG is 2D only): found before the first write
+  expect_refused("phantom sphere " + q(dir / "q.nii.gz") + " --size 8 --labels " +
+                     q(dir / "q.png") + " --quiet",
+                 "q.png", {dir / "q.nii.gz", dir / "q.nii.gz.json"});
+  expect_refused("segment simplex " + q(img) + " " + q(mesh) +
+                     " --init sphere:12,12,12,5 --iterations 3 --labels-out " + q(dir / "l.png") +
+                     " --quiet",
+                 "l.png", {mesh, fs::path(mesh.string() + ".json")});
+  expect_refused("segment em " + q(img) + " " + q(em) + " --classes 2 --bias-field " + q(bias) +
+                     " --corrected " + q(dir / "c.png") + " --quiet",
+                 "c.png", {em, bias});
+  expect_refused("segment em " + q(img) + " " + q(dir / "em.png") + " --classes 2 --bias-field " +
+                     q(bias) + " --quiet",
+                 "em.png", {dir / "em.png", bias});
 }
 
 TEST(CliExitCodes, TruncatedInputLeavesNoPartialOutput) {

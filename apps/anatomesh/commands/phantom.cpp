@@ -112,10 +112,13 @@ public:
     }
     {
       auto t = ctx.time(Phase::write);
-      write_image(AnyImage(std::move(p.image)), out_, {.force = ctx.force()});
+      const AnyImage image(std::move(p.image)), labels(std::move(p.labels));
+      // what the label file's format cannot hold (a 3D PNG, say) stops both files
+      if (!labels_.empty()) check_image_writable(labels, labels_, {.force = ctx.force()});
+      write_image(image, out_, {.force = ctx.force()});
       ctx.write_sidecar(out_, {}, params, metrics);
       if (!labels_.empty()) {
-        write_image(AnyImage(std::move(p.labels)), labels_, {.force = ctx.force()});
+        write_image(labels, labels_, {.force = ctx.force()});
         ctx.write_sidecar(labels_, {}, params, metrics);
       }
     }

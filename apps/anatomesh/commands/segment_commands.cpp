@@ -265,12 +265,21 @@ private:
     metrics["iterations"] = r.iterations;
     metrics["converged"] = r.converged;
     auto t = ctx.time(Phase::write);
-    if (!bias_out_.empty()) write_image(AnyImage(r.bias_field), bias_out_, {.force = ctx.force()});
-    if (!corrected_out_.empty())
-      write_image(AnyImage(r.corrected), corrected_out_, {.force = ctx.force()});
-    for (std::size_t k = 0; k < r.probabilities.size(); ++k)
-      write_image(AnyImage(r.probabilities[k]), prob_file(static_cast<int>(k) + 1),
-                  {.force = ctx.force()});
+    const ImageWriteOptions w{.force = ctx.force()};
+    const AnyImage bias(std::move(r.bias_field)), corrected(std::move(r.corrected));
+    std::vector<AnyImage> prob;
+    for (auto& pk : r.probabilities)
+      prob.emplace_back(std::move(pk));
+    // every output checked against what its format can hold before the first is written
+    if (!bias_out_.empty()) check_image_writable(bias, bias_out_, w);
+    if (!corrected_out_.empty()) check_image_writable(corrected, corrected_out_, w);
+    for (std::size_t k = 0; k < prob.size(); ++k)
+      check_image_writable(prob[k], prob_file(static_cast<int>(k) + 1), w);
+    check_image_writable(r.labels.geometry(), PixelType::u8, out_, w);
+    if (!bias_out_.empty()) write_image(bias, bias_out_, w);
+    if (!corrected_out_.empty()) write_image(corrected, corrected_out_, w);
+    for (std::size_t k = 0; k < prob.size(); ++k)
+      write_image(prob[k], prob_file(static_cast<int>(k) + 1), w);
     out = std::move(r.labels);
   }
 

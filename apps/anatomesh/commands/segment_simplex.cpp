@@ -351,9 +351,13 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
                             {"edge_mm", edge_json(edge_length_stats(mesh))}};
   {
     auto t = ctx.time(Phase::write);
+    AnyImage labels;
+    if (!a.labels_out.empty()) { // what its format cannot hold stops the mesh too
+      labels = AnyImage(voxelize(out, img.geometry()));
+      check_image_writable(labels, a.labels_out, {.force = ctx.force()});
+    }
     write_mesh(out, a.out_mesh, {.force = ctx.force()});
-    if (!a.labels_out.empty())
-      write_image(AnyImage(voxelize(out, img.geometry())), a.labels_out, {.force = ctx.force()});
+    if (!a.labels_out.empty()) write_image(labels, a.labels_out, {.force = ctx.force()});
     if (!a.trace.empty()) write_json_file(trace, a.trace, ctx.force());
     nlohmann::json params = {{"scheme", a.scheme},   {"regularity", a.regularity},
                              {"alpha", a.alpha},     {"beta", a.beta},

@@ -92,4 +92,13 @@ bool is_image_path(const std::filesystem::path& path);
 /// its name after an earlier one was written).
 void check_image_output_format(const std::filesystem::path& path);
 
+/// Throws what write_image would throw for `image` and `path` before writing anything (format,
+/// what the format can hold, geometry, an existing output without `force`): for commands with
+/// several outputs, to check them all before the first is written.
+void check_image_writable(const AnyImage& image, const std::filesystem::path& path,
+                          const ImageWriteOptions& = {});
+/// The same for an image of geometry `g` and pixel type `pt` that is not yet an AnyImage.
+void check_image_writable(const ImageGeometry& g, PixelType pt, const std::filesystem::path& path,
+                          const ImageWriteOptions& = {});
+
 } // namespace anatomesh
