@@ -470,6 +470,15 @@ void slice_at(const double b[8], double t, double q[4], int s[4]) {
     s[c] = q[c] > 0 ? 1 : -1;
   }
 }
+/// Where the slice's corners alternate in sign (s[0] = s[2] ≠ s[1] = s[3]), the diagonal its
+/// saddle joins: 0 for corners 0–2, 1 for 1–3 (the asymptotic decider: the positive corners are
+/// joined iff the product of their values exceeds that of the negative ones); −1 elsewhere.
+int joined_diagonal(const double q[4], const int s[4]) {
+  if (!(s[0] == s[2] && s[1] == s[3] && s[0] != s[1])) return -1;
+  const double d02 = q[0] * q[2], d13 = q[1] * q[3];
+  const bool join_pos = s[0] > 0 ? d02 > d13 : d13 > d02;
+  return (s[0] > 0) == join_pos ? 0 : 1;
+}
 } // namespace
 
 void interior_components(const double b[8], int comp[8]) {
@@ -511,14 +520,7 @@ void interior_components(const double b[8], int comp[8]) {
       run[c] = c + (s[c] != first[c] ? 4 : 0);
     for (int c = 0; c < 4; ++c)
       if (s[c] == s[(c + 1) % 4]) unite(run[c], run[(c + 1) % 4]);
-    if (s[0] == s[2] && s[1] == s[3] && s[0] != s[1]) {
-      const double d02 = q[0] * q[2], d13 = q[1] * q[3];
-      const bool join_pos = s[0] > 0 ? d02 > d13 : d13 > d02;
-      if ((s[0] > 0) == join_pos)
-        unite(run[0], run[2]);
-      else
-        unite(run[1], run[3]);
-    }
+    if (const int d = joined_diagonal(q, s); d >= 0) unite(run[d], run[d + 2]);
   }
   for (int c = 0; c < 4; ++c) {
     comp[c] = static_cast<int>(of(c));
@@ -544,12 +546,7 @@ void interior_components_reference(const double b[8], int comp[8]) {
     for (int c = 0; c < 4; ++c) {
       if (s[c] == s[(c + 1) % 4]) sets.unite(base + c, base + (c + 1) % 4);
     }
-    if (s[0] == s[2] && s[1] == s[3] && s[0] != s[1]) {
-      const double d02 = q[0] * q[2], d13 = q[1] * q[3];
-      const bool join_pos = s[0] > 0 ? d02 > d13 : d13 > d02;
-      if ((s[0] > 0) == join_pos) sets.unite(base + 0, base + 2);
-      else sets.unite(base + 1, base + 3);
-    }
+    if (const int d = joined_diagonal(q, s); d >= 0) sets.unite(base + d, base + d + 2);
     if (intervals == 0) {
       for (int c = 0; c < 4; ++c) sets.unite(c, base + c);
     } else {
