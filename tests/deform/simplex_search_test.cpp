@@ -18,6 +18,7 @@
 #include <cmath>
 #include <cstdio>
 #include <random>
+#include <string>
 
 using namespace anatomesh;
 
@@ -246,6 +247,37 @@ void make_lines(const Phantom& ph, const VectorImage& grad, std::size_t n, Simpl
   }
 }
 
+/// Lines found, and lines whose force or found flag differs (the first three reported).
+struct ScanComparison {
+  int found = 0, differ = 0;
+};
+
+/// `search` over every line of (mesh, g) against the plain scan, bit for bit.
+ScanComparison compare_with_plain_scan(const GradientSearch& search, const PlainScan& plain,
+                                       const SimplexMesh& mesh, const SimplexGeometry& g,
+                                       const std::string& what) {
+  std::vector<Vec3d> f;
+  std::vector<std::uint8_t> found;
+  search.compute(mesh, g, f, found);
+  ScanComparison c;
+  if (f.size() != mesh.vertex_count() || found.size() != mesh.vertex_count()) {
+    ADD_FAILURE() << what << ": " << f.size() << " forces for " << mesh.vertex_count() << " lines";
+    c.differ = static_cast<int>(mesh.vertex_count());
+    return c;
+  }
+  for (std::size_t i = 0; i < mesh.vertex_count(); ++i) {
+    Vec3d fr;
+    const bool fd = plain.force(search.options(), mesh.points[i], g.normal[i], fr);
+    c.found += fd;
+    if ((fd != (found[i] != 0) || f[i] != fr) && ++c.differ <= 3)
+      ADD_FAILURE() << what << ": line " << i << " found " << int(found[i]) << " f ("
+                    << f[i].transpose() << "), plain scan " << fd << " (" << fr.transpose() << ")";
+  }
+  std::printf("%s: %d of %zu lines found, %d differ\n", what.c_str(), c.found, mesh.vertex_count(),
+              c.differ);
+  return c;
+}
+
 } // namespace
 
 TEST(GradientSearchExact, EqualsAPlainFloatScanBitForBit) {
@@ -272,26 +304,11 @@ TEST(GradientSearchExact, EqualsAPlainFloatScanBitForBit) {
     const bool window = std::isfinite(opt.window_low);
     const GradientSearch search(grad.c[0], grad.c[1], grad.c[2], opt, window ? smooth : Image<float>());
     const PlainScan plain(grad, window ? &smooth : nullptr);
-    std::vector<Vec3d> f;
-    std::vector<std::uint8_t> found;
-    search.compute(mesh, g, f, found);
-    ASSERT_EQ(f.size(), mesh.vertex_count());
-    int nfound = 0, differ = 0;
-    for (std::size_t i = 0; i < mesh.vertex_count(); ++i) {
-      Vec3d fr;
-      const bool fd = plain.force(search.options(), mesh.points[i], g.normal[i], fr);
-      nfound += fd;
-      if (fd != (found[i] != 0) || f[i] != fr) {
-        if (++differ <= 3)
-          ADD_FAILURE() << name << ": line " << i << " found " << int(found[i]) << " f ("
-                        << f[i].transpose() << "), plain scan " << fd << " (" << fr.transpose() << ")";
-      }
-    }
-    std::printf("%s: %d of %zu lines found, %d differ\n", name, nfound, mesh.vertex_count(), differ);
-    EXPECT_EQ(differ, 0) << name;
+    const ScanComparison c = compare_with_plain_scan(search, plain, mesh, g, name);
+    EXPECT_EQ(c.differ, 0) << name;
     // The comparison covers many boundary lines (dark polarity: the inward-looking third).
-    EXPECT_GT(nfound, opt.polarity == Polarity::dark ? 300 : 1500) << name;
-    EXPECT_LT(nfound, 5000) << name; // and many that find nothing
+    EXPECT_GT(c.found, opt.polarity == Polarity::dark ? 300 : 1500) << name;
+    EXPECT_LT(c.found, 5000) << name; // and many that find nothing
   }
 }
 
@@ -342,24 +359,11 @@ TEST(GradientSearchExact, BrickPruningOnALargeFieldEqualsAPlainScan) {
         GradientSearchOptions{.range_mm = 6.0, .step_mm = 0.3, .polarity = Polarity::dark}}) {
     const GradientSearch search(grad.c[0], grad.c[1], grad.c[2], opt);
     const PlainScan plain(grad, nullptr);
-    std::vector<Vec3d> f;
-    std::vector<std::uint8_t> found;
-    search.compute(mesh, g, f, found);
-    int nfound = 0, differ = 0;
-    for (std::size_t i = 0; i < kN; ++i) {
-      Vec3d fr;
-      const bool fd = plain.force(search.options(), mesh.points[i], g.normal[i], fr);
-      nfound += fd;
-      if ((fd != (found[i] != 0) || f[i] != fr) && ++differ <= 3)
-        ADD_FAILURE() << "range " << opt.range_mm << ": line " << i << " found " << int(found[i])
-                      << " f (" << f[i].transpose() << "), plain scan " << fd << " ("
-                      << fr.transpose() << ")";
-    }
-    std::printf("range %.0f mm: %d of %zu lines found, %d differ\n", opt.range_mm, nfound, kN,
-                differ);
-    EXPECT_EQ(differ, 0);
-    EXPECT_GT(nfound, 1000);
-    EXPECT_LT(nfound, 6000);
+    const ScanComparison c =
+        compare_with_plain_scan(search, plain, mesh, g, "range " + std::to_string(opt.range_mm));
+    EXPECT_EQ(c.differ, 0);
+    EXPECT_GT(c.found, 1000);
+    EXPECT_LT(c.found, 6000);
   }
 }
 
