@@ -463,21 +463,31 @@ int sweep_events(const double b[8], double events[16]) {
   return ne;
 }
 
-/// The signs of the slice at height t (q_c > 0), the four corners' values in q.
-void slice_at(const double b[8], double t, double q[4], int s[4]) {
-  for (int c = 0; c < 4; ++c) {
-    q[c] = b[c] + (b[c + 4] - b[c]) * t;
-    s[c] = q[c] > 0 ? 1 : -1;
+/// Calls f(s, d) for each interval between consecutive events, bottom to top, with the signs
+/// s[c] (±1) of the slice's corners in it (taken at its middle) and, where they alternate
+/// (s[0] = s[2] ≠ s[1] = s[3]), the diagonal its saddle joins: d = 0 for corners 0–2, 1 for 1–3
+/// (the asymptotic decider: the positive corners are joined iff the product of their values
+/// exceeds that of the negative ones); d = −1 elsewhere.
+template <class F> void for_each_slice(const double b[8], F&& f) {
+  double events[16];
+  const int ne = sweep_events(b, events);
+  for (int k = 0; k + 1 < ne; ++k) {
+    if (!(events[k + 1] > events[k])) continue;
+    const double t = 0.5 * (events[k] + events[k + 1]);
+    double q[4];
+    int s[4];
+    for (int c = 0; c < 4; ++c) {
+      q[c] = b[c] + (b[c + 4] - b[c]) * t;
+      s[c] = q[c] > 0 ? 1 : -1;
+    }
+    int d = -1;
+    if (s[0] == s[2] && s[1] == s[3] && s[0] != s[1]) {
+      const double d02 = q[0] * q[2], d13 = q[1] * q[3];
+      const bool join_pos = s[0] > 0 ? d02 > d13 : d13 > d02;
+      d = (s[0] > 0) == join_pos ? 0 : 1;
+    }
+    f(s, d);
   }
-}
-/// Where the slice's corners alternate in sign (s[0] = s[2] ≠ s[1] = s[3]), the diagonal its
-/// saddle joins: 0 for corners 0–2, 1 for 1–3 (the asymptotic decider: the positive corners are
-/// joined iff the product of their values exceeds that of the negative ones); −1 elsewhere.
-int joined_diagonal(const double q[4], const int s[4]) {
-  if (!(s[0] == s[2] && s[1] == s[3] && s[0] != s[1])) return -1;
-  const double d02 = q[0] * q[2], d13 = q[1] * q[3];
-  const bool join_pos = s[0] > 0 ? d02 > d13 : d13 > d02;
-  return (s[0] > 0) == join_pos ? 0 : 1;
 }
 } // namespace
 
@@ -491,8 +501,6 @@ void interior_components(const double b[8], int comp[8]) {
   // interval. The bottom corner c is run 0 of edge c, the top corner c + 4 the run of the last
   // interval: the same partition of the eight corners as the reference, in a fifth of the
   // nodes and unions. comp holds component labels 0..7.
-  double events[16];
-  const int ne = sweep_events(b, events);
   // The eight run nodes' component labels, one byte each in a register (node x: byte x), so
   // that a union relabels with a few word operations instead of chasing parents in memory.
   constexpr std::uint64_t kOnes = 0x0101010101010101ull, kLow7 = 0x7f7f7f7f7f7f7f7full;
@@ -508,20 +516,15 @@ void interior_components(const double b[8], int comp[8]) {
   };
   int first[4] = {0, 0, 0, 0}, run[4] = {0, 1, 2, 3};
   bool any = false;
-  for (int k = 0; k + 1 < ne; ++k) {
-    if (!(events[k + 1] > events[k])) continue;
-    const double t = 0.5 * (events[k] + events[k + 1]);
-    double q[4];
-    int s[4];
-    slice_at(b, t, q, s);
+  for_each_slice(b, [&](const int s[4], int d) {
     if (!any) std::copy(s, s + 4, first);
     any = true;
     for (int c = 0; c < 4; ++c)
       run[c] = c + (s[c] != first[c] ? 4 : 0);
     for (int c = 0; c < 4; ++c)
       if (s[c] == s[(c + 1) % 4]) unite(run[c], run[(c + 1) % 4]);
-    if (const int d = joined_diagonal(q, s); d >= 0) unite(run[d], run[d + 2]);
-  }
+    if (d >= 0) unite(run[d], run[d + 2]);
+  });
   for (int c = 0; c < 4; ++c) {
     comp[c] = static_cast<int>(of(c));
     comp[c + 4] = static_cast<int>(of(run[c]));
@@ -530,32 +533,27 @@ void interior_components(const double b[8], int comp[8]) {
 
 void interior_components_reference(const double b[8], int comp[8]) {
   // Sweep in z: slice corners 0..3 (bottom order) interpolate b[c] and b[c + 4].
-  double events[16];
-  const int ne = sweep_events(b, events);
   // nodes: 8 cube corners + 4 per interval (at most 7 intervals)
   SmallSets<8 + 4 * 8> sets;
   int prev_sign[4] = {0, 0, 0, 0};
   int intervals = 0;
-  for (int k = 0; k + 1 < ne; ++k) {
-    if (!(events[k + 1] > events[k])) continue;
-    const double t = 0.5 * (events[k] + events[k + 1]);
-    double q[4];
-    int s[4];
-    slice_at(b, t, q, s);
+  for_each_slice(b, [&](const int s[4], int d) {
     const int base = 8 + 4 * intervals;
     for (int c = 0; c < 4; ++c) {
       if (s[c] == s[(c + 1) % 4]) sets.unite(base + c, base + (c + 1) % 4);
     }
-    if (const int d = joined_diagonal(q, s); d >= 0) sets.unite(base + d, base + d + 2);
+    if (d >= 0) sets.unite(base + d, base + d + 2);
     if (intervals == 0) {
-      for (int c = 0; c < 4; ++c) sets.unite(c, base + c);
+      for (int c = 0; c < 4; ++c)
+        sets.unite(c, base + c);
     } else {
       for (int c = 0; c < 4; ++c)
         if (s[c] == prev_sign[c]) sets.unite(base - 4 + c, base + c);
     }
-    for (int c = 0; c < 4; ++c) prev_sign[c] = s[c];
+    for (int c = 0; c < 4; ++c)
+      prev_sign[c] = s[c];
     ++intervals;
-  }
+  });
   const int last = 8 + 4 * (intervals - 1);
   for (int c = 0; c < 4; ++c) sets.unite(c + 4, last + c);
   for (int c = 0; c < 8; ++c) comp[c] = sets.find(c);
