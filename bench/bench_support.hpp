@@ -7,8 +7,10 @@
 #include <itkMultiThreaderBase.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <ctime>
+#include <thread>
 #include <vector>
 
 namespace anatomesh::bench {
@@ -61,6 +63,35 @@ void paired(benchmark::State& s, Ours&& ours, Peer&& peer) {
   s.counters["ours_cpu_s"] = median(co);
   s.counters["itk_cpu_s"] = median(cp);
   s.counters["cpu_ratio"] = median(cp) / median(co);
+}
+
+/// What two single-threaded copies of one piece of work, run at once on two std::threads, say
+/// about a 2-core machine. The copies share nothing but the input, the caches and the memory,
+/// and never synchronise, so no 2-thread version of the same work can beat them:
+/// `ceiling` = t1 (1/ta + 1/tb) is the speed-up of ideally balanced work, `fixed` = 2 t1 /
+/// max(ta, tb) that of two fixed halves (t1: the work alone on one thread; ta, tb: the copies).
+struct Copies {
+  double ceiling = 0, fixed = 0;
+  double slower_s = 0; ///< max(ta, tb)
+};
+
+/// Runs `run(start)` twice at once on one thread each (set_threads(1)). `run` makes what it
+/// needs, calls `start()`, which returns once both copies are ready, and returns the seconds of
+/// the work it timed after that; `t1_s` is that work's time alone.
+template <class Run> Copies two_copies(double t1_s, Run&& run) {
+  set_threads(1);
+  std::atomic<int> ready{0};
+  const auto start = [&] {
+    ++ready;
+    while (ready.load() < 2) {
+    }
+  };
+  double ta = 0, tb = 0;
+  std::thread first([&] { ta = run(start); });
+  std::thread second([&] { tb = run(start); });
+  first.join();
+  second.join();
+  return {t1_s * (1 / ta + 1 / tb), 2 * t1_s / std::max(ta, tb), std::max(ta, tb)};
 }
 
 } // namespace anatomesh::bench

@@ -50,12 +50,10 @@
 
 #include <algorithm>
 #include <array>
-#include <atomic>
 #include <chrono>
 #include <ctime>
 #include <map>
 #include <memory>
-#include <thread>
 #include <vector>
 
 using namespace anatomesh;
@@ -340,44 +338,33 @@ void BM_OursSteps(benchmark::State& s) {
 
 /// Our 2-thread speed-up against what this machine allows. Every iteration runs 20 steps from
 /// the initial sphere on 1 thread (t1), on 2 threads (t2), and as two single-threaded copies at
-/// once on two std::threads (each its own deformer on the same image; times ta, tb), so that slow
-/// drifts hit all three alike. speedup = t1 / t2. The copies share nothing but the image, the
-/// caches and the memory and never synchronise, so no 2-thread deformer doing the same work can
-/// beat them: copies_ceiling = t1 (1/ta + 1/tb) is the speed-up of ideally balanced work,
-/// copies_static = 2 t1 / max(ta, tb) that of two fixed halves. Medians over the iterations.
+/// once (bench::two_copies: each its own deformer on the same image), so that slow drifts hit
+/// all three alike. speedup = t1 / t2; copies_ceiling and copies_static as two_copies explains.
+/// Medians over the iterations.
 void BM_ThreadSpeedup(benchmark::State& s) {
   const int f = static_cast<int>(s.range(0));
   const SimplexMesh init = initial_mesh(f);
   constexpr int kIters = 20;
-  // `ready`: the copies start their clocks together, once both deformers are made and both
-  // threads run (on a 2-vCPU machine a thread may wait a while for the other vCPU).
-  std::atomic<int> ready{0};
-  auto twenty = [&](int together) {
+  // the deformer is made before `start`; only the steps are timed
+  const auto twenty = [&](auto&& start) {
     SimplexDeformer ours(init, scene().search.get(), our_options(kIters));
-    ++ready;
-    while (ready.load() < together) {
-    }
+    start();
     const auto t0 = clock_type::now();
     for (int k = 0; k < kIters; ++k)
       ours.step();
     return secs(t0, clock_type::now());
   };
+  const auto alone = [] {};
   std::vector<double> t1, t2, bal, fixed;
   for (auto _ : s) {
     threads(1);
-    t1.push_back(twenty(0));
+    t1.push_back(twenty(alone));
     threads(2);
-    t2.push_back(twenty(0));
-    threads(1);
-    double ta = 0, tb = 0;
-    ready = 0;
-    std::thread first([&] { ta = twenty(2); });
-    std::thread second([&] { tb = twenty(2); });
-    first.join();
-    second.join();
-    bal.push_back(t1.back() * (1 / ta + 1 / tb));
-    fixed.push_back(2 * t1.back() / std::max(ta, tb));
-    s.SetIterationTime(t1.back() + t2.back() + std::max(ta, tb));
+    t2.push_back(twenty(alone));
+    const bench::Copies c = bench::two_copies(t1.back(), twenty);
+    bal.push_back(c.ceiling);
+    fixed.push_back(c.fixed);
+    s.SetIterationTime(t1.back() + t2.back() + c.slower_s);
   }
   s.counters["vertices"] = double(init.vertex_count());
   s.counters["ours_1t_ms_it"] = 1e3 * median(t1) / kIters;

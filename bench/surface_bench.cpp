@@ -40,7 +40,6 @@
 #include <map>
 #include <memory>
 #include <string>
-#include <thread>
 
 // vtkSMPTools.h of VTK 9.1 does not compile as C++20 (template-id constructors); only its
 // static Initialize(int) is needed, declared here as in that header.
@@ -223,13 +222,10 @@ std::size_t stream_count(const Input& in) {
 /// the same input at once on two std::threads (copies), so that slow drifts of this shared
 /// machine hit all alike; reports the medians and their ratios.
 ///
-/// The copies bound what any 2-thread extraction can gain on this machine: they share nothing
-/// but the input, the caches and the memory, and need no synchronisation, so a parallel
-/// extraction doing the same work cannot beat them. copies_ceiling = t1 (1/ta + 1/tb), ta and
-/// tb the two copies' times, is the speed-up of ideally balanced work; copies_static =
-/// 2 t1 / max(ta, tb) that of two fixed halves. On the 2-vCPU test machine the two vCPUs run
-/// the copies at different speeds (one near the single-thread time, the other up to ~40 %
-/// slower: their shared last-level cache), so the ceiling there is well below 2.
+/// The copies (bench::two_copies) bound what any 2-thread extraction can gain on this machine:
+/// copies_ceiling and copies_static as two_copies explains. On the 2-vCPU test machine the two
+/// vCPUs run the copies at different speeds (one near the single-thread time, the other up to
+/// ~40 % slower: their shared last-level cache), so the ceiling there is well below 2.
 void thread_speedup(benchmark::State& state, const std::string& name) {
   Input& in = input(name);
   if (skip(state, in)) return;
@@ -241,11 +237,13 @@ void thread_speedup(benchmark::State& state, const std::string& name) {
     f();
     return std::chrono::duration<double>(clock::now() - t0).count();
   };
-  auto extract = [&] {
-    auto mesh = anatomesh::marching_cubes(in.image.cview(), in.iso, {.compute_normals = false, .slab_layers = 8});
-    tris = mesh.triangle_count();
+  auto extract_one = [&] { // returns the triangle count (callable from two threads at once)
+    auto mesh = anatomesh::marching_cubes(in.image.cview(), in.iso,
+                                          {.compute_normals = false, .slab_layers = 8});
     benchmark::DoNotOptimize(mesh.points.data());
+    return mesh.triangle_count();
   };
+  auto extract = [&] { tris = extract_one(); };
   for (auto _ : state) {
     anatomesh::set_threads(1);
     o1.push_back(timed(extract));
@@ -254,21 +252,13 @@ void thread_speedup(benchmark::State& state, const std::string& name) {
     o2w.push_back(timed(extract));
     o2.push_back(timed(extract));
     s2.push_back(timed([&] { above = stream_count(in); }));
-    anatomesh::set_threads(1);
-    double ta = 0, tb = 0;
-    auto copy = [&](double& t) {
-      t = timed([&] {
-        auto mesh = anatomesh::marching_cubes(in.image.cview(), in.iso, {.compute_normals = false, .slab_layers = 8});
-        benchmark::DoNotOptimize(mesh.points.data());
-      });
-    };
-    std::thread first(copy, std::ref(ta));
-    std::thread second(copy, std::ref(tb));
-    first.join();
-    second.join();
-    ceil_bal.push_back(o1.back() * (1 / ta + 1 / tb));
-    ceil_static.push_back(2 * o1.back() / std::max(ta, tb));
-    state.SetIterationTime(o1.back() + o2.back() + s1.back() + s2.back() + std::max(ta, tb));
+    const anatomesh::bench::Copies c = anatomesh::bench::two_copies(o1.back(), [&](auto&& start) {
+      start();
+      return timed([&] { extract_one(); });
+    });
+    ceil_bal.push_back(c.ceiling);
+    ceil_static.push_back(c.fixed);
+    state.SetIterationTime(o1.back() + o2.back() + s1.back() + s2.back() + c.slower_s);
   }
   anatomesh::set_threads(0);
   using anatomesh::bench::median;
