@@ -3,6 +3,10 @@
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/fs.hpp"
 #include "anatomesh/core/parallel.hpp"
+#include "anatomesh/io/image_io.hpp"
+#include "anatomesh/io/mesh_io.hpp"
+
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
@@ -16,8 +20,6 @@
 #include <mutex>
 #include <new>
 #include <sstream>
-
-#include <unistd.h>
 
 namespace fs = std::filesystem;
 
@@ -191,6 +193,16 @@ void Context::check_output(const fs::path& path) const { check_output_path(path,
 void Context::check_output_with_sidecar(const fs::path& path) const {
   check_output(path);
   check_output(fs::path(path.string() + ".json"));
+}
+
+void Context::check_image_output(const fs::path& path, bool sidecar) const {
+  sidecar ? check_output_with_sidecar(path) : check_output(path);
+  check_image_output_format(path);
+}
+
+void Context::check_mesh_output(const fs::path& path, bool sidecar) const {
+  sidecar ? check_output_with_sidecar(path) : check_output(path);
+  check_mesh_output_format(path);
 }
 
 void Context::write_sidecar(const fs::path& output, const std::vector<fs::path>& inputs,

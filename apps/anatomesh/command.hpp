@@ -17,7 +17,8 @@
 ///   - time its phases with `auto t = ctx.time(Phase::read);` (scoped, accumulating), so that the
 ///     --json summary carries "seconds": {"read", "compute", "write"} and "threads";
 ///   - check outputs before computing (`ctx.check_output(path)`: refuses an existing file without
-///     --force; `ctx.check_output_with_sidecar(path)` for an output with a sidecar), write them
+///     --force; `ctx.check_output_with_sidecar(path)` for an output with a sidecar;
+///     `ctx.check_image_output` / `check_mesh_output` to check the format too), write them
 ///     atomically (the io writers do; pass `.force = ctx.force()`), and write a
 ///     provenance sidecar `<output>.json` with `ctx.write_sidecar(...)`;
 ///   - throw anatomesh::ParameterError / InputError / ... with a one-line message naming the
@@ -167,6 +168,11 @@ public:
   /// check_output for `path` and for its provenance sidecar `<path>.json`: the sidecar is
   /// written after the output, so an existing one must stop the command before either exists.
   void check_output_with_sidecar(const std::filesystem::path& path) const;
+  /// check_output (with `sidecar`, check_output_with_sidecar) and the extension's format, as
+  /// write_image / write_mesh would refuse it: for a command with several outputs, so that a
+  /// later one cannot fail on its name after an earlier one was written.
+  void check_image_output(const std::filesystem::path& path, bool sidecar = false) const;
+  void check_mesh_output(const std::filesystem::path& path, bool sidecar = false) const;
 
   /// Writes the provenance sidecar `<output>.json` (command line, version, input SHA-256,
   /// parameters, coordinate system, metrics); honours --force.

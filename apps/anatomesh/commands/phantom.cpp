@@ -63,11 +63,9 @@ public:
     o.frames = frames_;
     o.planes = planes_;
 
-    ctx.check_output_with_sidecar(out_);
-    check_image_output_format(out_);
+    ctx.check_image_output(out_, true);
     if (!labels_.empty()) {
-      ctx.check_output_with_sidecar(labels_);
-      check_image_output_format(labels_);
+      ctx.check_image_output(labels_, true);
       if (fs::absolute(labels_) == fs::absolute(out_))
         throw ParameterError("--labels must name a different file than OUT");
     }

@@ -128,13 +128,9 @@ public:
       run_simplex(ctx, simplex_args_);
       return;
     }
-    ctx.check_output_with_sidecar(out_);
-    check_image_output_format(out_);
+    ctx.check_image_output(out_, true);
     for (const auto* p : {&bias_out_, &corrected_out_})
-      if (!p->empty()) {
-        ctx.check_output(*p);
-        check_image_output_format(*p);
-      }
+      if (!p->empty()) ctx.check_image_output(*p);
     if (em_->parsed() && !prob_prefix_.empty())
       for (int k = 1; k <= std::min(classes_, 16); ++k)
         ctx.check_output(prob_file(k)); // 2..16 checked later

@@ -146,12 +146,8 @@ void add_simplex_options(CLI::App* s, SimplexArgs& a) {
 }
 
 void run_simplex(Context& ctx, const SimplexArgs& a) {
-  ctx.check_output_with_sidecar(a.out_mesh);
-  check_mesh_output_format(a.out_mesh);
-  if (!a.labels_out.empty()) {
-    ctx.check_output(a.labels_out);
-    check_image_output_format(a.labels_out);
-  }
+  ctx.check_mesh_output(a.out_mesh, true);
+  if (!a.labels_out.empty()) ctx.check_image_output(a.labels_out);
   if (!a.trace.empty()) ctx.check_output(a.trace);
   const ExternalForceKind force = parse_external_force(a.external);
   if (a.polarity != "bright" && a.polarity != "dark")
