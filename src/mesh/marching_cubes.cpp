@@ -13,6 +13,7 @@
 #include <bit>
 #include <cmath>
 #include <cstring>
+#include <mutex>
 #include <new>
 #include <string>
 #include <utility>
@@ -253,6 +254,84 @@ void release_unused_pages([[maybe_unused]] void* p, [[maybe_unused]] std::size_t
 #endif
 }
 
+void prefault_capacity([[maybe_unused]] void* p, [[maybe_unused]] std::size_t used,
+                       [[maybe_unused]] std::size_t want, [[maybe_unused]] std::size_t capacity) {
+#if defined(__linux__) && defined(MADV_POPULATE_WRITE)
+  const auto a = reinterpret_cast<std::uintptr_t>(p);
+  const std::uintptr_t begin = (a + used) & ~std::uintptr_t{4095}; // that page is ours already
+  const std::uintptr_t end = (a + std::min(used + want, capacity)) & ~std::uintptr_t{4095};
+  if (end > begin) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_POPULATE_WRITE);
+#endif
+}
+
+namespace {
+template <class T> struct Pool {
+  std::mutex m;
+  std::array<std::vector<T>, 4> arrays;
+};
+template <class T> Pool<T>& pool() {
+  static Pool<T> p;
+  return p;
+}
+template <class T> void reserve_from_pool(std::vector<T>& v, std::size_t n) {
+  {
+    Pool<T>& p = pool<T>();
+    const std::lock_guard lock(p.m);
+    std::vector<T>* best = nullptr;
+    for (auto& a : p.arrays)
+      if (a.capacity() >= n && (!best || a.capacity() < best->capacity()))
+        best = &a;
+    if (best) {
+      v.swap(*best);
+      v.clear();
+      return;
+    }
+  }
+  reserve_huge(v, n);
+}
+template <class T> void give_to_pool(std::vector<T>& v) {
+  std::vector<T> dropped; // freed outside the lock
+  {
+    Pool<T>& p = pool<T>();
+    const std::lock_guard lock(p.m);
+    std::vector<T>* slot = &p.arrays[0];
+    for (auto& a : p.arrays)
+      if (a.capacity() < slot->capacity()) slot = &a;
+    if (slot->capacity() < v.capacity()) {
+      dropped.swap(*slot);
+      slot->swap(v);
+    }
+  }
+  std::vector<T>().swap(v);
+}
+
+void resolve_first_foreign(SlabMesh& first) {
+  const auto base = static_cast<std::int64_t>(first.points.size());
+  for (std::size_t t = first.foreign_from; t < first.tris.size(); ++t)
+    for (std::int32_t& id : first.tris[t])
+      if (id < 0) id = static_cast<std::int32_t>(base + (-std::int64_t{id} - 1));
+  first.foreign_from = first.tris.size();
+}
+
+template <class T> void prefault_rest(std::vector<T>& v, std::size_t elements) {
+  prefault_capacity(v.data(), v.size() * sizeof(T), elements * sizeof(T), v.capacity() * sizeof(T));
+}
+} // namespace
+
+void reserve_pooled(std::vector<Vec3d>& v, std::size_t n) { reserve_from_pool(v, n); }
+void reserve_pooled(std::vector<Tri>& v, std::size_t n) { reserve_from_pool(v, n); }
+void reserve_pooled(std::vector<float>& v, std::size_t n) { reserve_from_pool(v, n); }
+void return_to_pool(std::vector<Vec3d>& v) { give_to_pool(v); }
+void return_to_pool(std::vector<Tri>& v) { give_to_pool(v); }
+void return_to_pool(std::vector<float>& v) { give_to_pool(v); }
+
+void prepare_first_slab(SlabMesh& first, std::size_t rest_points, bool normals) {
+  resolve_first_foreign(first);
+  prefault_rest(first.points, rest_points);
+  prefault_rest(first.tris, 2 * rest_points);
+  if (normals) prefault_rest(first.normals, 3 * rest_points);
+}
+
 void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh) {
   if (slabs.empty()) {
     if (normals) mesh.vertex_attributes.add<float>("normals", 3, 0);
@@ -267,43 +346,55 @@ void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh) {
     throw ParameterError("marching: more than 2^31 vertices; crop or downsample the image");
   // the first slab's arrays become the mesh's: only its foreign ids (last layer) are resolved
   SlabMesh& first = slabs[0];
-  for (std::size_t t = first.foreign_from; t < first.tris.size(); ++t)
-    for (std::int32_t& id : first.tris[t])
-      if (id < 0) id = static_cast<std::int32_t>(offset[1] + (-std::int64_t{id} - 1));
-  if (slabs.size() > 1) {
-    first.points.resize(static_cast<std::size_t>(offset.back()));
-    first.tris.resize(static_cast<std::size_t>(toff.back()));
-    if (normals) first.normals.resize(3 * static_cast<std::size_t>(offset.back()));
-    // the others are copied behind it in pieces of 32 Ki elements, in parallel
-    struct Piece {
-      std::size_t slab;
-      bool tris;
-      std::size_t begin, end;
-    };
-    constexpr std::size_t kPiece = std::size_t{1} << 15;
-    std::vector<Piece> pieces;
-    for (std::size_t s = 1; s < slabs.size(); ++s) {
-      for (std::size_t b = 0; b < slabs[s].points.size(); b += kPiece)
-        pieces.push_back({s, false, b, std::min(b + kPiece, slabs[s].points.size())});
-      for (std::size_t b = 0; b < slabs[s].tris.size(); b += kPiece)
-        pieces.push_back({s, true, b, std::min(b + kPiece, slabs[s].tris.size())});
+  resolve_first_foreign(first);
+  // the others are copied behind it in pieces of 32 Ki elements, in parallel; the thread that
+  // finishes an array's last piece frees it (points with normals), and the one that finishes
+  // the last piece of a kind releases the unused tail of the mesh's array of that kind
+  struct Piece {
+    std::size_t slab;
+    bool tris;
+    std::size_t begin, end;
+  };
+  constexpr std::size_t kPiece = std::size_t{1} << 15;
+  std::vector<Piece> pieces;
+  std::vector<std::atomic<int>> left(2 * slabs.size()); // pieces left of (slab, kind)
+  std::atomic<int> kind_left[2] = {0, 0};
+  for (std::size_t s = 1; s < slabs.size(); ++s)
+    for (int kind = 0; kind < 2; ++kind) {
+      const std::size_t n = kind ? slabs[s].tris.size() : slabs[s].points.size();
+      for (std::size_t b = 0; b < n; b += kPiece) {
+        pieces.push_back({s, kind == 1, b, std::min(b + kPiece, n)});
+        ++left[2 * s + std::size_t(kind)];
+        ++kind_left[kind];
+      }
     }
-    parallel_for(0, static_cast<std::int64_t>(pieces.size()), 1, [&](std::int64_t b, std::int64_t e) {
-      for (std::int64_t q = b; q < e; ++q) {
-        const Piece& pc = pieces[static_cast<std::size_t>(q)];
-        const SlabMesh& slab = slabs[pc.slab];
-        const auto base = static_cast<std::int32_t>(offset[pc.slab]);
-        const auto next = static_cast<std::int32_t>(offset[pc.slab + 1]);
-        if (!pc.tris) {
-          std::copy(slab.points.begin() + static_cast<std::ptrdiff_t>(pc.begin),
-                    slab.points.begin() + static_cast<std::ptrdiff_t>(pc.end),
-                    first.points.begin() + base + static_cast<std::ptrdiff_t>(pc.begin));
-          if (normals)
-            std::copy(slab.normals.begin() + static_cast<std::ptrdiff_t>(3 * pc.begin),
-                      slab.normals.begin() + static_cast<std::ptrdiff_t>(3 * pc.end),
-                      first.normals.begin() + 3 * std::ptrdiff_t{base} + static_cast<std::ptrdiff_t>(3 * pc.begin));
-          continue;
-        }
+  first.points.resize(static_cast<std::size_t>(offset.back()));
+  first.tris.resize(static_cast<std::size_t>(toff.back()));
+  if (normals) first.normals.resize(3 * static_cast<std::size_t>(offset.back()));
+  const bool had_pieces[2] = {kind_left[0] > 0, kind_left[1] > 0};
+  auto release_kind = [&](bool tris) {
+    if (tris) {
+      release_unused_capacity(first.tris);
+    } else {
+      release_unused_capacity(first.points);
+      release_unused_capacity(first.normals);
+    }
+  };
+  parallel_for(0, static_cast<std::int64_t>(pieces.size()), 1, [&](std::int64_t b, std::int64_t e) {
+    for (std::int64_t q = b; q < e; ++q) {
+      const Piece& pc = pieces[static_cast<std::size_t>(q)];
+      SlabMesh& slab = slabs[pc.slab];
+      const auto base = static_cast<std::int32_t>(offset[pc.slab]);
+      const auto next = static_cast<std::int32_t>(offset[pc.slab + 1]);
+      if (!pc.tris) {
+        std::copy(slab.points.begin() + static_cast<std::ptrdiff_t>(pc.begin),
+                  slab.points.begin() + static_cast<std::ptrdiff_t>(pc.end),
+                  first.points.begin() + base + static_cast<std::ptrdiff_t>(pc.begin));
+        if (normals)
+          std::copy(slab.normals.begin() + static_cast<std::ptrdiff_t>(3 * pc.begin),
+                    slab.normals.begin() + static_cast<std::ptrdiff_t>(3 * pc.end),
+                    first.normals.begin() + 3 * std::ptrdiff_t{base} + static_cast<std::ptrdiff_t>(3 * pc.begin));
+      } else {
         Tri* out = first.tris.data() + toff[pc.slab] + static_cast<std::ptrdiff_t>(pc.begin);
         for (std::size_t t = pc.begin; t < pc.end; ++t) {
           const Tri& in = slab.tris[t];
@@ -312,12 +403,20 @@ void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh) {
           *out++ = r;
         }
       }
-    });
-    for (std::size_t s = 1; s < slabs.size(); ++s) slabs[s] = SlabMesh{};
-  }
-  release_unused_capacity(first.points);
-  release_unused_capacity(first.tris);
-  release_unused_capacity(first.normals);
+      if (--left[2 * pc.slab + std::size_t(pc.tris)] == 0) {
+        if (pc.tris) {
+          return_to_pool(slab.tris);
+        } else {
+          return_to_pool(slab.points);
+          return_to_pool(slab.normals);
+        }
+      }
+      if (--kind_left[pc.tris ? 1 : 0] == 0) release_kind(pc.tris);
+    }
+  });
+  for (int kind = 0; kind < 2; ++kind)
+    if (!had_pieces[kind]) release_kind(kind == 1);
+  for (std::size_t s = 1; s < slabs.size(); ++s) slabs[s] = SlabMesh{};
   mesh.points = std::move(first.points);
   mesh.triangles = std::move(first.tris);
   if (normals) mesh.vertex_attributes.add<float>("normals", 3, 0).swap(first.normals);
@@ -422,11 +521,12 @@ public:
   /// order depends on the slab size only, never on how the slabs are grouped into calls; with
   /// `owns_top` false the top slice k1 stays foreign (id −(f+1): the f-th vertex of the call
   /// that starts at k1, resolved by merge_slabs). The arrays are reserved for `reserve_points`
-  /// vertices (2 triangles a vertex) and regrown through huge pages when a layer nears the end.
+  /// vertices (2 triangles a vertex; from the pool of merged-away arrays when `pooled`) and
+  /// regrown through huge pages when a layer nears the end.
   template <class OnSlab>
   SlabMesh run(std::int64_t k0, std::int64_t k1, std::int64_t slab, bool owns_top,
-               std::size_t reserve_points, OnSlab&& on_slab) {
-    reserve(reserve_points);
+               std::size_t reserve_points, bool pooled, OnSlab&& on_slab) {
+    reserve(reserve_points, pooled);
     int bot = 0, top = 1;
     signs(k0, bot);
     std::size_t fix_from = 0; // first triangle of the previous slab's last layer
@@ -463,7 +563,13 @@ public:
     return std::move(out_);
   }
 
-  void reserve(std::size_t points) {
+  void reserve(std::size_t points, bool pooled) {
+    if (pooled) {
+      detail::reserve_pooled(out_.points, points);
+      detail::reserve_pooled(out_.tris, 2 * points);
+      if (normals_) detail::reserve_pooled(out_.normals, 3 * points);
+      return;
+    }
     detail::reserve_huge(out_.points, points);
     detail::reserve_huge(out_.tris, 2 * points);
     if (normals_) detail::reserve_huge(out_.normals, 3 * points);
@@ -808,10 +914,13 @@ TriMesh marching_cubes(ImageView<const float> image, float iso, const MarchingCu
   const std::int64_t parts = std::clamp<std::int64_t>(thread_count(), 1, slabs);
   const std::vector<double> est = layer_vertex_estimate(image, iso, pad, layers);
   const std::vector<std::int64_t> bounds = balanced_parts(est, slab, parts, voxels_per_layer);
-  auto reserve_for = [&](std::int64_t k0, std::int64_t k1) {
+  auto estimate = [&](std::int64_t k0, std::int64_t k1) {
     double v = 0;
     for (std::int64_t k = k0; k < k1; ++k) v += est[static_cast<std::size_t>(k)];
-    return static_cast<std::size_t>(1.25 * v) + 4096;
+    return static_cast<std::size_t>(v);
+  };
+  auto reserve_for = [&](std::int64_t k0, std::int64_t k1) {
+    return static_cast<std::size_t>(1.25 * double(estimate(k0, k1))) + 4096;
   };
   std::vector<SlabMesh> out(static_cast<std::size_t>(parts));
   std::atomic<std::int64_t> done{0};
@@ -822,10 +931,12 @@ TriMesh marching_cubes(ImageView<const float> image, float iso, const MarchingCu
       const std::int64_t k0 = bounds[static_cast<std::size_t>(p)], k1 = bounds[static_cast<std::size_t>(p) + 1];
       SliceSource src(image, iso, opt.cap);
       SlabExtractor ex(src, iso, world, opt.compute_normals);
-      out[static_cast<std::size_t>(p)] =
-          ex.run(k0, k1, slab, k1 == layers, p == 0 ? reserve_for(0, layers) : reserve_for(k0, k1),
+      SlabMesh& o = out[static_cast<std::size_t>(p)];
+      o = ex.run(k0, k1, slab, k1 == layers, p == 0 ? reserve_for(0, layers) : reserve_for(k0, k1), p > 0,
                  [&](std::int64_t n) { progress.report(double(done += n) / double(layers), "marching cubes"); });
       if (ex.saw_nan()) nan = true;
+      // part 0 usually finishes before the last part: its thread prepares the merge meanwhile
+      if (p == 0 && parts > 1) detail::prepare_first_slab(o, estimate(k1, layers), opt.compute_normals);
     }
   });
   if (nan) throw InputError("marching_cubes: the image contains NaN samples");

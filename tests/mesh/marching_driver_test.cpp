@@ -1,6 +1,6 @@
 // Marching cubes driver and memory handling: parts per thread welded at their seams, output
-// arrays that regrow when the sampled estimate is far off, per-thread work-buffer reuse, and
-// huge-page backed reservations. The references are counts made here from the samples (crossed
+// arrays that regrow when the sampled estimate is far off, per-thread work-buffer reuse, the pool
+// of merged-away part arrays, and huge-page backed reservations. The references are counts made here from the samples (crossed
 // grid edges) and the topology of the result, never an earlier output.
 #include "anatomesh/core/parallel.hpp"
 #include "anatomesh/mesh/marching.hpp"
@@ -95,6 +95,8 @@ TEST(MarchingCubesDriver, PartsWeldAtSeamsForAnyThreadCountAndRepeatedCalls) {
     const TriMesh again = marching_cubes(img.cview(), 0.1f, {.cap = cap, .slab_layers = 5});
     set_threads(2);
     const TriMesh two = marching_cubes(img.cview(), 0.1f, {.cap = cap, .slab_layers = 5});
+    // the second part now writes into the arrays that the first call's merge pooled
+    const TriMesh two_again = marching_cubes(img.cview(), 0.1f, {.cap = cap, .slab_layers = 5});
     set_threads(3);
     const TriMesh three = marching_cubes(img.cview(), 0.1f, {.cap = cap, .slab_layers = 5});
     set_threads(4);
@@ -103,6 +105,7 @@ TEST(MarchingCubesDriver, PartsWeldAtSeamsForAnyThreadCountAndRepeatedCalls) {
     const std::string what = cap ? "cap" : "no cap";
     expect_same(one, again, what + ", repeated call");
     expect_same(one, two, what + ", 2 threads");
+    expect_same(one, two_again, what + ", 2 threads, repeated call");
     expect_same(one, three, what + ", 3 threads");
     expect_same(one, four, what + ", 4 threads");
     ASSERT_GT(crossings, 200000) << "the field must give a large output";
@@ -168,6 +171,34 @@ TEST(MarchingCubesDriver, WorkBuffersAreAlignedAndReusedPerThread) {
   EXPECT_EQ(moved.data()[999], std::byte{7});
   detail::WorkBuffer::give_back(std::move(b));
   detail::WorkBuffer::give_back(std::move(c));
+}
+
+TEST(MarchingCubesDriver, MergedAwayArraysArePooledAndHandedOutEmpty) {
+  // larger than any array the other tests pool (reserve_huge rounds those up to 34 MiB)
+  constexpr std::size_t n = std::size_t{3} << 20;
+  std::vector<Vec3d> a;
+  detail::reserve_pooled(a, n);
+  ASSERT_GE(a.capacity(), n);
+  a.assign(1000, Vec3d(1, 2, 3));
+  const Vec3d* const where = a.data();
+  detail::return_to_pool(a);
+  EXPECT_TRUE(a.empty());
+  EXPECT_EQ(a.capacity(), 0u);
+  std::vector<Vec3d> b; // fits: the same array, emptied
+  detail::reserve_pooled(b, n - 10);
+  EXPECT_EQ(b.data(), where);
+  EXPECT_TRUE(b.empty());
+  std::vector<Vec3d> c; // the pooled one is in use: a new array
+  detail::reserve_pooled(c, n);
+  EXPECT_NE(c.data(), where);
+  EXPECT_GE(c.capacity(), n);
+  detail::return_to_pool(b);
+  std::vector<Vec3d> d; // larger than any pooled array: a new one
+  detail::reserve_pooled(d, 2 * b.capacity() + 2 * n);
+  EXPECT_NE(d.data(), where);
+  EXPECT_GE(d.capacity(), 2 * n);
+  detail::return_to_pool(c);
+  detail::return_to_pool(d);
 }
 
 TEST(MarchingCubesDriver, ReservedOutputIsFaultedInHugePages) {

@@ -127,10 +127,36 @@ struct SlabMesh {
   std::size_t foreign_from = 0; ///< triangles before this one hold no foreign id
 };
 
+/// `reserve_huge(v, n)` through a small process-wide pool of the arrays that merge_slabs copies
+/// and drops (those of every slab but the first): the smallest pooled array of at least n
+/// elements is taken, emptied, when there is one. Repeated extractions then neither fault
+/// these arrays in again nor unmap them (on the project's VM an unmap with two threads costs
+/// about 0.1 ms, the TLB shootdown on the other vCPU). The pool keeps at most 4 arrays of each
+/// kind, the largest offered, with the pages they touched.
+void reserve_pooled(std::vector<Vec3d>& v, std::size_t n);
+void reserve_pooled(std::vector<Tri>& v, std::size_t n);
+void reserve_pooled(std::vector<float>& v, std::size_t n);
+/// Offers `v` to the pool (or frees it); `v` is left empty.
+void return_to_pool(std::vector<Vec3d>& v);
+void return_to_pool(std::vector<Tri>& v);
+void return_to_pool(std::vector<float>& v);
+
+/// Faults in (Linux 5.14+, MADV_POPULATE_WRITE; a no-op elsewhere or where refused) the whole
+/// pages of the free capacity [p + used, p + min(used + want, capacity)) of an array, so that a
+/// later copy into it does not stop on page faults.
+void prefault_capacity(void* p, std::size_t used, std::size_t want, std::size_t capacity);
+
+/// What can be done to the first slab of a merge as soon as it is finished, while the others
+/// are still being extracted: resolves its foreign ids (the second slab's vertices follow its
+/// own) and faults in the capacity that the others, `rest_points` vertices estimated (2
+/// triangles a vertex), will be copied into. merge_slabs does the same when this was not called.
+void prepare_first_slab(SlabMesh& first, std::size_t rest_points, bool normals);
+
 /// Concatenates slabs in order into `mesh` (ids remapped), adding "normals" when asked. The
 /// first slab's arrays are moved into the mesh (reserve them for the whole surface, through
 /// reserve_huge, to make the merge a parallel copy of the others behind them); `slabs` is left
-/// empty.
+/// empty. Each array of another slab is freed, and the unused tail of each of the mesh's arrays
+/// released, by the thread that copies its last piece, so that this work is shared too.
 void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh);
 
 } // namespace anatomesh::detail
