@@ -912,7 +912,12 @@ TriMesh marching_cubes(ImageView<const float> image, float iso, const MarchingCu
   // reserved for the whole surface); the other parts are then copied behind it in parallel.
   const std::int64_t slabs = (layers + slab - 1) / slab;
   const std::int64_t parts = std::clamp<std::int64_t>(thread_count(), 1, slabs);
-  const std::vector<double> est = layer_vertex_estimate(image, iso, pad, layers);
+  // The sampled estimate balances the parts and sizes their outputs. One part needs no balance,
+  // and reserve_huge reserves at least 34 MiB of address space (1.4 M vertices) anyway, so there
+  // it is skipped: 4 vertices a column, and regrowth through huge pages beyond that.
+  const std::vector<double> est =
+      parts > 1 ? layer_vertex_estimate(image, iso, pad, layers)
+                : std::vector<double>(static_cast<std::size_t>(layers), 4.0 * double(voxels_per_layer) / double(layers));
   const std::vector<std::int64_t> bounds = balanced_parts(est, slab, parts, voxels_per_layer);
   auto estimate = [&](std::int64_t k0, std::int64_t k1) {
     double v = 0;

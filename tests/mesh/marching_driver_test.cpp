@@ -123,9 +123,10 @@ TEST(MarchingCubesDriver, PartsWeldAtSeamsForAnyThreadCountAndRepeatedCalls) {
 }
 
 TEST(MarchingCubesDriver, OutputRegrowsWhenTheSampledEstimateIsFarOff) {
-  // plates of inside samples on the slices k ≡ 2 (mod 4) only: the estimate samples every 4th
-  // slice from k = 0 and sees no crossing, so the arrays start at their minimum and must regrow
-  // (through huge-page reservations) many times; still every crossed edge one vertex, closed
+  // plates of inside samples on the slices k ≡ 2 (mod 4) only: the estimate (made for two or
+  // more parts) samples every 4th slice from k = 0 and sees no crossing, so the arrays start at
+  // their minimum and must regrow (through huge-page reservations) many times; still every
+  // crossed edge one vertex, closed
   const std::int64_t nx = 130, ny = 120, nz = 64;
   Image<float> img(oblique_left(nx, ny, nz), -1.0f);
   for (std::int64_t k = 2; k < nz; k += 4)
