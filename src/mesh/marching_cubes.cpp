@@ -337,40 +337,70 @@ void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh) {
     if (normals) mesh.vertex_attributes.add<float>("normals", 3, 0);
     return;
   }
-  std::vector<std::int64_t> offset(slabs.size() + 1, 0), toff(slabs.size() + 1, 0);
-  for (std::size_t s = 0; s < slabs.size(); ++s) {
-    offset[s + 1] = offset[s] + static_cast<std::int64_t>(slabs[s].points.size());
-    toff[s + 1] = toff[s] + static_cast<std::int64_t>(slabs[s].tris.size());
+  // Units in the mesh's order: the segments of each output by slab (an output without
+  // segments is one unit). Unit u occupies [pb, pe) and [tb, te) of its output and goes to
+  // [dst, …) and [tdst, …) of the mesh. Its ids lie in itself, in the next unit (the slab
+  // above) when that is in the same output, or are foreign (−(f + 1): the next unit's f-th).
+  struct Unit {
+    std::size_t out, pb, pe, tb, te;
+    std::int64_t dst = 0, tdst = 0;
+  };
+  std::vector<Unit> units;
+  for (std::size_t o = 0; o < slabs.size(); ++o) {
+    const SlabMesh& m = slabs[o];
+    if (m.segments.empty()) {
+      units.push_back({o, 0, m.points.size(), 0, m.tris.size()});
+      continue;
+    }
+    std::vector<std::size_t> order(m.segments.size());
+    for (std::size_t g = 0; g < order.size(); ++g) order[g] = g;
+    std::sort(order.begin(), order.end(),
+              [&](std::size_t x, std::size_t y) { return m.segments[x].slab < m.segments[y].slab; });
+    for (std::size_t g : order) {
+      const bool last = g + 1 == m.segments.size();
+      units.push_back({o, m.segments[g].points, last ? m.points.size() : m.segments[g + 1].points,
+                       m.segments[g].tris, last ? m.tris.size() : m.segments[g + 1].tris});
+    }
   }
-  if (offset.back() > std::int64_t{0x7fffffff})
+  std::int64_t np = 0, nt = 0;
+  for (Unit& u : units) {
+    u.dst = np;
+    u.tdst = nt;
+    np += static_cast<std::int64_t>(u.pe - u.pb);
+    nt += static_cast<std::int64_t>(u.te - u.tb);
+  }
+  if (np > std::int64_t{0x7fffffff})
     throw ParameterError("marching: more than 2^31 vertices; crop or downsample the image");
-  // the first slab's arrays become the mesh's: only its foreign ids (last layer) are resolved
+  // the first output's arrays become the mesh's (its units are the lowest slabs, in place):
+  // only its foreign ids (last layer) are resolved
   SlabMesh& first = slabs[0];
   resolve_first_foreign(first);
-  // the others are copied behind it in pieces of 32 Ki elements, in parallel; the thread that
-  // finishes an array's last piece frees it (points with normals), and the one that finishes
-  // the last piece of a kind releases the unused tail of the mesh's array of that kind
+  // the other units are copied behind it in pieces of 32 Ki elements, in parallel; the thread
+  // that finishes an output's last piece of a kind frees that array (points with normals), and
+  // the one that finishes the last piece of a kind releases the unused tail of the mesh's array
   struct Piece {
-    std::size_t slab;
+    std::size_t unit;
     bool tris;
-    std::size_t begin, end;
+    std::size_t begin, end; // within the unit's range of its output
   };
   constexpr std::size_t kPiece = std::size_t{1} << 15;
   std::vector<Piece> pieces;
-  std::vector<std::atomic<int>> left(2 * slabs.size()); // pieces left of (slab, kind)
+  std::vector<std::atomic<int>> left(2 * slabs.size()); // pieces left of (output, kind)
   std::atomic<int> kind_left[2] = {0, 0};
-  for (std::size_t s = 1; s < slabs.size(); ++s)
+  for (std::size_t u = 0; u < units.size(); ++u) {
+    if (units[u].out == 0) continue;
     for (int kind = 0; kind < 2; ++kind) {
-      const std::size_t n = kind ? slabs[s].tris.size() : slabs[s].points.size();
+      const std::size_t n = kind ? units[u].te - units[u].tb : units[u].pe - units[u].pb;
       for (std::size_t b = 0; b < n; b += kPiece) {
-        pieces.push_back({s, kind == 1, b, std::min(b + kPiece, n)});
-        ++left[2 * s + std::size_t(kind)];
+        pieces.push_back({u, kind == 1, b, std::min(b + kPiece, n)});
+        ++left[2 * units[u].out + std::size_t(kind)];
         ++kind_left[kind];
       }
     }
-  first.points.resize(static_cast<std::size_t>(offset.back()));
-  first.tris.resize(static_cast<std::size_t>(toff.back()));
-  if (normals) first.normals.resize(3 * static_cast<std::size_t>(offset.back()));
+  }
+  first.points.resize(static_cast<std::size_t>(np));
+  first.tris.resize(static_cast<std::size_t>(nt));
+  if (normals) first.normals.resize(3 * static_cast<std::size_t>(np));
   const bool had_pieces[2] = {kind_left[0] > 0, kind_left[1] > 0};
   auto release_kind = [&](bool tris) {
     if (tris) {
@@ -383,32 +413,38 @@ void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh) {
   parallel_for(0, static_cast<std::int64_t>(pieces.size()), 1, [&](std::int64_t b, std::int64_t e) {
     for (std::int64_t q = b; q < e; ++q) {
       const Piece& pc = pieces[static_cast<std::size_t>(q)];
-      SlabMesh& slab = slabs[pc.slab];
-      const auto base = static_cast<std::int32_t>(offset[pc.slab]);
-      const auto next = static_cast<std::int32_t>(offset[pc.slab + 1]);
+      const Unit& u = units[pc.unit];
+      SlabMesh& src = slabs[u.out];
       if (!pc.tris) {
-        std::copy(slab.points.begin() + static_cast<std::ptrdiff_t>(pc.begin),
-                  slab.points.begin() + static_cast<std::ptrdiff_t>(pc.end),
-                  first.points.begin() + base + static_cast<std::ptrdiff_t>(pc.begin));
+        std::copy(src.points.begin() + static_cast<std::ptrdiff_t>(u.pb + pc.begin),
+                  src.points.begin() + static_cast<std::ptrdiff_t>(u.pb + pc.end),
+                  first.points.begin() + u.dst + static_cast<std::ptrdiff_t>(pc.begin));
         if (normals)
-          std::copy(slab.normals.begin() + static_cast<std::ptrdiff_t>(3 * pc.begin),
-                    slab.normals.begin() + static_cast<std::ptrdiff_t>(3 * pc.end),
-                    first.normals.begin() + 3 * std::ptrdiff_t{base} + static_cast<std::ptrdiff_t>(3 * pc.begin));
+          std::copy(src.normals.begin() + static_cast<std::ptrdiff_t>(3 * (u.pb + pc.begin)),
+                    src.normals.begin() + static_cast<std::ptrdiff_t>(3 * (u.pb + pc.end)),
+                    first.normals.begin() + 3 * std::ptrdiff_t{u.dst} + static_cast<std::ptrdiff_t>(3 * pc.begin));
       } else {
-        Tri* out = first.tris.data() + toff[pc.slab] + static_cast<std::ptrdiff_t>(pc.begin);
-        for (std::size_t t = pc.begin; t < pc.end; ++t) {
-          const Tri& in = slab.tris[t];
+        // own ids shift by own, ids of the next unit (same output) by up, foreign ones go to it
+        const auto own = static_cast<std::int32_t>(u.dst - static_cast<std::int64_t>(u.pb));
+        const Unit* nu = pc.unit + 1 < units.size() ? &units[pc.unit + 1] : nullptr;
+        const auto next = static_cast<std::int32_t>(nu ? nu->dst : np);
+        const auto up = static_cast<std::int32_t>(nu ? nu->dst - static_cast<std::int64_t>(nu->pb) : 0);
+        const auto lo = static_cast<std::int32_t>(u.pb), hi = static_cast<std::int32_t>(u.pe);
+        Tri* out = first.tris.data() + u.tdst + static_cast<std::ptrdiff_t>(pc.begin);
+        for (std::size_t t = u.tb + pc.begin; t < u.tb + pc.end; ++t) {
+          const Tri& in = src.tris[t];
           Tri r;
-          for (int k = 0; k < 3; ++k) r[k] = in[k] >= 0 ? in[k] + base : next + (-in[k] - 1);
+          for (int k = 0; k < 3; ++k)
+            r[k] = in[k] < 0 ? next + (-in[k] - 1) : (in[k] >= lo && in[k] < hi ? in[k] + own : in[k] + up);
           *out++ = r;
         }
       }
-      if (--left[2 * pc.slab + std::size_t(pc.tris)] == 0) {
+      if (--left[2 * u.out + std::size_t(pc.tris)] == 0) {
         if (pc.tris) {
-          return_to_pool(slab.tris);
+          return_to_pool(src.tris);
         } else {
-          return_to_pool(slab.points);
-          return_to_pool(slab.normals);
+          return_to_pool(src.points);
+          return_to_pool(src.normals);
         }
       }
       if (--kind_left[pc.tris ? 1 : 0] == 0) release_kind(pc.tris);
@@ -416,7 +452,12 @@ void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh) {
   });
   for (int kind = 0; kind < 2; ++kind)
     if (!had_pieces[kind]) release_kind(kind == 1);
-  for (std::size_t s = 1; s < slabs.size(); ++s) slabs[s] = SlabMesh{};
+  for (std::size_t o = 1; o < slabs.size(); ++o) { // those that had no piece to copy
+    return_to_pool(slabs[o].points);
+    return_to_pool(slabs[o].tris);
+    return_to_pool(slabs[o].normals);
+    slabs[o] = SlabMesh{};
+  }
   mesh.points = std::move(first.points);
   mesh.triangles = std::move(first.tris);
   if (normals) mesh.vertex_attributes.add<float>("normals", 3, 0).swap(first.normals);
@@ -514,32 +555,40 @@ public:
   SlabExtractor(const SlabExtractor&) = delete;
   SlabExtractor& operator=(const SlabExtractor&) = delete;
 
-  /// Cell layers [k0, k1) into one output, slab by slab (slabs [m·slab, (m + 1)·slab), k0 a
-  /// multiple of `slab`). Within a slab the vertices of slice k + 1 are made before the z-edges
-  /// and cells of layer k; the first slice of a slab is made at the slab's start, and the
-  /// previous slab's last layer refers to it by foreign ids, resolved in place. So the vertex
-  /// order depends on the slab size only, never on how the slabs are grouped into calls; with
-  /// `owns_top` false the top slice k1 stays foreign (id −(f+1): the f-th vertex of the call
-  /// that starts at k1, resolved by merge_slabs). The arrays are reserved for `reserve_points`
-  /// vertices (2 triangles a vertex; from the pool of merged-away arrays when `pooled`) and
-  /// regrown through huge pages when a layer nears the end.
-  template <class OnSlab>
-  SlabMesh run(std::int64_t k0, std::int64_t k1, std::int64_t slab, bool owns_top,
-               std::size_t reserve_points, bool pooled, OnSlab&& on_slab) {
+  /// Slabs of cell layers (slab m: [m·slab, min((m + 1)·slab, layers))) into one output, in the
+  /// order `next()` hands them out (−1: no more), either upwards or downwards one by one. Within
+  /// a slab the vertices of slice k + 1 are made before the z-edges and cells of layer k; the
+  /// first slice of a slab is made at the slab's start and the slab below refers to it by
+  /// foreign ids. These are resolved in place when the slab below is made just before (going
+  /// up) or just after (going down) by this call; the top slice of the last slab made upwards
+  /// stays foreign unless it is the grid's (id −(f+1): the f-th vertex of the slab above, made
+  /// by another call, resolved by merge_slabs). So the vertex order of a slab never depends on
+  /// how the slabs are shared out. Each slab is recorded as a segment. The arrays are reserved
+  /// for `reserve_points` vertices (2 triangles a vertex; from the pool of merged-away arrays
+  /// when `pooled`) and regrown through huge pages when a layer nears the end.
+  template <class Next, class OnSlab>
+  SlabMesh run(Next&& next, std::int64_t slab, std::int64_t layers, std::size_t reserve_points,
+               bool pooled, OnSlab&& on_slab) {
     reserve(reserve_points, pooled);
     int bot = 0, top = 1;
-    signs(k0, bot);
-    std::size_t fix_from = 0; // first triangle of the previous slab's last layer
+    std::int64_t prev_s0 = -1, prev_s1 = -1; // the slab made last
+    std::size_t prev_base = 0;
+    std::size_t fix_from = 0; // first triangle of the last layer of the slab made last
+    bool top_open = false;    // whether that layer still holds foreign ids
     std::size_t layer_points = 1024, layer_tris = 2048; // most a layer added so far, at least
-    for (std::int64_t s0 = k0; s0 < k1; s0 += slab) {
-      const std::int64_t s1 = std::min(s0 + slab, k1);
+    auto resolve = [&](std::size_t from, std::int64_t base) {
+      for (std::size_t t = from; t < out_.tris.size(); ++t)
+        for (std::int32_t& id : out_.tris[t])
+          if (id < 0) id = static_cast<std::int32_t>(base + (-std::int64_t{id} - 1));
+    };
+    for (std::int64_t m = next(); m >= 0; m = next()) {
+      const std::int64_t s0 = m * slab, s1 = std::min(s0 + slab, layers);
       const auto base = static_cast<std::int64_t>(out_.points.size());
+      const bool above = s0 == prev_s1; // continues upwards: slice s0's signs are in `bot`
+      if (!above) signs(s0, bot);
       xy_vertices(s0, bot, true);
-      if (s0 > k0) {
-        for (std::size_t t = fix_from; t < out_.tris.size(); ++t)
-          for (std::int32_t& id : out_.tris[t])
-            if (id < 0) id = static_cast<std::int32_t>(base + (-std::int64_t{id} - 1));
-      }
+      if (above && top_open) resolve(fix_from, base);
+      out_.segments.push_back({static_cast<std::size_t>(base), out_.tris.size(), m});
       foreign_ = 0;
       for (std::int64_t k = s0; k < s1; ++k) {
         const std::size_t p0 = out_.points.size(), t0 = out_.tris.size();
@@ -547,7 +596,7 @@ public:
         ensure_headroom(out_.tris, 2 * layer_tris);
         if (normals_) ensure_headroom(out_.normals, 6 * layer_points);
         signs(k + 1, top);
-        xy_vertices(k + 1, top, k + 1 < s1 || (s1 == k1 && owns_top));
+        xy_vertices(k + 1, top, k + 1 < s1 || s1 == layers);
         scan_z(k, bot, top);
         if (k + 1 == s1) fix_from = out_.tris.size();
         cells(k, bot, top);
@@ -555,11 +604,19 @@ public:
         layer_points = std::max(layer_points, out_.points.size() - p0);
         layer_tris = std::max(layer_tris, out_.tris.size() - t0);
       }
+      top_open = s1 < layers;
+      if (top_open && s1 == prev_s0) { // going down: the slab above was made just before
+        resolve(fix_from, static_cast<std::int64_t>(prev_base));
+        top_open = false;
+      }
       if (out_.points.size() > std::size_t{0x7fffffff})
         throw ParameterError("marching: more than 2^31 vertices; crop or downsample the image");
+      prev_s0 = s0;
+      prev_s1 = s1;
+      prev_base = static_cast<std::size_t>(base);
       on_slab(s1 - s0);
     }
-    out_.foreign_from = owns_top ? out_.tris.size() : fix_from;
+    out_.foreign_from = top_open ? fix_from : out_.tris.size();
     return std::move(out_);
   }
 
@@ -894,7 +951,9 @@ std::vector<std::int64_t> balanced_parts(const std::vector<double>& est, std::in
 
 } // namespace
 
-TriMesh marching_cubes(ImageView<const float> image, float iso, const MarchingCubesOptions& opt) {
+namespace detail {
+TriMesh marching_cubes_parts(ImageView<const float> image, float iso, const MarchingCubesOptions& opt,
+                             std::int64_t want_parts, std::int64_t bottom_slabs) {
   detail::check_iso_input(image.geometry, iso, opt.cap, "marching_cubes");
   if (opt.slab_layers < 1)
     throw ParameterError("marching_cubes: slab_layers must be >= 1 (got " +
@@ -907,16 +966,19 @@ TriMesh marching_cubes(ImageView<const float> image, float iso, const MarchingCu
   Progress& progress = opt.progress ? *opt.progress : Progress::none();
   progress.check();
   TriMesh mesh;
-  // One part per thread, each a run of whole slabs of about equal estimated cost, extracted by
-  // one extractor into one output (part 0 straight into the arrays that become the mesh's,
-  // reserved for the whole surface); the other parts are then copied behind it in parallel.
+  // One part per thread, extracted by one extractor into one output; part 0 goes straight into
+  // the arrays that become the mesh's (reserved for the whole surface), the others are then
+  // copied behind it in parallel. Two parts share the slabs out as they go: part 0 takes them
+  // from the bottom up and part 1 from the top down until they meet, so that a thread that runs
+  // slower (on this project's VM one vCPU is often 1.4× slower than the other) does less. More
+  // parts are runs of whole slabs of about equal estimated cost.
   const std::int64_t slabs = (layers + slab - 1) / slab;
-  const std::int64_t parts = std::clamp<std::int64_t>(thread_count(), 1, slabs);
-  // The sampled estimate balances the parts and sizes their outputs. One part needs no balance,
-  // and reserve_huge reserves at least 34 MiB of address space (1.4 M vertices) anyway, so there
-  // it is skipped: 4 vertices a column, and regrowth through huge pages beyond that.
+  const std::int64_t parts = std::clamp<std::int64_t>(want_parts, 1, slabs);
+  // The sampled estimate balances the static parts and sizes the outputs. One or two parts
+  // need no balance, and reserve_huge reserves at least 34 MiB of address space (1.4 M vertices)
+  // anyway, so there it is skipped: 4 vertices a column, and regrowth through huge pages beyond.
   const std::vector<double> est =
-      parts > 1 ? layer_vertex_estimate(image, iso, pad, layers)
+      parts > 2 ? layer_vertex_estimate(image, iso, pad, layers)
                 : std::vector<double>(static_cast<std::size_t>(layers), 4.0 * double(voxels_per_layer) / double(layers));
   const std::vector<std::int64_t> bounds = balanced_parts(est, slab, parts, voxels_per_layer);
   auto estimate = [&](std::int64_t k0, std::int64_t k1) {
@@ -927,26 +989,54 @@ TriMesh marching_cubes(ImageView<const float> image, float iso, const MarchingCu
   auto reserve_for = [&](std::int64_t k0, std::int64_t k1) {
     return static_cast<std::size_t>(1.25 * double(estimate(k0, k1))) + 4096;
   };
+  // slabs [lo, hi) not taken yet, as lo | hi << 32
+  std::atomic<std::uint64_t> untaken{std::uint64_t(slabs) << 32};
+  auto take = [&](bool from_top) -> std::int64_t {
+    std::uint64_t cur = untaken.load();
+    for (;;) {
+      const std::uint64_t lo = cur & 0xffffffffu, hi = cur >> 32;
+      if (lo >= hi || (!from_top && bottom_slabs >= 0 && std::int64_t(lo) >= bottom_slabs)) return -1;
+      const std::uint64_t to = from_top ? (lo | (hi - 1) << 32) : ((lo + 1) | hi << 32);
+      if (untaken.compare_exchange_weak(cur, to)) return std::int64_t(from_top ? hi - 1 : lo);
+    }
+  };
   std::vector<SlabMesh> out(static_cast<std::size_t>(parts));
   std::atomic<std::int64_t> done{0};
   std::atomic<bool> nan{false};
   parallel_for(0, parts, 1, [&](std::int64_t p0, std::int64_t p1) {
     for (std::int64_t p = p0; p < p1; ++p) {
       progress.check();
-      const std::int64_t k0 = bounds[static_cast<std::size_t>(p)], k1 = bounds[static_cast<std::size_t>(p) + 1];
+      const auto ps = static_cast<std::size_t>(p);
+      std::int64_t m = bounds[ps] / slab; // static parts: the slabs of [bounds[p], bounds[p + 1])
+      const std::int64_t m_end = (bounds[ps + 1] + slab - 1) / slab;
+      auto next = [&]() -> std::int64_t {
+        if (parts == 2) return take(p == 1);
+        return m < m_end ? m++ : -1;
+      };
       SliceSource src(image, iso, opt.cap);
       SlabExtractor ex(src, iso, world, opt.compute_normals);
-      SlabMesh& o = out[static_cast<std::size_t>(p)];
-      o = ex.run(k0, k1, slab, k1 == layers, p == 0 ? reserve_for(0, layers) : reserve_for(k0, k1), p > 0,
-                 [&](std::int64_t n) { progress.report(double(done += n) / double(layers), "marching cubes"); });
+      SlabMesh& o = out[ps];
+      o = ex.run(next, slab, layers, parts == 2 || p == 0 ? reserve_for(0, layers) : reserve_for(bounds[ps], bounds[ps + 1]),
+                 p > 0, [&](std::int64_t n) { progress.report(double(done += n) / double(layers), "marching cubes"); });
       if (ex.saw_nan()) nan = true;
-      // part 0 usually finishes before the last part: its thread prepares the merge meanwhile
-      if (p == 0 && parts > 1) detail::prepare_first_slab(o, estimate(k1, layers), opt.compute_normals);
+      // part 0 usually finishes before the last part: its thread prepares the merge meanwhile,
+      // faulting in room for the rest at its own vertices per layer
+      if (p == 0 && parts > 1 && !o.segments.empty()) {
+        const std::int64_t made = std::min((o.segments.back().slab + 1) * slab, layers);
+        const double per_layer = double(o.points.size()) / double(made);
+        detail::prepare_first_slab(o, static_cast<std::size_t>(per_layer * double(layers - made)),
+                                   opt.compute_normals);
+      }
     }
   });
   if (nan) throw InputError("marching_cubes: the image contains NaN samples");
   detail::merge_slabs(out, opt.compute_normals, mesh);
   return mesh;
+}
+} // namespace detail
+
+TriMesh marching_cubes(ImageView<const float> image, float iso, const MarchingCubesOptions& opt) {
+  return detail::marching_cubes_parts(image, iso, opt, thread_count(), -1);
 }
 
 TriMesh marching_cubes(ImageView<const double> image, double iso,

@@ -122,6 +122,25 @@ TEST(MarchingCubesDriver, PartsWeldAtSeamsForAnyThreadCountAndRepeatedCalls) {
   }
 }
 
+TEST(MarchingCubesDriver, TwoPartsMeetingAtAnySlabGiveTheSameMesh) {
+  // two parts take the slabs from both ends until they meet: part 1 makes its slabs top down
+  // into one output (each slab's top refers to the slab above, made just before) and the merge
+  // puts them back in order behind part 0. Every meeting point, even none for one of the parts,
+  // gives the one-part mesh.
+  const Image<float> img = wavy_field();
+  for (bool cap : {false, true}) {
+    const MarchingCubesOptions opt{.cap = cap, .slab_layers = 7};
+    const std::int64_t slabs = (img.geometry().size[2] + (cap ? 2 : 0) - 1 + 6) / 7;
+    set_threads(1);
+    const TriMesh one = detail::marching_cubes_parts(img.cview(), 0.1f, opt, 1, -1);
+    for (std::int64_t bottom : {std::int64_t{0}, std::int64_t{1}, std::int64_t{2}, slabs / 2, slabs - 1, slabs}) {
+      const TriMesh two = detail::marching_cubes_parts(img.cview(), 0.1f, opt, 2, bottom);
+      expect_same(one, two, (cap ? "cap, " : "no cap, ") + std::to_string(bottom) + " slabs from below");
+    }
+    set_threads(0);
+  }
+}
+
 TEST(MarchingCubesDriver, OutputRegrowsWhenTheSampledEstimateIsFarOff) {
   // plates of inside samples on the slices k ≡ 2 (mod 4) only: the estimate (made for two or
   // more parts) samples every 4th slice from k = 0 and sees no crossing, so the arrays start at

@@ -54,17 +54,20 @@
 /// samples are read again only for the face and interior tests of ambiguous cases. Vertex ids
 /// live in per-slice edge caches (no hash map). Slabs of `slab_layers` cell layers fix the
 /// vertex order (a slab's first slice gets its vertices at the slab's start). Each thread gets
-/// one part, a run of whole slabs of about equal estimated cost (a cost per voxel plus one per
-/// vertex, the vertices estimated from the crossings of about 33 sampled slices), extracted into
-/// one output: part 0 straight into the arrays that become the mesh's (reserved for the whole
-/// surface), the others copied behind it in parallel pieces. So the output is identical for every
-/// thread count, and one thread copies nothing. The work arrays (edge caches, sign bits, the cap
-/// ring) are one 2 MiB-aligned block on transparent huge pages, cached per thread between calls,
-/// and the outputs are reserved on huge pages (detail/marching_common.hpp): on the project's VM
-/// a 4 KiB page fault costs about 12 µs of CPU, more than the extraction does on that page. Cost
-/// O(N / 64) word operations plus O(surface cells) for N voxels; memory: input + output + about
-/// 5 slices per thread, + (threads − 1) / threads of the output while the parts are copied, + at
-/// most one partly used 2 MiB page per output array.
+/// one part, extracted into one output: part 0 straight into the arrays that become the mesh's
+/// (reserved for the whole surface), the others copied behind it in parallel pieces. With two
+/// threads the parts take slabs from both ends (part 0 upwards, part 1 downwards) until they
+/// meet, so a slower thread does less; with more, each part is a run of whole slabs of about
+/// equal estimated cost (a cost per voxel plus one per vertex, the vertices estimated from the
+/// crossings of about 33 sampled slices). So the output is identical for every thread count, and
+/// one thread copies nothing. The work arrays (edge caches, sign bits, the cap ring) are one
+/// 2 MiB-aligned block on transparent huge pages, cached per thread between calls, and the
+/// outputs are reserved on huge pages (detail/marching_common.hpp): on the project's VM a 4 KiB
+/// page fault costs about 12 µs of CPU, more than the extraction does on that page. The arrays
+/// of the parts that are copied come from, and go back to, a small pool. Cost O(N / 64) word
+/// operations plus O(surface cells) for N voxels; memory: input + output + about 5 slices per
+/// thread, + (threads − 1) / threads of the output while the parts are copied (kept in the pool
+/// afterwards), + at most one partly used 2 MiB page per output array.
 ///
 /// **Geometry.** Vertices are in world millimetres (index → world through spacing, origin and
 /// direction); when det(direction) < 0 triangle order is flipped so that normals stay outward, i.e.

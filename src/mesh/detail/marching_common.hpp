@@ -118,12 +118,22 @@ struct WorldMap {
   bool flip = false; ///< det(direction) < 0: triangle order reversed
 };
 
-/// Partial mesh of one slab. Triangle ids ≥ 0 are this slab's vertices; id −(f+1) is the f-th
-/// vertex of the next slab (the shared slice, created there in the same order).
+/// Where one slab's vertices and triangles start in a SlabMesh that holds several.
+struct SlabSegment {
+  std::size_t points = 0, tris = 0;
+  std::int64_t slab = 0; ///< index of the slab (its order in the mesh)
+};
+
+/// Partial mesh of one or more slabs. Without segments it is one slab (or a run of slabs in
+/// order) and triangle ids ≥ 0 are its vertices. With segments (in the order they were made,
+/// not necessarily the slabs' order), a slab's triangle ids ≥ 0 are its own vertices or those of
+/// the slab above when that one is in the same SlabMesh. Id −(f+1) is the f-th vertex of the
+/// slab above that is in the next SlabMesh (the shared slice, created there in the same order).
 struct SlabMesh {
   std::vector<Vec3d> points;
   std::vector<float> normals; ///< 3 per point when normals are computed
   std::vector<Tri> tris;
+  std::vector<SlabSegment> segments;
   std::size_t foreign_from = 0; ///< triangles before this one hold no foreign id
 };
 
@@ -158,5 +168,12 @@ void prepare_first_slab(SlabMesh& first, std::size_t rest_points, bool normals);
 /// empty. Each array of another slab is freed, and the unused tail of each of the mesh's arrays
 /// released, by the thread that copies its last piece, so that this work is shared too.
 void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh);
+
+/// marching_cubes with `parts` parts (at most one a slab). With two parts and `bottom_slabs`
+/// ≥ 0, part 0 takes only the lowest `bottom_slabs` slabs and part 1 the rest from the top
+/// down (when the parts run one after the other: set_threads(1)), so that tests can put the
+/// meeting point anywhere; −1: they share the slabs out as they go.
+TriMesh marching_cubes_parts(ImageView<const float> image, float iso, const MarchingCubesOptions& opt,
+                             std::int64_t parts, std::int64_t bottom_slabs);
 
 } // namespace anatomesh::detail
