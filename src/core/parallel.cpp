@@ -16,6 +16,9 @@ namespace anatomesh {
 namespace {
 std::atomic<int> g_threads{0}; // 0 = not set: all cores
 std::unique_ptr<tbb::task_arena> g_arena;
+// raises TBB's worker limit (the cores less one) when more threads than cores are asked for;
+// without it TBB ignores the request with a warning on stderr
+std::unique_ptr<tbb::global_control> g_limit;
 std::mutex g_mutex;
 
 tbb::task_arena& arena() {
@@ -32,6 +35,11 @@ void set_threads(int n) {
   std::lock_guard<std::mutex> lock(g_mutex);
   g_threads.store(n <= 0 ? 1 : n);
   g_arena.reset();
+  if (n > tbb::info::default_concurrency())
+    g_limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
+                                                    static_cast<std::size_t>(n));
+  else
+    g_limit.reset();
 }
 
 int thread_count() {

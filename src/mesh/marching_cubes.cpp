@@ -970,7 +970,7 @@ TriMesh marching_cubes_parts(ImageView<const float> image, float iso, const Marc
   // the arrays that become the mesh's (reserved for the whole surface), the others are then
   // copied behind it in parallel. Two parts share the slabs out as they go: part 0 takes them
   // from the bottom up and part 1 from the top down until they meet, so that a thread that runs
-  // slower (on this project's VM one vCPU is often 1.4× slower than the other) does less. More
+  // slower (on this project's VM one of two threads often runs up to 1.4× slower) does less. More
   // parts are runs of whole slabs of about equal estimated cost.
   const std::int64_t slabs = (layers + slab - 1) / slab;
   const std::int64_t parts = std::clamp<std::int64_t>(want_parts, 1, slabs);

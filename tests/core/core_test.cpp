@@ -8,10 +8,14 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <fstream>
 #include <numeric>
+#include <string>
+#include <thread>
 
 using namespace anatomesh;
 namespace fs = std::filesystem;
@@ -116,6 +120,24 @@ TEST(Parallel, AffinityKeepsTheFixedChunks) {
     EXPECT_EQ(plain, chunked_sine_sum(&affinity));
   }
   set_threads(0);
+}
+
+TEST(Parallel, MoreThreadsThanCoresRunWithoutTbbWarnings) {
+  // `--threads N` above the core count: TBB's default worker limit is the cores less one, and
+  // a larger arena would print "TBB Warning: The number of workers is currently limited ..."
+  const int n = std::max(2, static_cast<int>(std::thread::hardware_concurrency())) + 2;
+  set_threads(n);
+  EXPECT_EQ(thread_count(), n);
+  testing::internal::CaptureStderr();
+  std::atomic<int> items{0};
+  parallel_for(0, 64, 1, [&](std::int64_t b, std::int64_t e) {
+    std::this_thread::sleep_for(std::chrono::microseconds(200));
+    items += static_cast<int>(e - b);
+  });
+  const std::string err = testing::internal::GetCapturedStderr();
+  set_threads(0);
+  EXPECT_EQ(items.load(), 64);
+  EXPECT_EQ(err.find("TBB Warning"), std::string::npos) << err;
 }
 
 TEST(Progress, CancelThrows) {
