@@ -279,8 +279,7 @@ template <class T> void reserve_from_pool(std::vector<T>& v, std::size_t n) {
     const std::lock_guard lock(p.m);
     std::vector<T>* best = nullptr;
     for (auto& a : p.arrays)
-      if (a.capacity() >= n && (!best || a.capacity() < best->capacity()))
-        best = &a;
+      if (a.capacity() >= n && (!best || a.capacity() < best->capacity())) best = &a;
     if (best) {
       v.swap(*best);
       v.clear();
@@ -318,12 +317,24 @@ template <class T> void prefault_rest(std::vector<T>& v, std::size_t elements) {
 }
 } // namespace
 
-void reserve_pooled(std::vector<Vec3d>& v, std::size_t n) { reserve_from_pool(v, n); }
-void reserve_pooled(std::vector<Tri>& v, std::size_t n) { reserve_from_pool(v, n); }
-void reserve_pooled(std::vector<float>& v, std::size_t n) { reserve_from_pool(v, n); }
-void return_to_pool(std::vector<Vec3d>& v) { give_to_pool(v); }
-void return_to_pool(std::vector<Tri>& v) { give_to_pool(v); }
-void return_to_pool(std::vector<float>& v) { give_to_pool(v); }
+void reserve_pooled(std::vector<Vec3d>& v, std::size_t n) {
+  reserve_from_pool(v, n);
+}
+void reserve_pooled(std::vector<Tri>& v, std::size_t n) {
+  reserve_from_pool(v, n);
+}
+void reserve_pooled(std::vector<float>& v, std::size_t n) {
+  reserve_from_pool(v, n);
+}
+void return_to_pool(std::vector<Vec3d>& v) {
+  give_to_pool(v);
+}
+void return_to_pool(std::vector<Tri>& v) {
+  give_to_pool(v);
+}
+void return_to_pool(std::vector<float>& v) {
+  give_to_pool(v);
+}
 
 void prepare_first_slab(SlabMesh& first, std::size_t rest_points, bool normals) {
   resolve_first_foreign(first);
@@ -353,9 +364,11 @@ void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh) {
       continue;
     }
     std::vector<std::size_t> order(m.segments.size());
-    for (std::size_t g = 0; g < order.size(); ++g) order[g] = g;
-    std::sort(order.begin(), order.end(),
-              [&](std::size_t x, std::size_t y) { return m.segments[x].slab < m.segments[y].slab; });
+    for (std::size_t g = 0; g < order.size(); ++g)
+      order[g] = g;
+    std::sort(order.begin(), order.end(), [&](std::size_t x, std::size_t y) {
+      return m.segments[x].slab < m.segments[y].slab;
+    });
     for (std::size_t g : order) {
       const bool last = g + 1 == m.segments.size();
       units.push_back({o, m.segments[g].points, last ? m.points.size() : m.segments[g + 1].points,
@@ -422,20 +435,23 @@ void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh) {
         if (normals)
           std::copy(src.normals.begin() + static_cast<std::ptrdiff_t>(3 * (u.pb + pc.begin)),
                     src.normals.begin() + static_cast<std::ptrdiff_t>(3 * (u.pb + pc.end)),
-                    first.normals.begin() + 3 * std::ptrdiff_t{u.dst} + static_cast<std::ptrdiff_t>(3 * pc.begin));
+                    first.normals.begin() + 3 * std::ptrdiff_t{u.dst} +
+                        static_cast<std::ptrdiff_t>(3 * pc.begin));
       } else {
         // own ids shift by own, ids of the next unit (same output) by up, foreign ones go to it
         const auto own = static_cast<std::int32_t>(u.dst - static_cast<std::int64_t>(u.pb));
         const Unit* nu = pc.unit + 1 < units.size() ? &units[pc.unit + 1] : nullptr;
         const auto next = static_cast<std::int32_t>(nu ? nu->dst : np);
-        const auto up = static_cast<std::int32_t>(nu ? nu->dst - static_cast<std::int64_t>(nu->pb) : 0);
+        const auto up =
+            static_cast<std::int32_t>(nu ? nu->dst - static_cast<std::int64_t>(nu->pb) : 0);
         const auto lo = static_cast<std::int32_t>(u.pb), hi = static_cast<std::int32_t>(u.pe);
         Tri* out = first.tris.data() + u.tdst + static_cast<std::ptrdiff_t>(pc.begin);
         for (std::size_t t = u.tb + pc.begin; t < u.tb + pc.end; ++t) {
           const Tri& in = src.tris[t];
           Tri r;
           for (int k = 0; k < 3; ++k)
-            r[k] = in[k] < 0 ? next + (-in[k] - 1) : (in[k] >= lo && in[k] < hi ? in[k] + own : in[k] + up);
+            r[k] = in[k] < 0 ? next + (-in[k] - 1)
+                             : (in[k] >= lo && in[k] < hi ? in[k] + own : in[k] + up);
           *out++ = r;
         }
       }
@@ -952,8 +968,9 @@ std::vector<std::int64_t> balanced_parts(const std::vector<double>& est, std::in
 } // namespace
 
 namespace detail {
-TriMesh marching_cubes_parts(ImageView<const float> image, float iso, const MarchingCubesOptions& opt,
-                             std::int64_t want_parts, std::int64_t bottom_slabs) {
+TriMesh marching_cubes_parts(ImageView<const float> image, float iso,
+                             const MarchingCubesOptions& opt, std::int64_t want_parts,
+                             std::int64_t bottom_slabs) {
   detail::check_iso_input(image.geometry, iso, opt.cap, "marching_cubes");
   if (opt.slab_layers < 1)
     throw ParameterError("marching_cubes: slab_layers must be >= 1 (got " +
@@ -979,11 +996,13 @@ TriMesh marching_cubes_parts(ImageView<const float> image, float iso, const Marc
   // anyway, so there it is skipped: 4 vertices a column, and regrowth through huge pages beyond.
   const std::vector<double> est =
       parts > 2 ? layer_vertex_estimate(image, iso, pad, layers)
-                : std::vector<double>(static_cast<std::size_t>(layers), 4.0 * double(voxels_per_layer) / double(layers));
+                : std::vector<double>(static_cast<std::size_t>(layers),
+                                      4.0 * double(voxels_per_layer) / double(layers));
   const std::vector<std::int64_t> bounds = balanced_parts(est, slab, parts, voxels_per_layer);
   auto estimate = [&](std::int64_t k0, std::int64_t k1) {
     double v = 0;
-    for (std::int64_t k = k0; k < k1; ++k) v += est[static_cast<std::size_t>(k)];
+    for (std::int64_t k = k0; k < k1; ++k)
+      v += est[static_cast<std::size_t>(k)];
     return static_cast<std::size_t>(v);
   };
   auto reserve_for = [&](std::int64_t k0, std::int64_t k1) {
@@ -995,7 +1014,8 @@ TriMesh marching_cubes_parts(ImageView<const float> image, float iso, const Marc
     std::uint64_t cur = untaken.load();
     for (;;) {
       const std::uint64_t lo = cur & 0xffffffffu, hi = cur >> 32;
-      if (lo >= hi || (!from_top && bottom_slabs >= 0 && std::int64_t(lo) >= bottom_slabs)) return -1;
+      if (lo >= hi || (!from_top && bottom_slabs >= 0 && std::int64_t(lo) >= bottom_slabs))
+        return -1;
       const std::uint64_t to = from_top ? (lo | (hi - 1) << 32) : ((lo + 1) | hi << 32);
       if (untaken.compare_exchange_weak(cur, to)) return std::int64_t(from_top ? hi - 1 : lo);
     }
@@ -1016,8 +1036,12 @@ TriMesh marching_cubes_parts(ImageView<const float> image, float iso, const Marc
       SliceSource src(image, iso, opt.cap);
       SlabExtractor ex(src, iso, world, opt.compute_normals);
       SlabMesh& o = out[ps];
-      o = ex.run(next, slab, layers, parts == 2 || p == 0 ? reserve_for(0, layers) : reserve_for(bounds[ps], bounds[ps + 1]),
-                 p > 0, [&](std::int64_t n) { progress.report(double(done += n) / double(layers), "marching cubes"); });
+      o = ex.run(next, slab, layers,
+                 parts == 2 || p == 0 ? reserve_for(0, layers)
+                                      : reserve_for(bounds[ps], bounds[ps + 1]),
+                 p > 0, [&](std::int64_t n) {
+                   progress.report(double(done += n) / double(layers), "marching cubes");
+                 });
       if (ex.saw_nan()) nan = true;
       // part 0 usually finishes before the last part: its thread prepares the merge meanwhile,
       // faulting in room for the rest at its own vertices per layer

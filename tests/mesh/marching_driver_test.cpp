@@ -1,7 +1,8 @@
 // Marching cubes driver and memory handling: parts per thread welded at their seams, output
 // arrays that regrow when the sampled estimate is far off, per-thread work-buffer reuse, the pool
-// of merged-away part arrays, and huge-page backed reservations. The references are counts made here from the samples (crossed
-// grid edges) and the topology of the result, never an earlier output.
+// of merged-away part arrays, and huge-page backed reservations. The references are counts made
+// here from the samples (crossed grid edges) and the topology of the result, never an earlier
+// output.
 #include "anatomesh/core/parallel.hpp"
 #include "anatomesh/mesh/marching.hpp"
 #include "anatomesh/mesh/measures.hpp"
@@ -134,9 +135,11 @@ TEST(MarchingCubesDriver, TwoPartsMeetingAtAnySlabGiveTheSameMesh) {
     const std::int64_t slabs = (img.geometry().size[2] + (cap ? 2 : 0) - 1 + 6) / 7;
     set_threads(1);
     const TriMesh one = detail::marching_cubes_parts(img.cview(), 0.1f, opt, 1, -1);
-    for (std::int64_t bottom : {std::int64_t{0}, std::int64_t{1}, std::int64_t{2}, slabs / 2, slabs - 1, slabs}) {
+    for (std::int64_t bottom :
+         {std::int64_t{0}, std::int64_t{1}, std::int64_t{2}, slabs / 2, slabs - 1, slabs}) {
       const TriMesh two = detail::marching_cubes_parts(img.cview(), 0.1f, opt, 2, bottom);
-      expect_same(one, two, (cap ? "cap, " : "no cap, ") + std::to_string(bottom) + " slabs from below");
+      expect_same(one, two,
+                  (cap ? "cap, " : "no cap, ") + std::to_string(bottom) + " slabs from below");
     }
     set_threads(0);
   }

@@ -71,8 +71,8 @@
 ///
 /// **Geometry.** Vertices are in world millimetres (index → world through spacing, origin and
 /// direction); when det(direction) < 0 triangle order is flipped so that normals stay outward, i.e.
-/// pointing towards *lower* values (outward for an object brighter than iso). Optional vertex normals
-/// come from central-difference gradients in world space, interpolated along the edge.
+/// pointing towards *lower* values (outward for an object brighter than iso). Optional vertex
+/// normals come from central-difference gradients in world space, interpolated along the edge.
 ///
 /// **Degenerate cases.** A sample equal to iso is treated as lying infinitesimally below iso, so a
 /// vertex may coincide with a sample and produce zero-area triangles, but never a hole. A level

@@ -173,7 +173,8 @@ void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh);
 /// ≥ 0, part 0 takes only the lowest `bottom_slabs` slabs and part 1 the rest from the top
 /// down (when the parts run one after the other: set_threads(1)), so that tests can put the
 /// meeting point anywhere; −1: they share the slabs out as they go.
-TriMesh marching_cubes_parts(ImageView<const float> image, float iso, const MarchingCubesOptions& opt,
-                             std::int64_t parts, std::int64_t bottom_slabs);
+TriMesh marching_cubes_parts(ImageView<const float> image, float iso,
+                             const MarchingCubesOptions& opt, std::int64_t parts,
+                             std::int64_t bottom_slabs);
 
 } // namespace anatomesh::detail
