@@ -304,11 +304,15 @@ template <class T> void give_to_pool(std::vector<T>& v) {
   std::vector<T>().swap(v);
 }
 
-void resolve_first_foreign(SlabMesh& first) {
-  const auto base = static_cast<std::int64_t>(first.points.size());
-  for (std::size_t t = first.foreign_from; t < first.tris.size(); ++t)
-    for (std::int32_t& id : first.tris[t])
+/// Foreign ids −(f + 1) of the triangles from `from` on become base + f.
+void resolve_foreign_ids(std::vector<Tri>& tris, std::size_t from, std::int64_t base) {
+  for (std::size_t t = from; t < tris.size(); ++t)
+    for (std::int32_t& id : tris[t])
       if (id < 0) id = static_cast<std::int32_t>(base + (-std::int64_t{id} - 1));
+}
+
+void resolve_first_foreign(SlabMesh& first) {
+  resolve_foreign_ids(first.tris, first.foreign_from, static_cast<std::int64_t>(first.points.size()));
   first.foreign_from = first.tris.size();
 }
 
@@ -592,18 +596,13 @@ public:
     std::size_t fix_from = 0; // first triangle of the last layer of the slab made last
     bool top_open = false;    // whether that layer still holds foreign ids
     std::size_t layer_points = 1024, layer_tris = 2048; // most a layer added so far, at least
-    auto resolve = [&](std::size_t from, std::int64_t base) {
-      for (std::size_t t = from; t < out_.tris.size(); ++t)
-        for (std::int32_t& id : out_.tris[t])
-          if (id < 0) id = static_cast<std::int32_t>(base + (-std::int64_t{id} - 1));
-    };
     for (std::int64_t m = next(); m >= 0; m = next()) {
       const std::int64_t s0 = m * slab, s1 = std::min(s0 + slab, layers);
       const auto base = static_cast<std::int64_t>(out_.points.size());
       const bool above = s0 == prev_s1; // continues upwards: slice s0's signs are in `bot`
       if (!above) signs(s0, bot);
       xy_vertices(s0, bot, true);
-      if (above && top_open) resolve(fix_from, base);
+      if (above && top_open) detail::resolve_foreign_ids(out_.tris, fix_from, base);
       out_.segments.push_back({static_cast<std::size_t>(base), out_.tris.size(), m});
       foreign_ = 0;
       for (std::int64_t k = s0; k < s1; ++k) {
@@ -622,7 +621,7 @@ public:
       }
       top_open = s1 < layers;
       if (top_open && s1 == prev_s0) { // going down: the slab above was made just before
-        resolve(fix_from, static_cast<std::int64_t>(prev_base));
+        detail::resolve_foreign_ids(out_.tris, fix_from, static_cast<std::int64_t>(prev_base));
         top_open = false;
       }
       if (out_.points.size() > std::size_t{0x7fffffff})
