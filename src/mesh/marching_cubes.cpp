@@ -312,7 +312,8 @@ void resolve_foreign_ids(std::vector<Tri>& tris, std::size_t from, std::int64_t 
 }
 
 void resolve_first_foreign(SlabMesh& first) {
-  resolve_foreign_ids(first.tris, first.foreign_from, static_cast<std::int64_t>(first.points.size()));
+  resolve_foreign_ids(first.tris, first.foreign_from,
+                      static_cast<std::int64_t>(first.points.size()));
   first.foreign_from = first.tris.size();
 }
 
