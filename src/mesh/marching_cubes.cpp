@@ -254,16 +254,6 @@ void release_unused_pages([[maybe_unused]] void* p, [[maybe_unused]] std::size_t
 #endif
 }
 
-void prefault_capacity([[maybe_unused]] void* p, [[maybe_unused]] std::size_t used,
-                       [[maybe_unused]] std::size_t want, [[maybe_unused]] std::size_t capacity) {
-#if defined(__linux__) && defined(MADV_POPULATE_WRITE)
-  const auto a = reinterpret_cast<std::uintptr_t>(p);
-  const std::uintptr_t begin = (a + used) & ~std::uintptr_t{4095}; // that page is ours already
-  const std::uintptr_t end = (a + std::min(used + want, capacity)) & ~std::uintptr_t{4095};
-  if (end > begin) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_POPULATE_WRITE);
-#endif
-}
-
 namespace {
 template <class T> struct Pool {
   std::mutex m;
@@ -317,9 +307,6 @@ void resolve_first_foreign(SlabMesh& first) {
   first.foreign_from = first.tris.size();
 }
 
-template <class T> void prefault_rest(std::vector<T>& v, std::size_t elements) {
-  prefault_capacity(v.data(), v.size() * sizeof(T), elements * sizeof(T), v.capacity() * sizeof(T));
-}
 } // namespace
 
 void reserve_pooled(std::vector<Vec3d>& v, std::size_t n) {
@@ -339,13 +326,6 @@ void return_to_pool(std::vector<Tri>& v) {
 }
 void return_to_pool(std::vector<float>& v) {
   give_to_pool(v);
-}
-
-void prepare_first_slab(SlabMesh& first, std::size_t rest_points, bool normals) {
-  resolve_first_foreign(first);
-  prefault_rest(first.points, rest_points);
-  prefault_rest(first.tris, 2 * rest_points);
-  if (normals) prefault_rest(first.normals, 3 * rest_points);
 }
 
 void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh) {
@@ -1035,22 +1015,13 @@ TriMesh marching_cubes_parts(ImageView<const float> image, float iso,
       };
       SliceSource src(image, iso, opt.cap);
       SlabExtractor ex(src, iso, world, opt.compute_normals);
-      SlabMesh& o = out[ps];
-      o = ex.run(next, slab, layers,
+      out[ps] = ex.run(next, slab, layers,
                  parts == 2 || p == 0 ? reserve_for(0, layers)
                                       : reserve_for(bounds[ps], bounds[ps + 1]),
                  p > 0, [&](std::int64_t n) {
                    progress.report(double(done += n) / double(layers), "marching cubes");
                  });
       if (ex.saw_nan()) nan = true;
-      // part 0 usually finishes before the last part: its thread prepares the merge meanwhile,
-      // faulting in room for the rest at its own vertices per layer
-      if (p == 0 && parts > 1 && !o.segments.empty()) {
-        const std::int64_t made = std::min((o.segments.back().slab + 1) * slab, layers);
-        const double per_layer = double(o.points.size()) / double(made);
-        detail::prepare_first_slab(o, static_cast<std::size_t>(per_layer * double(layers - made)),
-                                   opt.compute_normals);
-      }
     }
   });
   if (nan) throw InputError("marching_cubes: the image contains NaN samples");

@@ -151,17 +151,6 @@ void return_to_pool(std::vector<Vec3d>& v);
 void return_to_pool(std::vector<Tri>& v);
 void return_to_pool(std::vector<float>& v);
 
-/// Faults in (Linux 5.14+, MADV_POPULATE_WRITE; a no-op elsewhere or where refused) the whole
-/// pages of the free capacity [p + used, p + min(used + want, capacity)) of an array, so that a
-/// later copy into it does not stop on page faults.
-void prefault_capacity(void* p, std::size_t used, std::size_t want, std::size_t capacity);
-
-/// What can be done to the first slab of a merge as soon as it is finished, while the others
-/// are still being extracted: resolves its foreign ids (the second slab's vertices follow its
-/// own) and faults in the capacity that the others, `rest_points` vertices estimated (2
-/// triangles a vertex), will be copied into. merge_slabs does the same when this was not called.
-void prepare_first_slab(SlabMesh& first, std::size_t rest_points, bool normals);
-
 /// Concatenates slabs in order into `mesh` (ids remapped), adding "normals" when asked. The
 /// first slab's arrays are moved into the mesh (reserve them for the whole surface, through
 /// reserve_huge, to make the merge a parallel copy of the others behind them); `slabs` is left
