@@ -1016,11 +1016,11 @@ TriMesh marching_cubes_parts(ImageView<const float> image, float iso,
       SliceSource src(image, iso, opt.cap);
       SlabExtractor ex(src, iso, world, opt.compute_normals);
       out[ps] = ex.run(next, slab, layers,
-                 parts == 2 || p == 0 ? reserve_for(0, layers)
-                                      : reserve_for(bounds[ps], bounds[ps + 1]),
-                 p > 0, [&](std::int64_t n) {
-                   progress.report(double(done += n) / double(layers), "marching cubes");
-                 });
+                       parts == 2 || p == 0 ? reserve_for(0, layers)
+                                            : reserve_for(bounds[ps], bounds[ps + 1]),
+                       p > 0, [&](std::int64_t n) {
+                         progress.report(double(done += n) / double(layers), "marching cubes");
+                       });
       if (ex.saw_nan()) nan = true;
     }
   });
