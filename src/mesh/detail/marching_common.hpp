@@ -154,8 +154,9 @@ void return_to_pool(std::vector<float>& v);
 /// Concatenates slabs in order into `mesh` (ids remapped), adding "normals" when asked. The
 /// first slab's arrays are moved into the mesh (reserve them for the whole surface, through
 /// reserve_huge, to make the merge a parallel copy of the others behind them); `slabs` is left
-/// empty. Each array of another slab is freed, and the unused tail of each of the mesh's arrays
-/// released, by the thread that copies its last piece, so that this work is shared too.
+/// empty. Each array of another slab is returned to the pool, and the unused tail of each of the
+/// mesh's arrays released, by the thread that copies its last piece, so that this work is
+/// shared too.
 void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh);
 
 /// marching_cubes with `parts` parts (at most one a slab). With two parts and `bottom_slabs`
