@@ -971,30 +971,33 @@ TriMesh marching_cubes_parts(ImageView<const float> image, float iso,
   // parts are runs of whole slabs of about equal estimated cost.
   const std::int64_t slabs = (layers + slab - 1) / slab;
   const std::int64_t parts = std::clamp<std::int64_t>(want_parts, 1, slabs);
-  // The sampled estimate balances the static parts and sizes the outputs. One or two parts
-  // need no balance, and reserve_huge reserves at least 34 MiB of address space (1.4 M vertices)
-  // anyway, so there it is skipped: 4 vertices a column, and regrowth through huge pages beyond.
+  // Up to two parts take slabs as they go (one part: all of them, from the bottom up). More
+  // parts are static, balanced by the sampled estimate, which also sizes their outputs. Without
+  // it, outputs are reserved for 4 vertices a column: reserve_huge reserves at least 34 MiB of
+  // address space (1.4 M vertices) anyway, and they regrow through huge pages beyond.
+  const bool static_parts = parts > 2;
   const std::vector<double> est =
-      parts > 2 ? layer_vertex_estimate(image, iso, pad, layers)
-                : std::vector<double>(static_cast<std::size_t>(layers),
-                                      4.0 * double(voxels_per_layer) / double(layers));
-  const std::vector<std::int64_t> bounds = balanced_parts(est, slab, parts, voxels_per_layer);
-  auto estimate = [&](std::int64_t k0, std::int64_t k1) {
+      static_parts ? layer_vertex_estimate(image, iso, pad, layers) : std::vector<double>{};
+  const std::vector<std::int64_t> bounds = static_parts
+                                               ? balanced_parts(est, slab, parts, voxels_per_layer)
+                                               : std::vector<std::int64_t>{};
+  auto reserve_for = [&](std::int64_t k0, std::int64_t k1) {
     double v = 0;
     for (std::int64_t k = k0; k < k1; ++k)
       v += est[static_cast<std::size_t>(k)];
-    return static_cast<std::size_t>(v);
+    return static_cast<std::size_t>(1.25 * v) + 4096;
   };
-  auto reserve_for = [&](std::int64_t k0, std::int64_t k1) {
-    return static_cast<std::size_t>(1.25 * double(estimate(k0, k1))) + 4096;
-  };
+  const std::size_t whole =
+      static_parts ? reserve_for(0, layers)
+                   : static_cast<std::size_t>(1.25 * 4.0 * double(voxels_per_layer)) + 4096;
   // slabs [lo, hi) not taken yet, as lo | hi << 32
   std::atomic<std::uint64_t> untaken{std::uint64_t(slabs) << 32};
   auto take = [&](bool from_top) -> std::int64_t {
     std::uint64_t cur = untaken.load();
     for (;;) {
       const std::uint64_t lo = cur & 0xffffffffu, hi = cur >> 32;
-      if (lo >= hi || (!from_top && bottom_slabs >= 0 && std::int64_t(lo) >= bottom_slabs))
+      if (lo >= hi ||
+          (!from_top && parts == 2 && bottom_slabs >= 0 && std::int64_t(lo) >= bottom_slabs))
         return -1;
       const std::uint64_t to = from_top ? (lo | (hi - 1) << 32) : ((lo + 1) | hi << 32);
       if (untaken.compare_exchange_weak(cur, to)) return std::int64_t(from_top ? hi - 1 : lo);
@@ -1007,17 +1010,17 @@ TriMesh marching_cubes_parts(ImageView<const float> image, float iso,
     for (std::int64_t p = p0; p < p1; ++p) {
       progress.check();
       const auto ps = static_cast<std::size_t>(p);
-      std::int64_t m = bounds[ps] / slab; // static parts: the slabs of [bounds[p], bounds[p + 1])
-      const std::int64_t m_end = (bounds[ps + 1] + slab - 1) / slab;
+      // static parts: the slabs of [bounds[p], bounds[p + 1])
+      std::int64_t m = static_parts ? bounds[ps] / slab : 0;
+      const std::int64_t m_end = static_parts ? (bounds[ps + 1] + slab - 1) / slab : 0;
       auto next = [&]() -> std::int64_t {
-        if (parts == 2) return take(p == 1);
+        if (!static_parts) return take(p == 1);
         return m < m_end ? m++ : -1;
       };
       SliceSource src(image, iso, opt.cap);
       SlabExtractor ex(src, iso, world, opt.compute_normals);
       out[ps] = ex.run(next, slab, layers,
-                       parts == 2 || p == 0 ? reserve_for(0, layers)
-                                            : reserve_for(bounds[ps], bounds[ps + 1]),
+                       p == 0 || !static_parts ? whole : reserve_for(bounds[ps], bounds[ps + 1]),
                        p > 0, [&](std::int64_t n) {
                          progress.report(double(done += n) / double(layers), "marching cubes");
                        });
