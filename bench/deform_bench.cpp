@@ -69,6 +69,18 @@ double secs(clock_type::time_point a, clock_type::time_point b) {
 }
 
 double cpu_now() { return bench::process_cpu_s(); }
+
+/// Wall and process CPU seconds of one call of f.
+struct Timing {
+  double wall = 0, cpu = 0;
+};
+template <class F> Timing timing(F&& f) {
+  const double c0 = cpu_now();
+  const auto t0 = clock_type::now();
+  f();
+  const auto t1 = clock_type::now();
+  return {secs(t0, t1), cpu_now() - c0};
+}
 using bench::median;
 using bench::threads;
 
@@ -190,24 +202,18 @@ void per_iteration(benchmark::State& s, const GradientSearch* search) {
     double wall = 0;
     for (int pair = 0; pair < pairs; ++pair) {
       SimplexDeformer ours(init, search, our_options(kIters));
-      const double c0 = cpu_now();
-      const auto t0 = clock_type::now();
-      for (int k = 0; k < kIters; ++k)
-        ours.step();
-      const auto t1 = clock_type::now();
-      const double c1 = cpu_now();
+      const Timing o = timing([&] {
+        for (int k = 0; k < kIters; ++k)
+          ours.step();
+      });
       auto df = itk_filter(init, kIters);
-      const double c2 = cpu_now();
-      const auto t2 = clock_type::now();
-      df->Update();
-      const auto t3 = clock_type::now();
-      const double c3 = cpu_now();
-      to.push_back(secs(t0, t1) / kIters);
-      tp.push_back(secs(t2, t3) / kIters);
-      co.push_back((c1 - c0) / kIters);
-      cp.push_back((c3 - c2) / kIters);
+      const Timing p = timing([&] { df->Update(); });
+      to.push_back(o.wall / kIters);
+      tp.push_back(p.wall / kIters);
+      co.push_back(o.cpu / kIters);
+      cp.push_back(p.cpu / kIters);
       rp.push_back(tp.back() / to.back());
-      wall += secs(t0, t1) + secs(t2, t3);
+      wall += o.wall + p.wall;
     }
     s.SetIterationTime(wall);
   }
@@ -383,26 +389,21 @@ void BM_Convergence(benchmark::State& s) {
   bool converged = false;
   SimplexMesh ours_mesh, itk_mesh = init;
   for (auto _ : s) {
-    const double c0 = cpu_now();
-    const auto t0 = clock_type::now();
-    SimplexDeformer ours(init, scene().search.get(), our_options(400));
-    ours.run();
-    const auto t1 = clock_type::now();
-    const double c1 = cpu_now();
-    iterations = ours.iterations_done();
-    converged = ours.converged();
+    std::unique_ptr<SimplexDeformer> ours; // made inside the timing
+    const Timing o = timing([&] {
+      ours = std::make_unique<SimplexDeformer>(init, scene().search.get(), our_options(400));
+      ours->run();
+    });
+    iterations = ours->iterations_done();
+    converged = ours->converged();
     auto df = itk_filter(init, iterations);
-    const double c2 = cpu_now();
-    const auto t2 = clock_type::now();
-    df->Update();
-    const auto t3 = clock_type::now();
-    const double c3 = cpu_now();
-    to.push_back(secs(t0, t1));
-    tp.push_back(secs(t2, t3));
-    co.push_back(c1 - c0);
-    cp.push_back(c3 - c2);
-    s.SetIterationTime(secs(t0, t1) + secs(t2, t3));
-    ours_mesh = ours.mesh();
+    const Timing p = timing([&] { df->Update(); });
+    to.push_back(o.wall);
+    tp.push_back(p.wall);
+    co.push_back(o.cpu);
+    cp.push_back(p.cpu);
+    s.SetIterationTime(o.wall + p.wall);
+    ours_mesh = ours->mesh();
     const auto* pts = df->GetOutput()->GetPoints();
     for (std::size_t i = 0; i < init.vertex_count(); ++i)
       for (int a = 0; a < 3; ++a)
