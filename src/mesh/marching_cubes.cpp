@@ -254,6 +254,16 @@ void release_unused_pages([[maybe_unused]] void* p, [[maybe_unused]] std::size_t
 #endif
 }
 
+void prefault_pages([[maybe_unused]] void* p, [[maybe_unused]] std::size_t from,
+                    [[maybe_unused]] std::size_t to) {
+#if defined(__linux__) && defined(MADV_POPULATE_WRITE)
+  const auto a = reinterpret_cast<std::uintptr_t>(p);
+  const std::uintptr_t begin = (a + from + 4095) & ~std::uintptr_t{4095};
+  const std::uintptr_t end = (a + to) & ~std::uintptr_t{4095};
+  if (end > begin) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_POPULATE_WRITE);
+#endif
+}
+
 namespace {
 template <class T> struct Pool {
   std::mutex m;
@@ -629,6 +639,8 @@ public:
   }
 
   bool saw_nan() const { return nan_; }
+  /// The output made so far (only for the thread running run()).
+  const SlabMesh& output() const { return out_; }
 
 private:
   // gradient (index space) at sample (i, j, s)
@@ -1005,6 +1017,9 @@ TriMesh marching_cubes_parts(ImageView<const float> image, float iso,
   };
   std::vector<SlabMesh> out(static_cast<std::size_t>(parts));
   std::atomic<std::int64_t> done{0};
+  // vertices and triangles the other parts have made so far (each adds its own after a slab)
+  std::atomic<std::size_t> others_points{0}, others_tris{0};
+  const bool prefault = parts > 1;
   std::atomic<bool> nan{false};
   parallel_for(0, parts, 1, [&](std::int64_t p0, std::int64_t p1) {
     for (std::int64_t p = p0; p < p1; ++p) {
@@ -1013,15 +1028,46 @@ TriMesh marching_cubes_parts(ImageView<const float> image, float iso,
       // static parts: the slabs of [bounds[p], bounds[p + 1])
       std::int64_t m = static_parts ? bounds[ps] / slab : 0;
       const std::int64_t m_end = static_parts ? (bounds[ps + 1] + slab - 1) / slab : 0;
+      SliceSource src(image, iso, opt.cap);
+      SlabExtractor ex(src, iso, world, opt.compute_normals);
+      // Part 0 writes into the arrays that become the mesh's; before each slab it faults in the
+      // room behind its own output that the others' output so far will be copied into, so that
+      // the merge (whose copies would otherwise stop on these faults, one 2 MiB page at a time)
+      // does not, and the slabs shared out as they go balance this work too.
+      std::size_t room[3] = {0, 0, 0}; // bytes of each array faulted in (points, tris, normals)
+      const void* room_of[3] = {nullptr, nullptr, nullptr};
+      auto fault_room = [&](int a, const auto& v, std::size_t others) {
+        using T = typename std::decay_t<decltype(v)>::value_type;
+        if (v.capacity() * sizeof(T) < (std::size_t{1} << 20)) return;
+        if (room_of[a] != v.data()) room_of[a] = v.data(), room[a] = 0; // regrown
+        const std::size_t want = std::min(v.capacity(), v.size() + others) * sizeof(T);
+        const std::size_t from = std::max(room[a], v.size() * sizeof(T));
+        if (want < from + (std::size_t{256} << 10)) return;
+        detail::prefault_pages(const_cast<T*>(v.data()), from, want);
+        room[a] = want;
+      };
       auto next = [&]() -> std::int64_t {
+        if (p == 0 && prefault) {
+          const SlabMesh& o = ex.output();
+          const std::size_t op = others_points.load(std::memory_order_relaxed);
+          fault_room(0, o.points, op);
+          fault_room(1, o.tris, others_tris.load(std::memory_order_relaxed));
+          if (opt.compute_normals) fault_room(2, o.normals, 3 * op);
+        }
         if (!static_parts) return take(p == 1);
         return m < m_end ? m++ : -1;
       };
-      SliceSource src(image, iso, opt.cap);
-      SlabExtractor ex(src, iso, world, opt.compute_normals);
+      std::size_t made_points = 0, made_tris = 0;
       out[ps] = ex.run(next, slab, layers,
                        p == 0 || !static_parts ? whole : reserve_for(bounds[ps], bounds[ps + 1]),
                        p > 0, [&](std::int64_t n) {
+                         if (p > 0) {
+                           const SlabMesh& o = ex.output();
+                           others_points += o.points.size() - made_points;
+                           others_tris += o.tris.size() - made_tris;
+                           made_points = o.points.size();
+                           made_tris = o.tris.size();
+                         }
                          progress.report(double(done += n) / double(layers), "marching cubes");
                        });
       if (ex.saw_nan()) nan = true;

@@ -55,7 +55,8 @@
 /// live in per-slice edge caches (no hash map). Slabs of `slab_layers` cell layers fix the
 /// vertex order (a slab's first slice gets its vertices at the slab's start). Each thread gets
 /// one part, extracted into one output: part 0 straight into the arrays that become the mesh's
-/// (reserved for the whole surface), the others copied behind it in parallel pieces. With two
+/// (reserved for the whole surface; before each slab it faults in the room behind it for what
+/// the others have made so far), the others copied behind it in parallel pieces. With two
 /// threads the parts take slabs from both ends (part 0 upwards, part 1 downwards) until they
 /// meet, so a slower thread does less; with more, each part is a run of whole slabs of about
 /// equal estimated cost (a cost per voxel plus one per vertex, the vertices estimated from the

@@ -78,6 +78,9 @@ template <class T> void reserve_huge(std::vector<T>& v, std::size_t n) {
 /// reserve_huge would otherwise stay resident (up to 2 MiB an array). The range reads as zeros
 /// afterwards and faults in again if it is written.
 void release_unused_pages(void* p, std::size_t used, std::size_t capacity);
+/// Faults in (Linux 5.14+, MADV_POPULATE_WRITE; a no-op elsewhere or where refused) the whole
+/// 4 KiB pages of [p + from, p + to), so that later writes there do not stop on page faults.
+void prefault_pages(void* p, std::size_t from, std::size_t to);
 template <class T> void release_unused_capacity(std::vector<T>& v) {
   release_unused_pages(v.data(), v.size() * sizeof(T), v.capacity() * sizeof(T));
 }
