@@ -832,20 +832,22 @@ private:
       te = tb + scratch_.size();
       if (interior) std::fill(std::begin(derived_ids_), std::end(derived_ids_), -1);
     }
+    // The ids are gathered in registers and stored straight into the output: a Tri assembled on
+    // the stack by three 4-byte stores and copied out by wider loads stalls on store forwarding
+    // (measured: 40 % of this loop on the real MR).
+    const bool flip = world_.flip;
+    auto vertex_id = [&](int e) -> std::int32_t {
+      if (e < 12) return ebase[e][i];
+      std::int32_t& d = derived_ids_[e - 12];
+      if (d < 0) d = derived_vertex(interior_.at[static_cast<std::size_t>(e - 12)], v, i, j, s);
+      return d;
+    };
     for (const LocalTri* t = tb; t != te; ++t) {
-      Tri out;
-      for (int k = 0; k < 3; ++k) {
-        const int e = (*t)[k];
-        if (e < 12) {
-          out[k] = ebase[e][i];
-        } else {
-          std::int32_t& id = derived_ids_[e - 12];
-          if (id < 0) id = derived_vertex(interior_.at[static_cast<std::size_t>(e - 12)], v, i, j, s);
-          out[k] = id;
-        }
-      }
-      if (world_.flip) std::swap(out[1], out[2]);
-      out_.tris.push_back(out);
+      const std::int32_t a = vertex_id((*t)[0]), b = vertex_id((*t)[1]), c = vertex_id((*t)[2]);
+      Tri& out = out_.tris.emplace_back();
+      out[0] = a;
+      out[1] = flip ? c : b;
+      out[2] = flip ? b : c;
     }
   }
 
