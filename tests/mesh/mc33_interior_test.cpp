@@ -77,6 +77,58 @@ TEST(Mc33Interior, RunGraphGivesTheReferencePartition) {
   EXPECT_GT(split, 100);
 }
 
+/// The partition of the corners by paths on the cell's six faces alone: neighbours of one sign
+/// on a face are joined, and on a face whose corners alternate, the diagonal that the asymptotic
+/// decider joins (the positive one iff the product of its values exceeds the negative one's).
+std::array<bool, 64> face_partition(const std::array<double, 8>& b) {
+  // corner c: x = 1 for 1, 2, 5, 6; y = 1 for 2, 3, 6, 7; z = 1 for 4..7; each face in cyclic order
+  const int faces[6][4] = {{0, 1, 2, 3}, {4, 5, 6, 7}, {0, 1, 5, 4},
+                           {3, 2, 6, 7}, {0, 3, 7, 4}, {1, 2, 6, 5}};
+  int comp[8] = {0, 1, 2, 3, 4, 5, 6, 7};
+  const auto join = [&](int x, int y) {
+    const int from = comp[y], to = comp[x];
+    for (int& c : comp)
+      if (c == from) c = to;
+  };
+  const auto pos = [&](int c) { return b[static_cast<std::size_t>(c)] > 0; };
+  for (const auto& f : faces) {
+    for (int k = 0; k < 4; ++k)
+      if (pos(f[k]) == pos(f[(k + 1) % 4])) join(f[k], f[(k + 1) % 4]);
+    if (pos(f[0]) == pos(f[2]) && pos(f[1]) == pos(f[3]) && pos(f[0]) != pos(f[1])) {
+      const double d02 = b[static_cast<std::size_t>(f[0])] * b[static_cast<std::size_t>(f[2])];
+      const double d13 = b[static_cast<std::size_t>(f[1])] * b[static_cast<std::size_t>(f[3])];
+      const bool join_pos = pos(f[0]) ? d02 > d13 : d13 > d02;
+      if (pos(f[0]) == join_pos)
+        join(f[0], f[2]);
+      else
+        join(f[1], f[3]);
+    }
+  }
+  return same_component(comp);
+}
+
+TEST(Mc33Interior, PreTestNeverMissesAnInteriorJoin) {
+  // interior_may_join lets cell_triangles skip the sweep: it may say "maybe" needlessly but must
+  // never say "no" where the interior joins corners that the faces do not.
+  int skipped = 0, interior_joins = 0, maybe = 0;
+  for (const auto& b : random_cells(400000, 23)) {
+    int ref[8];
+    interior_components_reference(b.data(), ref);
+    const bool interior_adds = same_component(ref) != face_partition(b);
+    const bool may = interior_may_join(b.data());
+    if (interior_adds) {
+      ++interior_joins;
+      ASSERT_TRUE(may) << "b = " << b[0] << " " << b[1] << " " << b[2] << " " << b[3] << " " << b[4]
+                       << " " << b[5] << " " << b[6] << " " << b[7];
+    }
+    ++(may ? maybe : skipped);
+  }
+  std::printf("%d cells skipped, %d kept, %d with joins through the interior\n", skipped, maybe,
+              interior_joins);
+  EXPECT_GT(interior_joins, 1000); // the property is exercised
+  EXPECT_GT(skipped, 100000);      // and the pre-test does skip
+}
+
 /// Components of {F > 0} and {F < 0} among the eight corners, by flood fill on an m³ lattice of
 /// the trilinear interpolant (6-connected lattice points of equal sign).
 std::array<bool, 64> lattice_partition(const std::array<double, 8>& b, int m) {

@@ -531,6 +531,41 @@ void interior_components(const double b[8], int comp[8]) {
   }
 }
 
+bool interior_may_join(const double b[8]) {
+  // The z-sweep's links between slice corners of one sign that are neighbours in the slice lie
+  // on a side face, and so do the runs along the vertical edges: only a slice whose corners
+  // alternate in sign (s0 = s2 ≠ s1 = s3), where the saddle joins a diagonal, can join corners
+  // through the interior. Slice corner c's sign flips once, at the crossing t_c of its edge, so
+  // the slices pass through an alternating pattern P iff the corners where the bottom pattern
+  // differs from P all cross, and all of them before any other corner crosses. Near ties (and
+  // crossings that round to an end of the edge) count as joining, so that the sweep decides.
+  constexpr double kTie = 1e-9;
+  unsigned bottom = 0, crossing = 0;
+  double t[4] = {0, 0, 0, 0};
+  for (int c = 0; c < 4; ++c) {
+    const bool lo = b[c] > 0, hi = b[c + 4] > 0;
+    bottom |= unsigned(lo) << c;
+    if (lo != hi) {
+      t[c] = b[c] / (b[c] - b[c + 4]);
+      if (!(t[c] > kTie && t[c] < 1 - kTie)) return true;
+      crossing |= 1u << c;
+    }
+  }
+  for (const unsigned pattern : {0b0101u, 0b1010u}) {
+    const unsigned first = bottom ^ pattern; // the corners that must cross to reach it
+    if ((first & ~crossing) != 0) continue;
+    double last_first = 0, first_other = 1;
+    for (int c = 0; c < 4; ++c) {
+      if ((first >> c) & 1)
+        last_first = std::max(last_first, t[c]);
+      else if ((crossing >> c) & 1)
+        first_other = std::min(first_other, t[c]);
+    }
+    if (last_first < first_other + kTie) return true;
+  }
+  return false;
+}
+
 void interior_components_reference(const double b[8], int comp[8]) {
   // Sweep in z: slice corners 0..3 (bottom order) interpolate b[c] and b[c + 4].
   // nodes: 8 cube corners + 4 per interval (at most 7 intervals)
@@ -1059,6 +1094,8 @@ bool cell_triangles(const double b[8], int cube_case, std::vector<LocalTri>& out
     return interior.used != 0;
   };
   if (e.tubes.empty()) return tabled_discs();
+  // tube corners lie in different patches of the faces: only the interior can join them
+  if (!interior_may_join(b)) return tabled_discs();
   int comp[8];
   interior_components(b, comp);
   std::uint32_t consumed = 0;
