@@ -108,25 +108,37 @@ std::array<bool, 64> face_partition(const std::array<double, 8>& b) {
 }
 
 TEST(Mc33Interior, PreTestNeverMissesAnInteriorJoin) {
-  // interior_may_join lets cell_triangles skip the sweep: it may say "maybe" needlessly but must
-  // never say "no" where the interior joins corners that the faces do not.
-  int skipped = 0, interior_joins = 0, maybe = 0;
+  // interior_joins lets cell_triangles skip the sweep: it may report a sign needlessly but must
+  // never leave out the sign of two corners that the interior joins and the faces do not; and it
+  // is to rule out nearly every cell without such a join.
+  int flagged = 0, joined_cells = 0, pairs[2] = {0, 0};
   for (const auto& b : random_cells(400000, 23)) {
     int ref[8];
     interior_components_reference(b.data(), ref);
-    const bool interior_adds = same_component(ref) != face_partition(b);
-    const bool may = interior_may_join(b.data());
-    if (interior_adds) {
-      ++interior_joins;
-      ASSERT_TRUE(may) << "b = " << b[0] << " " << b[1] << " " << b[2] << " " << b[3] << " " << b[4]
-                       << " " << b[5] << " " << b[6] << " " << b[7];
-    }
-    ++(may ? maybe : skipped);
+    const auto inside = same_component(ref), faces = face_partition(b);
+    const unsigned may = interior_joins(b.data());
+    bool joined = false;
+    for (int x = 0; x < 8; ++x)
+      for (int y = x + 1; y < 8; ++y) {
+        const auto k = static_cast<std::size_t>(8 * x + y);
+        if (!inside[k] || faces[k]) continue;
+        const bool positive = b[static_cast<std::size_t>(x)] > 0;
+        ++pairs[positive ? 0 : 1];
+        joined = true;
+        ASSERT_NE(may & (positive ? kJoinPositive : kJoinNegative), 0u)
+            << "corners " << x << " " << y << ", b = " << b[0] << " " << b[1] << " " << b[2] << " "
+            << b[3] << " " << b[4] << " " << b[5] << " " << b[6] << " " << b[7];
+      }
+    joined_cells += joined;
+    flagged += may != 0;
   }
-  std::printf("%d cells skipped, %d kept, %d with joins through the interior\n", skipped, maybe,
-              interior_joins);
-  EXPECT_GT(interior_joins, 1000); // the property is exercised
-  EXPECT_GT(skipped, 100000);      // and the pre-test does skip
+  std::printf("%d cells flagged, %d with joins through the interior (%d positive and %d "
+              "negative pairs)\n",
+              flagged, joined_cells, pairs[0], pairs[1]);
+  EXPECT_GT(pairs[0], 1000); // the property is exercised for both signs
+  EXPECT_GT(pairs[1], 1000);
+  // measured: 11,992 cells flagged for 11,905 with a join
+  EXPECT_LT(flagged, joined_cells + joined_cells / 20);
 }
 
 /// Components of {F > 0} and {F < 0} among the eight corners, by flood fill on an m³ lattice of

@@ -531,14 +531,22 @@ void interior_components(const double b[8], int comp[8]) {
   }
 }
 
-bool interior_may_join(const double b[8]) {
+unsigned interior_joins(const double b[8]) {
   // The z-sweep's links between slice corners of one sign that are neighbours in the slice lie
   // on a side face, and so do the runs along the vertical edges: only a slice whose corners
-  // alternate in sign (s0 = s2 ≠ s1 = s3), where the saddle joins a diagonal, can join corners
-  // through the interior. Slice corner c's sign flips once, at the crossing t_c of its edge, so
-  // the slices pass through an alternating pattern P iff the corners where the bottom pattern
-  // differs from P all cross, and all of them before any other corner crosses. Near ties (and
-  // crossings that round to an end of the edge) count as joining, so that the sweep decides.
+  // alternate in sign (s0 = s2 ≠ s1 = s3), where the saddle joins one diagonal, can join
+  // corners through the interior. Slice corner c's sign flips once, at the crossing t_c of its
+  // edge, so the slices pass through an alternating pattern P iff the corners where the bottom
+  // pattern differs from P all cross, and all of them before any other corner crosses; P then
+  // holds on (lo, hi), between those two crossings (or an end of the cell). There the saddle
+  // joins corners 0 and 2 iff D(t) = q0 q2 − q1 q3 > 0 (q_c, the slice corners' values, are
+  // linear in t, so D is quadratic). At each end of (lo, hi) the joined diagonal continues a
+  // face connection: at a crossing of corner c, q_c = 0 and D joins the diagonal without c,
+  // whose corners c's side faces joined just beyond; at t = 0 or 1 it is the face's own saddle.
+  // So a join that no face makes needs D to leave the sign it has at both ends and come back
+  // (two roots inside), and joins the diagonal of D's sign at its vertex. Near ties (and
+  // crossings that round to an end of the edge) count as both signs, so that the sweep decides.
+  constexpr unsigned kBoth = kJoinPositive | kJoinNegative;
   constexpr double kTie = 1e-9;
   unsigned bottom = 0, crossing = 0;
   double t[4] = {0, 0, 0, 0};
@@ -547,23 +555,49 @@ bool interior_may_join(const double b[8]) {
     bottom |= unsigned(lo) << c;
     if (lo != hi) {
       t[c] = b[c] / (b[c] - b[c + 4]);
-      if (!(t[c] > kTie && t[c] < 1 - kTie)) return true;
+      if (!(t[c] > kTie && t[c] < 1 - kTie)) return kBoth;
       crossing |= 1u << c;
     }
   }
+  // D(t) = A t² + B t + C
+  double al[4], be[4];
+  for (int c = 0; c < 4; ++c) {
+    al[c] = b[c];
+    be[c] = b[c + 4] - b[c];
+  }
+  const double A = be[0] * be[2] - be[1] * be[3];
+  const double B = al[0] * be[2] + al[2] * be[0] - al[1] * be[3] - al[3] * be[1];
+  const double C = al[0] * al[2] - al[1] * al[3];
+  const double tie = kTie * (std::abs(A) + std::abs(B) + std::abs(C));
+  const auto D = [&](double x) { return (A * x + B) * x + C; };
+  unsigned joins = 0;
   for (const unsigned pattern : {0b0101u, 0b1010u}) {
     const unsigned first = bottom ^ pattern; // the corners that must cross to reach it
     if ((first & ~crossing) != 0) continue;
-    double last_first = 0, first_other = 1;
+    double lo = 0, hi = 1;
     for (int c = 0; c < 4; ++c) {
       if ((first >> c) & 1)
-        last_first = std::max(last_first, t[c]);
+        lo = std::max(lo, t[c]);
       else if ((crossing >> c) & 1)
-        first_other = std::min(first_other, t[c]);
+        hi = std::min(hi, t[c]);
     }
-    if (last_first < first_other + kTie) return true;
+    if (lo >= hi - kTie) {
+      if (lo < hi + kTie) return kBoth;
+      continue;
+    }
+    const double dl = D(lo), dh = D(hi);
+    if (std::abs(dl) <= tie || std::abs(dh) <= tie) return kBoth;
+    if ((dl > 0) != (dh > 0) || A == 0) continue; // at most one root inside
+    const double v = -B / (2 * A);
+    if (!(v > lo && v < hi)) continue; // monotone on (lo, hi): no root
+    const double dv = D(v);
+    if (std::abs(dv) <= tie) return kBoth;
+    if ((dv > 0) == (dl > 0)) continue; // no root
+    // corners 0 and 2 are positive in pattern 0101: D > 0 joins the positive diagonal there
+    const bool positive_02 = pattern == 0b0101u;
+    joins |= (dv > 0) == positive_02 ? kJoinPositive : kJoinNegative;
   }
-  return false;
+  return joins;
 }
 
 void interior_components_reference(const double b[8], int comp[8]) {
@@ -1095,7 +1129,11 @@ bool cell_triangles(const double b[8], int cube_case, std::vector<LocalTri>& out
   };
   if (e.tubes.empty()) return tabled_discs();
   // tube corners lie in different patches of the faces: only the interior can join them
-  if (!interior_may_join(b)) return tabled_discs();
+  const unsigned joins = interior_joins(b);
+  bool possible = false;
+  for (const Tube& tube : e.tubes)
+    possible = possible || (joins & (tube.positive ? kJoinPositive : kJoinNegative)) != 0;
+  if (!possible) return tabled_discs();
   int comp[8];
   interior_components(b, comp);
   std::uint32_t consumed = 0;

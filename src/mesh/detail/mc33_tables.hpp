@@ -86,10 +86,12 @@ bool cell_triangles(const double b[8], int cube_case, std::vector<LocalTri>& out
 /// (never 0) in the closed cell: comp[c] is a representative id; corners of different sign never
 /// share an id.
 void interior_components(const double b[8], int comp[8]);
-/// False only when no horizontal slice of the cell has corners of alternating sign, so that the
-/// interior joins no two corners that the faces do not (interior_components would give the
-/// faces' partition); true when unsure (near ties).
-bool interior_may_join(const double b[8]);
+/// Which signs of corners the interior may join beyond what the faces join: kJoinPositive when
+/// two positive corners may be joined through the interior that no face path joins,
+/// kJoinNegative likewise; 0 when interior_components would give the faces' partition. Both
+/// where unsure (near ties). A necessary condition read from the slices of alternating sign.
+inline constexpr unsigned kJoinPositive = 1, kJoinNegative = 2;
+unsigned interior_joins(const double b[8]);
 
 /// The same partition from the plain graph of the z-sweep (a node per slice corner and
 /// interval): the reference that interior_components is tested against.
