@@ -141,6 +141,36 @@ TEST(Mc33Interior, PreTestNeverMissesAnInteriorJoin) {
   EXPECT_LT(flagged, joined_cells + joined_cells / 20);
 }
 
+TEST(Mc33Interior, ZipperPreTestKeepsEveryTube) {
+  // The zippers of the tube search reject, per loop edge, viewpoints where no vertex of the other
+  // loop can close a triangle with it; the plain dynamic programme (pre-test off) is the
+  // reference: every cell must get the same triangles and interior vertices.
+  int tubes = 0;
+  for (const auto& b : random_cells(100000, 31)) {
+    int cc = 0;
+    for (int k = 0; k < 8; ++k)
+      if (b[static_cast<std::size_t>(k)] > 0) cc |= 1 << k;
+    if (!tables().needs_test[cc] || interior_joins(b.data()) == 0) continue;
+    std::vector<LocalTri> with, without;
+    Interior iw, io;
+    set_zipper_pretest(true);
+    cell_triangles(b.data(), cc, with, iw);
+    set_zipper_pretest(false);
+    cell_triangles(b.data(), cc, without, io);
+    set_zipper_pretest(true);
+    ASSERT_EQ(with, without) << "case " << cc;
+    ASSERT_EQ(iw.used, io.used);
+    ASSERT_EQ(iw.at, io.at);
+    bool tube = false; // a tube adds triangles between two loops' vertices or a ring (ids ≥ 16)
+    for (const auto& t : with)
+      for (auto id : t)
+        tube = tube || id >= 16;
+    tubes += tube;
+  }
+  std::printf("%d cells with ring tubes compared\n", tubes);
+  EXPECT_GT(tubes, 100);
+}
+
 /// Components of {F > 0} and {F < 0} among the eight corners, by flood fill on an m³ lattice of
 /// the trilinear interpolant (6-connected lattice points of equal sign).
 std::array<bool, 64> lattice_partition(const std::array<double, 8>& b, int m) {

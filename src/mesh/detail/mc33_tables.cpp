@@ -6,13 +6,15 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <bit>
-#include <map>
 #include <cmath>
+#include <map>
 #include <numeric>
 
 namespace anatomesh::detail::mc33 {
 namespace {
+std::atomic<bool> g_zipper_pretest{true}; // set_zipper_pretest
 
 /// Union–find over a handful of nodes (no allocation).
 template <int N> struct SmallSets {
@@ -531,6 +533,10 @@ void interior_components(const double b[8], int comp[8]) {
   }
 }
 
+void set_zipper_pretest(bool on) {
+  g_zipper_pretest.store(on);
+}
+
 unsigned interior_joins(const double b[8]) {
   // The z-sweep's links between slice corners of one sign that are neighbours in the slice lie
   // on a side face, and so do the runs along the vertical edges: only a slice whose corners
@@ -755,6 +761,25 @@ bool zipper_from(const P3* pos, const std::vector<std::int8_t>& a,
                          *view) == want;
            });
   };
+  if (g_zipper_pretest.load(std::memory_order_relaxed)) {
+    // Every zipper has one a-step triangle per edge of a and one b-step triangle per edge of b,
+    // each ending on a diagonal that is not refused (the last one closes on the first, which is
+    // not refused either): an edge without such a partner in the other loop rules out every
+    // start offset. The tests are the programme's own, memoised; most viewpoints that choose_tube
+    // tries in vain end here.
+    for (int ai = 0; ai < p; ++ai) {
+      bool any = false;
+      for (int bj = 0; bj < q && !any; ++bj)
+        any = !refused(ai, bj) && a_step_ok(ai, bj);
+      if (!any) return false;
+    }
+    for (int bj = 0; bj < q; ++bj) {
+      bool any = false;
+      for (int ai = 0; ai < p && !any; ++ai)
+        any = !refused(ai, bj) && b_step_ok(ai, bj);
+      if (!any) return false;
+    }
+  }
   double best = 1e300;
   std::array<LocalTri, 24> best_tris{}, tris{}; // a zipper has p + q ≤ 24 triangles
   int best_n = 0;

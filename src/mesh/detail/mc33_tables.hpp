@@ -93,6 +93,11 @@ void interior_components(const double b[8], int comp[8]);
 inline constexpr unsigned kJoinPositive = 1, kJoinNegative = 2;
 unsigned interior_joins(const double b[8]);
 
+/// Test hook: whether the tube search's zippers first check, per loop edge, that some vertex of
+/// the other loop can close a triangle with it (on by default; off gives the plain programme,
+/// the reference that the check must not change).
+void set_zipper_pretest(bool on);
+
 /// The same partition from the plain graph of the z-sweep (a node per slice corner and
 /// interval): the reference that interior_components is tested against.
 void interior_components_reference(const double b[8], int comp[8]);
