@@ -248,7 +248,11 @@ void release_unused_pages([[maybe_unused]] void* p, [[maybe_unused]] std::size_t
 #if defined(__linux__)
   if (capacity < (std::size_t{1} << 20)) return;
   const auto a = reinterpret_cast<std::uintptr_t>(p);
-  const std::uintptr_t begin = (a + used + 4095) & ~std::uintptr_t{4095};
+  // From 2 MiB used on, the partly used huge page stays whole: giving back its tail splits it,
+  // which cost 0.04–0.18 ms an array on the project's VM (3–6 % of an extraction of the real
+  // MR), for less than the memory in use. Smaller arrays give back their tail page by page.
+  const std::uintptr_t page = used >= kHugePage ? kHugePage : 4096;
+  const std::uintptr_t begin = (a + used + page - 1) & ~(page - 1);
   const std::uintptr_t end = (a + capacity) & ~std::uintptr_t{4095};
   if (end > begin) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_DONTNEED);
 #endif

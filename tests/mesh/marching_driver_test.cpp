@@ -6,15 +6,17 @@
 #include "anatomesh/core/parallel.hpp"
 #include "anatomesh/mesh/marching.hpp"
 #include "anatomesh/mesh/measures.hpp"
+
 #include "mesh/detail/marching_common.hpp"
 
 #include <gtest/gtest.h>
-
+#include <sys/mman.h>
 #include <sys/resource.h>
 
 #include <Eigen/Geometry>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <fstream>
 #include <string>
 
@@ -245,6 +247,39 @@ TEST(MarchingCubesDriver, ReservedOutputIsFaultedInHugePages) {
   EXPECT_LT(faults, 10240 / 8) << "first touch of 40 MiB took " << faults << " page faults";
   EXPECT_EQ(v[n - 1][2], std::int32_t(n + 1));
   EXPECT_EQ(v[0][0], 0);
+}
+
+/// Resident 4 KiB pages of [p, p + bytes) (mincore), p page-aligned.
+std::size_t resident_pages(const void* p, std::size_t bytes) {
+  std::vector<unsigned char> in((bytes + 4095) / 4096);
+  if (mincore(const_cast<void*>(p), bytes, in.data()) != 0) return 0;
+  std::size_t n = 0;
+  for (unsigned char c : in)
+    n += c & 1;
+  return n;
+}
+
+TEST(MarchingCubesDriver, UnusedTailIsReleasedButNoUsedHugePageIsSplit) {
+  // 8 MiB written, then "used" set to 100 KiB (small: its partly used page is given back page by
+  // page) or to 3 MiB (the huge page holding 2–4 MiB stays whole, the rest goes back).
+  constexpr std::size_t kBytes = std::size_t{8} << 20;
+  for (const std::size_t used : {std::size_t{100} << 10, std::size_t{3} << 20}) {
+    void* p = mmap(nullptr, kBytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    ASSERT_NE(p, MAP_FAILED);
+    std::memset(p, 1, kBytes);
+    ASSERT_EQ(resident_pages(p, kBytes), kBytes / 4096);
+    detail::release_unused_pages(p, used, kBytes);
+    const auto* c = static_cast<const unsigned char*>(p);
+    // pages from p up to the used end, rounded up to the page size that is kept whole
+    const auto at = reinterpret_cast<std::uintptr_t>(p);
+    const std::uintptr_t page = used < detail::kHugePage ? 4096 : detail::kHugePage;
+    const std::size_t kept = ((at + used + page - 1) & ~(page - 1)) - at;
+    ASSERT_LT(kept, kBytes);
+    EXPECT_EQ(resident_pages(p, kBytes), kept / 4096) << "used " << used;
+    EXPECT_EQ(c[used - 1], 1);   // the used part keeps its contents
+    EXPECT_EQ(c[kBytes - 1], 0); // a released page reads as zeros
+    munmap(p, kBytes);
+  }
 }
 
 TEST(MarchingCubesDriver, ReserveHugeKeepsSmallReservationsOnTheHeap) {

@@ -73,10 +73,13 @@ template <class T> void reserve_huge(std::vector<T>& v, std::size_t n) {
     advise_huge_pages(v.data(), v.capacity() * sizeof(T));
 }
 
-/// Gives the whole pages of [p + used, p + capacity) back to the system (Linux, blocks of 1 MiB or
-/// more; a no-op elsewhere): the unused tail of the last huge page of an output reserved through
-/// reserve_huge would otherwise stay resident (up to 2 MiB an array). The range reads as zeros
-/// afterwards and faults in again if it is written.
+/// Gives the unused pages of [p + used, p + capacity) back to the system (Linux, blocks of 1 MiB
+/// or more; a no-op elsewhere): the whole 2 MiB pages behind the used part, and, while less than
+/// 2 MiB is used, also the tail of the partly used one (page by page), which reserve_huge's huge
+/// pages would otherwise keep resident. So an array keeps at most one partly used huge page, and
+/// only when it uses more than that page holds. The range reads as zeros afterwards and faults
+/// in again if it is written.
+inline constexpr std::size_t kHugePage = std::size_t{2} << 20;
 void release_unused_pages(void* p, std::size_t used, std::size_t capacity);
 /// Faults in (Linux 5.14+, MADV_POPULATE_WRITE; a no-op elsewhere or where refused) the whole
 /// 4 KiB pages of [p + from, p + to), so that later writes there do not stop on page faults.
