@@ -416,6 +416,19 @@ int face_mask(const double b[8], int cube_case) {
 }
 
 namespace {
+/// The coefficients (A, B, C) of the slice's saddle discriminant D(t) = q0 q2 − q1 q3 = A t² +
+/// B t + C, where q_c = b[c] + (b[c + 4] − b[c]) t is slice corner c at height t.
+std::array<double, 3> saddle_discriminant(const double b[8]) {
+  double al[4], be[4];
+  for (int c = 0; c < 4; ++c) {
+    al[c] = b[c];
+    be[c] = b[c + 4] - b[c];
+  }
+  return {be[0] * be[2] - be[1] * be[3],
+          al[0] * be[2] + al[2] * be[0] - al[1] * be[3] - al[3] * be[1],
+          al[0] * al[2] - al[1] * al[3]};
+}
+
 /// The z-sweep's events in [0, 1], sorted: 0, the crossings of the four vertical edges, the
 /// roots of the slice's saddle discriminant D(t) = q0 q2 − q1 q3 (q_c = b[c] + (b[c + 4] −
 /// b[c]) t), and 1. Between two events neither the signs of the slice's corners nor the saddle
@@ -432,15 +445,7 @@ int sweep_events(const double b[8], double events[16]) {
     }
   }
   {
-    // D(t) = q0 q2 − q1 q3 with q_c = α_c + β_c t
-    double al[4], be[4];
-    for (int c = 0; c < 4; ++c) {
-      al[c] = b[c];
-      be[c] = b[c + 4] - b[c];
-    }
-    const double A = be[0] * be[2] - be[1] * be[3];
-    const double B = al[0] * be[2] + al[2] * be[0] - al[1] * be[3] - al[3] * be[1];
-    const double C = al[0] * al[2] - al[1] * al[3];
+    const auto [A, B, C] = saddle_discriminant(b);
     auto add = [&](double t) {
       if (t > 0 && t < 1 && std::isfinite(t)) events[ne++] = t;
     };
@@ -565,15 +570,7 @@ unsigned interior_joins(const double b[8]) {
       crossing |= 1u << c;
     }
   }
-  // D(t) = A t² + B t + C
-  double al[4], be[4];
-  for (int c = 0; c < 4; ++c) {
-    al[c] = b[c];
-    be[c] = b[c + 4] - b[c];
-  }
-  const double A = be[0] * be[2] - be[1] * be[3];
-  const double B = al[0] * be[2] + al[2] * be[0] - al[1] * be[3] - al[3] * be[1];
-  const double C = al[0] * al[2] - al[1] * al[3];
+  const auto [A, B, C] = saddle_discriminant(b);
   const double tie = kTie * (std::abs(A) + std::abs(B) + std::abs(C));
   const auto D = [&](double x) { return (A * x + B) * x + C; };
   unsigned joins = 0;
