@@ -838,7 +838,8 @@ private:
     }
     // The ids are gathered in registers and stored straight into the output: a Tri assembled on
     // the stack by three 4-byte stores and copied out by wider loads stalls on store forwarding
-    // (measured: 40 % of this loop on the real MR).
+    // (perf put 40 % of this function's samples on that reload; the whole extraction of the
+    // real MR got 1–2 % faster).
     const bool flip = world_.flip;
     auto vertex_id = [&](int e) -> std::int32_t {
       if (e < 12) return ebase[e][i];
