@@ -236,6 +236,10 @@ TEST(MarchingCubesDriver, ReservedOutputIsFaultedInHugePages) {
   std::getline(mode_file, mode);
   if (mode.find("[madvise]") == std::string::npos && mode.find("[always]") == std::string::npos)
     GTEST_SKIP() << "transparent huge pages are not available on request here (" << mode << ")";
+#if defined(__SANITIZE_ADDRESS__)
+  // the shadow of 40 MiB (5 MiB, on 4 KiB pages) is faulted in too: 1,280 faults of its own
+  GTEST_SKIP() << "AddressSanitizer faults its shadow memory in page by page";
+#endif
   constexpr std::size_t n = (std::size_t{40} << 20) / sizeof(Tri);
   std::vector<Tri> v;
   detail::reserve_huge(v, n);
