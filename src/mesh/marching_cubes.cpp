@@ -47,7 +47,7 @@ void check_iso_input(const ImageGeometry& g, double iso, bool cap, const char* w
 WorkBuffer::WorkBuffer(std::size_t bytes) : size_(bytes) {
   if (bytes == 0) return;
 #if defined(__linux__)
-  constexpr std::size_t huge = std::size_t{2} << 20;
+  constexpr std::size_t huge = kHugePage;
   if (bytes >= (std::size_t{256} << 10)) {
     // map one huge page more than needed and trim the ends, so that the block is 2 MiB aligned
     const std::size_t len = (bytes + huge - 1) / huge * huge;
@@ -109,8 +109,7 @@ std::array<WorkBuffer, 2>& work_cache() {
 
 WorkBuffer WorkBuffer::take(std::size_t bytes) {
   for (WorkBuffer& b : work_cache())
-    if (b.data_ && b.size_ >= bytes && (b.size_ <= 4 * bytes + (std::size_t{2} << 20)))
-      return std::move(b);
+    if (b.data_ && b.size_ >= bytes && (b.size_ <= 4 * bytes + kHugePage)) return std::move(b);
   return WorkBuffer(bytes);
 }
 
@@ -131,7 +130,7 @@ namespace {
 /// (the header, written by malloc, has already faulted a 4 KiB page there, which would keep the
 /// whole block on 4 KiB pages: 511 more faults). Returns whether it did.
 bool huge_first_block(std::uintptr_t a, std::size_t bytes) {
-  constexpr std::uintptr_t huge = std::uintptr_t{2} << 20;
+  constexpr std::uintptr_t huge = kHugePage;
   const std::uintptr_t base = a - 16;
   if ((base & (huge - 1)) != 0 || bytes + 16 < huge) return false;
   std::size_t head[2];
@@ -157,7 +156,7 @@ bool huge_first_block(std::uintptr_t a, std::size_t bytes) {
 
 void advise_huge_pages([[maybe_unused]] void* p, [[maybe_unused]] std::size_t bytes) {
 #if defined(__linux__) && defined(MADV_HUGEPAGE)
-  constexpr std::uintptr_t huge = std::uintptr_t{2} << 20;
+  constexpr std::uintptr_t huge = kHugePage;
   const auto a = reinterpret_cast<std::uintptr_t>(p);
   std::uintptr_t begin = (a + huge - 1) & ~(huge - 1);
 #if defined(__GLIBC__) && defined(MREMAP_FIXED)
@@ -1026,7 +1025,6 @@ TriMesh marching_cubes_parts(ImageView<const float> image, float iso,
   std::atomic<std::int64_t> done{0};
   // vertices and triangles the other parts have made so far (each adds its own after a slab)
   std::atomic<std::size_t> others_points{0}, others_tris{0};
-  const bool prefault = parts > 1;
   std::atomic<bool> nan{false};
   parallel_for(0, parts, 1, [&](std::int64_t p0, std::int64_t p1) {
     for (std::int64_t p = p0; p < p1; ++p) {
@@ -1054,7 +1052,7 @@ TriMesh marching_cubes_parts(ImageView<const float> image, float iso,
         room[a] = want;
       };
       auto next = [&]() -> std::int64_t {
-        if (p == 0 && prefault) {
+        if (p == 0 && parts > 1) {
           const SlabMesh& o = ex.output();
           const std::size_t op = others_points.load(std::memory_order_relaxed);
           fault_room(0, o.points, op);

@@ -88,9 +88,9 @@ long minor_faults() {
 TEST(MarchingCubesDriver, PartsWeldAtSeamsForAnyThreadCountAndRepeatedCalls) {
   // one part per thread (two threads: slabs taken from both ends; more: runs of whole slabs of
   // equal estimated cost), the first straight into the mesh's arrays and the others copied
-  // behind it; the same mesh for 1–4 threads and
-  // for a second call (which reuses this thread's cached work buffers), every crossed edge one
-  // vertex (a seam welded twice or not at all would change the count or open the surface)
+  // behind it; the same mesh for 1–4 threads and for a second call (which reuses this thread's
+  // cached work buffers), every crossed edge one vertex (a seam welded twice or not at all
+  // would change the count or open the surface)
   const Image<float> img = wavy_field();
   for (bool cap : {false, true}) {
     const std::int64_t crossings = crossed_edges(img, 0.1f, cap);

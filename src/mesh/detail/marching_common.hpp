@@ -17,6 +17,9 @@ namespace anatomesh::detail {
 /// axis with fewer than 2 samples.
 void check_iso_input(const ImageGeometry& g, double iso, bool cap, const char* what);
 
+/// The size of a transparent huge page (x86-64, and the alignment this file's mappings use).
+inline constexpr std::size_t kHugePage = std::size_t{2} << 20;
+
 /// Fresh memory for large work arrays. In this kind of pass a first touch of a 4 KiB page costs
 /// more than the work done on it (measured on the project's VM: 15–30 µs a fault, i.e. a 1 MiB
 /// edge cache costs about 5 ms before the first vertex is written), so blocks of 256 KiB or more
@@ -61,7 +64,7 @@ void advise_huge_pages(void* p, std::size_t bytes);
 /// pages, so its first touch costs one fault per 2 MiB instead of 512. Only address space is
 /// reserved: pages that are never written cost no memory.
 template <class T> void reserve_huge(std::vector<T>& v, std::size_t n) {
-  constexpr std::size_t huge = std::size_t{2} << 20;
+  constexpr std::size_t huge = kHugePage;
   std::size_t bytes = n * sizeof(T);
   if (bytes >= (std::size_t{1} << 20)) {
     bytes = std::max(bytes + 4096, std::size_t{17} * huge);
@@ -79,7 +82,6 @@ template <class T> void reserve_huge(std::vector<T>& v, std::size_t n) {
 /// pages would otherwise keep resident. So an array keeps at most one partly used huge page, and
 /// only when it uses more than that page holds. The range reads as zeros afterwards and faults
 /// in again if it is written.
-inline constexpr std::size_t kHugePage = std::size_t{2} << 20;
 void release_unused_pages(void* p, std::size_t used, std::size_t capacity);
 /// Faults in (Linux 5.14+, MADV_POPULATE_WRITE; a no-op elsewhere or where refused) the whole
 /// 4 KiB pages of [p + from, p + to), so that later writes there do not stop on page faults.
