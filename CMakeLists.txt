@@ -24,7 +24,7 @@ find_package(OpenSSL REQUIRED)
 find_package(Threads REQUIRED)
 find_package(ZLIB REQUIRED)
 # ITK and VTK are found here but linked only by src/io, src/report and the tests (DESIGN.md §2).
-find_package(ITK 5 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIONIFTI ITKIONRRD ITKIOMeta
+find_package(ITK 5 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIONIFTI ITKNIFTI ITKIONRRD ITKIOMeta
              ITKIOPNG ITKIOTIFF ITKIOGDCM ITKImageIntensity
              ITKSmoothing ITKMathematicalMorphology # Smoothing, Morphology: filter tests (F)
              ITKRegionGrowing # RegionGrowing: ConnectedThreshold reference in segment tests (D)

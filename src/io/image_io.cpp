@@ -119,15 +119,78 @@ std::uint64_t file_size_or_zero(const fs::path& p) {
   return ec ? 0 : static_cast<std::uint64_t>(n);
 }
 
+/// The first 540 bytes (at most) of a NIfTI file, decompressed.
+std::string nifti_header_bytes(const fs::path& file, bool gz) {
+  if (gz) return gz_prefix(file.string(), 540);
+  std::ifstream in(file, std::ios::binary);
+  std::string s(540, '\0');
+  in.read(s.data(), 540);
+  s.resize(static_cast<std::size_t>(in.gcount()));
+  return s;
+}
+
+/// What niftilib would not say, or would say only on stderr: checked before ITK reads a NIfTI-1
+/// or NIfTI-2 header. dim[0] must be 1..7 and every dim[i] ≥ 1; the voxel spacing pixdim[i] of
+/// each spatial axis (i ≤ 3) with more than one sample must be finite and non-zero — ITK
+/// silently makes a zero or NaN spacing 1 mm, which would put every mesh and distance at the
+/// wrong scale. (A negative pixdim reaches ITK, and the geometry check refuses it.) Headers that
+/// are neither NIfTI-1 nor NIfTI-2 are left to ITK.
+void check_nifti_header(const fs::path& file, bool gz) {
+  const std::string h = nifti_header_bytes(file, gz);
+  if (h.size() < 348) return; // check_nifti_size or ITK reports it
+  std::uint32_t hs;
+  std::memcpy(&hs, h.data(), 4);
+  const bool swap = hs != 348 && hs != 540;
+  if (swap) hs = __builtin_bswap32(hs);
+  if (hs != 348 && (hs != 540 || h.size() < 540)) return;
+  const bool v2 = hs == 540;
+  auto field = [&](std::size_t off, std::size_t n) {
+    unsigned char b[8] = {};
+    std::memcpy(b, h.data() + off, n);
+    if (swap) std::reverse(b, b + n);
+    std::uint64_t u = 0;
+    std::memcpy(&u, b, n);
+    return u;
+  };
+  auto dim = [&](int i) -> std::int64_t {
+    if (v2) return static_cast<std::int64_t>(field(16 + 8 * static_cast<std::size_t>(i), 8));
+    return static_cast<std::int16_t>(field(40 + 2 * static_cast<std::size_t>(i), 2));
+  };
+  auto pixdim = [&](int i) -> double {
+    if (v2) {
+      const std::uint64_t u = field(104 + 8 * static_cast<std::size_t>(i), 8);
+      double d;
+      std::memcpy(&d, &u, 8);
+      return d;
+    }
+    const auto u = static_cast<std::uint32_t>(field(76 + 4 * static_cast<std::size_t>(i), 4));
+    float f;
+    std::memcpy(&f, &u, 4);
+    return f;
+  };
+  const std::int64_t nd = dim(0);
+  if (nd < 1 || nd > 7)
+    throw FormatError(quoted(file) + ": corrupt NIfTI header: dim[0] = " + std::to_string(nd) +
+                      " (the number of dimensions must be 1 to 7)");
+  for (int i = 1; i <= nd; ++i)
+    if (dim(i) < 1)
+      throw FormatError(quoted(file) + ": corrupt NIfTI header: dim[" + std::to_string(i) +
+                        "] = " + std::to_string(dim(i)) + " (axis sizes must be at least 1)");
+  for (int i = 1; i <= std::min<std::int64_t>(nd, 3); ++i) {
+    const double p = pixdim(i);
+    if (dim(i) > 1 && (!std::isfinite(p) || p == 0)) {
+      std::ostringstream v;
+      v << p;
+      throw FormatError(quoted(file) + ": the NIfTI header gives no voxel size: pixdim[" +
+                        std::to_string(i) + "] = " + v.str() + " (the spacing of axis " +
+                        std::to_string(i - 1) + " must be finite and non-zero)");
+    }
+  }
+}
+
 /// NIfTI (.nii or .nii.gz): vox_offset + data bytes must be in the (decompressed) file.
 void check_nifti_size(const fs::path& file, std::uint64_t data_bytes, bool gz) {
-  const std::string h = gz ? gz_prefix(file.string(), 540) : [&] {
-    std::ifstream in(file, std::ios::binary);
-    std::string s(540, '\0');
-    in.read(s.data(), 540);
-    s.resize(static_cast<std::size_t>(in.gcount()));
-    return s;
-  }();
+  const std::string h = nifti_header_bytes(file, gz);
   if (h.size() < 348) throw FormatError(quoted(file) + ": truncated NIfTI header");
   std::uint32_t hs;
   std::memcpy(&hs, h.data(), 4);
@@ -605,6 +668,8 @@ ImageReadResult read_image_ex(const fs::path& path, const ImageReadOptions& opt)
   if (file_size_or_zero(path) == 0) throw FormatError(quoted(path) + ": empty file");
   try {
     ImageReadResult r;
+    if (f == Format::nifti || f == Format::nifti_gz)
+      check_nifti_header(path, f == Format::nifti_gz);
     r.image = detail::read_with_itk(path, opt, io_class_of(f));
     if (f == Format::nifti || f == Format::nifti_gz) {
       if (auto* fl = std::get_if<Image<float>>(&r.image)) restore_nifti_nonfinite(path, f == Format::nifti_gz, *fl);

@@ -475,6 +475,84 @@ TEST(ImageIoBadInput, TruncatedFiles) {
   expect_error<FormatError>([&] { read_image(dir / "d.mhd"); });
 }
 
+TEST(ImageIoBadInput, NiftiHeaderWithoutVoxelSizeOrWithEmptyAxisIsRefused) {
+  // ITK makes a zero or NaN pixdim 1 mm without a word, and niftilib prints "** ERROR" lines on
+  // stderr before ITK's own message: both are caught before ITK reads the header.
+  const auto dir = test::scratch_dir("bad_nifti_header");
+  ImageGeometry g = test_geometry(3, false);
+  g.size = {5, 4, 3, 1};
+  write_image(pattern_image<float>(g), dir / "ok.nii", {.compress = false});
+  const std::vector<char> ok = slurp(dir / "ok.nii");
+  ASSERT_GT(ok.size(), 352u);
+  const auto patched = [&](const char* name, int offset, const void* value, std::size_t n) {
+    std::vector<char> b = ok;
+    std::memcpy(b.data() + offset, value, n);
+    spit(dir / name, b);
+    return dir / name;
+  };
+  const float zero = 0.0f, nan = std::numeric_limits<float>::quiet_NaN(),
+              inf = std::numeric_limits<float>::infinity();
+  struct Case {
+    const char* name;
+    int offset;
+    const void* value;
+    std::size_t bytes;
+    const char* says;
+  };
+  const std::int16_t no_axis = 0, eight_dims = 8;
+  for (const Case c : {Case{"pixdim1_zero.nii", 80, &zero, 4, "pixdim[1] = 0"},
+                       Case{"pixdim2_nan.nii", 84, &nan, 4, "pixdim[2] = nan"},
+                       Case{"pixdim3_inf.nii", 88, &inf, 4, "pixdim[3] = inf"},
+                       Case{"dim2_zero.nii", 44, &no_axis, 2, "dim[2] = 0"},
+                       Case{"dim0_eight.nii", 40, &eight_dims, 2, "dim[0] = 8"}}) {
+    const fs::path f = patched(c.name, c.offset, c.value, c.bytes);
+    testing::internal::CaptureStderr();
+    const auto msg = expect_error<FormatError>([&] { read_image(f); });
+    const std::string printed = testing::internal::GetCapturedStderr();
+    EXPECT_NE(msg.find(c.name), std::string::npos) << msg;
+    EXPECT_NE(msg.find(c.says), std::string::npos) << msg;
+    EXPECT_EQ(msg.find('\n'), std::string::npos) << msg;
+    EXPECT_EQ(printed, "") << c.name;
+  }
+  // A negative pixdim reaches ITK and is refused by the geometry check, naming the file.
+  const float minus_two = -2.0f;
+  const auto neg = expect_error<FormatError>(
+      [&] { read_image(patched("pixdim1_negative.nii", 80, &minus_two, 4)); });
+  EXPECT_NE(neg.find("pixdim1_negative.nii"), std::string::npos) << neg;
+  EXPECT_NE(neg.find("spacing"), std::string::npos) << neg;
+  // An axis of one sample needs no spacing.
+  ImageGeometry flat = g;
+  flat.size = {5, 4, 1, 1};
+  write_image(pattern_image<float>(flat), dir / "flat.nii", {.compress = false});
+  std::vector<char> fb = slurp(dir / "flat.nii");
+  std::int16_t dims[4];
+  std::memcpy(dims, fb.data() + 40, sizeof dims);
+  if (dims[0] >= 3) { // the writer keeps the single-slice axis: give it no spacing
+    std::memcpy(fb.data() + 88, &zero, 4);
+    spit(dir / "flat.nii", fb);
+    EXPECT_NO_THROW(read_image(dir / "flat.nii"));
+  }
+}
+
+TEST(ImageIoBadInput, FormatLibrariesPrintNothingAndMessagesCarryNoAddresses) {
+  // MetaIO prints its parse errors on std::cerr; ITK's messages start with "ITK ERROR:
+  // MetaImageIO(0x55…):". The error is one line with the file's name, and nothing is printed.
+  const auto dir = test::scratch_dir("bad_meta_print");
+  const std::string mha = "ObjectType = Image\nNDims = 3\nElementSpacing = nan 1 1\n"
+                          "DimSize = 4 4 4\nElementType = MET_SHORT\nElementDataFile = LOCAL\n";
+  std::vector<char> bytes(mha.begin(), mha.end());
+  bytes.resize(bytes.size() + 128, '\0');
+  spit(dir / "nan_spacing.mha", bytes);
+  testing::internal::CaptureStderr();
+  const auto msg = expect_error<FormatError>([&] { read_image(dir / "nan_spacing.mha"); });
+  const std::string printed = testing::internal::GetCapturedStderr();
+  EXPECT_EQ(printed, "");
+  EXPECT_NE(msg.find("nan_spacing.mha"), std::string::npos) << msg;
+  EXPECT_EQ(msg.find("0x"), std::string::npos) << msg;
+  EXPECT_EQ(msg.find("ITK ERROR"), std::string::npos) << msg;
+  EXPECT_EQ(msg.find('\n'), std::string::npos) << msg;
+}
+
 TEST(ImageIoBadInput, HugeHeaderRefusedBeforeAllocating) {
   const auto dir = test::scratch_dir("bad_huge");
   // NIfTI-1 single file: 100000³ i16.

@@ -18,11 +18,13 @@
 #include <itkPNGImageIOFactory.h>
 #include <itkTIFFImageIOFactory.h>
 #include <itk_zlib.h>
+#include <nifti1_io.h>
 
 #include <algorithm>
 #include <fstream>
-
+#include <iostream>
 #include <mutex>
+#include <regex>
 #include <sstream>
 
 namespace anatomesh::detail {
@@ -30,15 +32,70 @@ namespace {
 
 std::once_flag g_once;
 
-std::string first_line(const std::string& description) {
-  std::istringstream in(description);
+/// The non-empty lines of `text`, trimmed.
+std::vector<std::string> lines_of(const std::string& text) {
+  std::istringstream in(text);
+  std::vector<std::string> out;
   std::string line;
   while (std::getline(in, line)) {
     line.erase(0, line.find_first_not_of(" \t\r"));
-    while (!line.empty() && (line.back() == '\r' || line.back() == ' ')) line.pop_back();
-    if (!line.empty()) return line;
+    while (!line.empty() && (line.back() == '\r' || line.back() == ' ' || line.back() == '\t'))
+      line.pop_back();
+    if (!line.empty()) out.push_back(line);
   }
-  return "ITK error";
+  return out;
+}
+
+/// One line for the user from an ITK exception's description: without ITK's "ITK ERROR:" /
+/// "itk::ERROR:" prefix and the object's class and address ("NrrdImageIO(0x55…):"), and joined
+/// with the next line where the first ends in a colon (NRRD's "Error reading X:" is followed by
+/// the reason).
+std::string first_line(const std::string& description) {
+  static const std::regex prefix(
+      R"(^(itk::ERROR|ITK ERROR|itk::ExceptionObject)?:?\s*(\w+\(0x[0-9a-fA-F]+\):\s*)?)");
+  const auto ls = lines_of(description);
+  if (ls.empty()) return "ITK error";
+  std::string out = std::regex_replace(ls[0], prefix, "", std::regex_constants::format_first_only);
+  if (out.empty()) out = ls[0];
+  for (std::size_t k = 1; k < ls.size() && !out.empty() && out.back() == ':'; ++k)
+    out += " " + ls[k];
+  while (!out.empty() && out.back() == ':')
+    out.pop_back();
+  return out;
+}
+
+/// Holds back what the format libraries inside ITK print on std::cerr (MetaIO's parse errors,
+/// for one) while a file is read or written: the library never prints. `text()` is what was
+/// printed, for an error message. One at a time (std::cerr is process-wide).
+class CerrCapture {
+public:
+  CerrCapture() : lock_(mutex()), old_(std::cerr.rdbuf(buf_.rdbuf())) {}
+  ~CerrCapture() { std::cerr.rdbuf(old_); }
+  CerrCapture(const CerrCapture&) = delete;
+  CerrCapture& operator=(const CerrCapture&) = delete;
+  /// The first line printed, or "".
+  std::string first() const {
+    const auto ls = lines_of(buf_.str());
+    return ls.empty() ? std::string() : ls[0];
+  }
+
+private:
+  static std::mutex& mutex() {
+    static std::mutex m;
+    return m;
+  }
+  std::lock_guard<std::mutex> lock_;
+  std::ostringstream buf_;
+  std::streambuf* old_;
+};
+
+/// The message of a failed read or write: ITK's line, and what the format library printed
+/// where it adds to it.
+std::string itk_message(const itk::ExceptionObject& e, const CerrCapture& printed) {
+  std::string m = first_line(e.GetDescription());
+  const std::string extra = printed.first();
+  if (!extra.empty() && m.find(extra) == std::string::npos) m += " (" + extra + ")";
+  return m;
 }
 
 RawComponent raw_component(itk::IOComponentEnum c, std::size_t size) {
@@ -116,12 +173,14 @@ void register_image_io_factories() {
     itk::TIFFImageIOFactory::RegisterOneFactory();
     itk::GDCMImageIOFactory::RegisterOneFactory();
     itk::Object::GlobalWarningDisplayOff(); // the library never prints
+    nifti_set_debug_level(0);               // nor does niftilib ("** ERROR: ..." on stderr)
   });
 }
 
 void itk_read(const std::string& file, const std::function<void*(const RawHeader&)>& buffer_for,
               bool direct_gdcm) {
   register_image_io_factories();
+  CerrCapture printed;
   try {
     itk::ImageIOBase::Pointer io;
     if (direct_gdcm)
@@ -176,13 +235,14 @@ void itk_read(const std::string& file, const std::function<void*(const RawHeader
     io->SetIORegion(region);
     io->Read(buffer);
   } catch (const itk::ExceptionObject& e) {
-    throw FormatError("cannot read '" + file + "': " + first_line(e.GetDescription()));
+    throw FormatError("cannot read '" + file + "': " + itk_message(e, printed));
   }
 }
 
 void itk_write(const std::string& file, const std::string& shown_name, const RawGeometry& g,
                RawComponent component, const void* data, bool compress) {
   register_image_io_factories();
+  CerrCapture printed;
   try {
     switch (component) {
     case RawComponent::u8: write_dim<std::uint8_t>(file, g, data, compress); return;
@@ -194,7 +254,7 @@ void itk_write(const std::string& file, const std::string& shown_name, const Raw
     default: throw ParameterError("cannot write '" + shown_name + "': unsupported pixel type");
     }
   } catch (const itk::ExceptionObject& e) {
-    throw IoError("cannot write '" + shown_name + "': " + first_line(e.GetDescription()));
+    throw IoError("cannot write '" + shown_name + "': " + itk_message(e, printed));
   }
 }
 
