@@ -231,6 +231,31 @@ std::vector<const CommandInfo*> registered_commands() {
   return out;
 }
 
+namespace {
+template <class T>
+void require_finite_samples(const Image<T>& im, const std::string& path, const std::string& what) {
+  if constexpr (std::is_floating_point_v<T>) {
+    std::int64_t nan = 0, inf = 0;
+    for (std::int64_t i = 0; i < im.count(); ++i) {
+      nan += std::isnan(im[i]) ? 1 : 0;
+      inf += std::isinf(im[i]) ? 1 : 0;
+    }
+    if (nan == 0 && inf == 0) return;
+    throw InputError("'" + path + "' has " + std::to_string(nan) + " NaN and " +
+                     std::to_string(inf) + " infinite samples: " + what +
+                     " needs finite intensities");
+  }
+}
+} // namespace
+
+void require_finite(const AnyImage& image, const std::string& path, const std::string& what) {
+  std::visit([&](const auto& im) { require_finite_samples(im, path, what); }, image);
+}
+
+void require_finite(const Image<float>& image, const std::string& path, const std::string& what) {
+  require_finite_samples(image, path, what);
+}
+
 std::vector<double> parse_numbers(const std::string& text, std::size_t n, const std::string& what) {
   std::vector<double> out;
   std::string item;

@@ -62,6 +62,7 @@
 /// \endcode
 
 #include "anatomesh/core/progress.hpp"
+#include "anatomesh/image/image.hpp"
 #include "anatomesh/io/provenance.hpp"
 
 #include <CLI/CLI.hpp>
@@ -220,6 +221,12 @@ struct Registrar {
 
 /// Parses "a,b,c" into exactly `n` finite numbers; throws ParameterError naming `what`.
 std::vector<double> parse_numbers(const std::string& text, std::size_t n, const std::string& what);
+
+/// Throws InputError naming `path` when `image` has NaN or infinite samples, for the commands
+/// whose filters, forces or interpolation would spread them or lose them silently; `what` names
+/// the step that needs finite intensities ("filter gaussian"). Integer images pass at once.
+void require_finite(const AnyImage& image, const std::string& path, const std::string& what);
+void require_finite(const Image<float>& image, const std::string& path, const std::string& what);
 
 /// Runs the CLI (what main does): returns the process exit code.
 int run_main(int argc, char** argv);

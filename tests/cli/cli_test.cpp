@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <iterator>
@@ -167,6 +168,48 @@ TEST(CliInfo, NanImageReportsNanCount) {
   EXPECT_EQ(j["min"], -2.0);
   EXPECT_EQ(j["max"], 7.0);
   EXPECT_NE(r.err.find("NaN"), std::string::npos) << "a warning on stderr: " << r.err;
+}
+
+TEST(CliBadInput, NanImageRefusedWhereItWouldSpreadAndNamed) {
+  // Smoothing, gradients, GVF, marching cubes and the simplex model's forces cannot use a NaN
+  // or an infinity: one line naming the file, exit 1, no output. Resampling keeps them local,
+  // and a distance map reads NaN as background, as masks do everywhere.
+  const auto dir = test::scratch_dir("CliNanRefused");
+  ImageGeometry g;
+  g.size = {12, 12, 12, 1};
+  Image<float> img(g, 0.0f);
+  for (std::int64_t z = 3; z < 9; ++z)
+    for (std::int64_t y = 3; y < 9; ++y)
+      for (std::int64_t x = 3; x < 9; ++x)
+        img(x, y, z) = 100.0f;
+  img(1, 1, 1) = std::numeric_limits<float>::quiet_NaN();
+  img(10, 10, 10) = std::numeric_limits<float>::infinity();
+  const auto in = dir / "nan.nrrd";
+  write_image(AnyImage(img), in);
+  struct Case {
+    std::string args, output;
+  };
+  for (const Case& c : {Case{"filter gaussian --sigma 1", "g.nii.gz"},
+                        Case{"filter gradient --sigma 1", "d.nii.gz"},
+                        Case{"filter gvf", "v.nii.gz"}, Case{"surface --iso 50", "s.stl"},
+                        Case{"segment simplex --init sphere:6,6,6,2", "m.vtp"}}) {
+    const auto out = dir / c.output;
+    const std::string verb = c.args.substr(0, c.args.find(" --"));
+    const auto r = run_cli(verb + " --quiet " + q(in) + " " + q(out) + c.args.substr(verb.size()));
+    EXPECT_EQ(r.exit_code, 1) << c.args << ": " << r.err;
+    EXPECT_EQ(r.err.rfind("anatomesh: error: ", 0), 0u) << c.args << ": " << r.err;
+    EXPECT_NE(r.err.find("nan.nrrd"), std::string::npos) << c.args << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c.args << ": " << r.err;
+    EXPECT_FALSE(fs::exists(out)) << c.args;
+  }
+  const auto r = run_cli("filter distance --quiet " + q(in) + " " + q(dir / "dist.nrrd"));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto d = std::get<Image<float>>(read_image(dir / "dist.nrrd"));
+  EXPECT_GT(d(1, 1, 1), 0.0f) << "the NaN voxel is background: its distance is positive";
+  EXPECT_EQ(d(5, 5, 5), 0.0f);
+  EXPECT_EQ(run_cli("filter resample --quiet --spacing 2,2,2 " + q(in) + " " + q(dir / "r.nrrd"))
+                .exit_code,
+            0);
 }
 
 TEST(CliConvert, ImageRoundTripWithPixelTypeKeepsObliqueGeometry) {

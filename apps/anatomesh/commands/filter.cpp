@@ -166,7 +166,8 @@ private:
     if (op_ == "distance") {
       const Image<float> f = to_float(img);
       Image<std::uint8_t> mask(f.geometry(), 0);
-      for (std::int64_t n = 0; n < f.count(); ++n) mask[n] = f[n] != 0.0f;
+      for (std::int64_t n = 0; n < f.count(); ++n)
+        mask[n] = f[n] != 0.0f && !std::isnan(f[n]);
       params["signed"] = signed_;
       DistanceResult r = distance_transform(mask.cview(), {.signed_distance = signed_});
       const auto [lo, hi] = std::minmax_element(r.distance.buffer().begin(), r.distance.buffer().end());
@@ -174,6 +175,9 @@ private:
       metrics["max_mm"] = *hi;
       return std::move(r.distance);
     }
+    // Smoothing, gradients, diffusion and GVF would spread a NaN or an infinity over its
+    // neighbourhood (resampling keeps it local; distance reads a mask).
+    require_finite(img, in_, "filter " + op_);
     const Image<float> f = to_float(img);
     if (op_ == "gaussian") {
       const double s = sigma_.value_or(1.0);

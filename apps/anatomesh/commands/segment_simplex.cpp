@@ -209,6 +209,7 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
   }
   if (img.geometry().dimension != 3 || img.size(2) < 2)
     throw InputError("segment simplex: '" + a.image + "' is not a 3D image");
+  require_finite(img, a.image, "segment simplex"); // the smoothed gradient would spread them
   Image<std::uint8_t> edges;
   if (!a.edges.empty()) {
     auto t = ctx.time(Phase::read);

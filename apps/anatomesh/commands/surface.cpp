@@ -270,7 +270,11 @@ public:
         }
         if (!std::isfinite(iso)) throw ParameterError("--iso must be finite");
         params["iso"] = iso;
-        mesh = extract(method, f, iso, cap, ctx);
+        try {
+          mesh = extract(method, f, iso, cap, ctx);
+        } catch (const InputError& e) { // NaN samples: the library cannot name the file
+          throw InputError("'" + in_ + "': " + e.what());
+        }
       } else {
         const Image<std::int32_t> lab =
             std::get<Image<std::int32_t>>(cast_image(img, PixelType::i32));
