@@ -1,14 +1,15 @@
 // Text mesh formats we read or write ourselves: .off (read and write) and .obj (write, and a
 // validating scan before vtkOBJReader reads it).
-#include "detail/mesh_io_detail.hpp"
-
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/fs.hpp"
+
+#include "detail/mesh_io_detail.hpp"
 
 #include <algorithm>
 #include <bit>
 #include <cctype>
 #include <charconv>
+#include <cmath>
 #include <fstream>
 #include <limits>
 #include <string>
@@ -182,6 +183,12 @@ ObjScan scan_obj(const fs::path& path) {
           !parse_number(w[3], x))
         throw FormatError(quoted(path) + ": line " + std::to_string(line_no) +
                           ": expected 'v x y z'");
+      // VTK's OBJ reader, which reads the file after this scan, would make "nan" or "inf" 0
+      for (std::size_t k = 1; k <= 3; ++k)
+        if (parse_number(w[k], x) && !std::isfinite(x))
+          throw InputError(quoted(path) + ": line " + std::to_string(line_no) +
+                           ": vertex coordinate '" + std::string(w[k].substr(0, 20)) +
+                           "' is not a finite number");
       ++scan.vertices;
     } else if (key == "vn") {
       double x;

@@ -212,6 +212,33 @@ TEST(CliBadInput, NanImageRefusedWhereItWouldSpreadAndNamed) {
             0);
 }
 
+TEST(CliBadInput, NonManifoldInitialMeshIsNamedAndHasNoGenus) {
+  // Three triangles on one edge: `info` says the genus is undefined (the library's −1 is no
+  // genus), and `segment simplex --init-mesh` names the file in its topology error.
+  const auto dir = test::scratch_dir("CliNonManifold");
+  const auto obj = dir / "fin.obj";
+  {
+    std::ofstream o(obj);
+    o << "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nv 0 -1 0\nf 1 2 3\nf 1 2 4\nf 1 2 5\n";
+  }
+  const auto info = run_cli("info " + q(obj));
+  ASSERT_EQ(info.exit_code, 0) << info.err;
+  EXPECT_NE(info.out.find("genus:       undefined"), std::string::npos) << info.out;
+  EXPECT_EQ(parse_json(run_cli("info --json " + q(obj)))["genus"], -1);
+  ImageGeometry g;
+  g.size = {16, 16, 16, 1};
+  const auto img = dir / "img.nrrd";
+  write_image(AnyImage(Image<float>(g, 1.0f)), img);
+  const auto out = dir / "m.vtp";
+  const auto r =
+      run_cli("segment simplex --quiet " + q(img) + " " + q(out) + " --init-mesh " + q(obj));
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("--init-mesh"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("fin.obj"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_FALSE(fs::exists(out));
+}
+
 TEST(CliConvert, ImageRoundTripWithPixelTypeKeepsObliqueGeometry) {
   const auto dir = test::scratch_dir("CliConvertImage");
   ImageGeometry g;

@@ -358,7 +358,7 @@ TEST(MeshIo, RealBrainObjAgainstVtkReader) {
 
 namespace {
 
-template <class E> void expect_error(const fs::path& path, const std::string& what) {
+template <class E> std::string expect_error(const fs::path& path, const std::string& what) {
   try {
     (void)read_mesh(path);
     ADD_FAILURE() << what << ": no error for " << path;
@@ -366,9 +366,11 @@ template <class E> void expect_error(const fs::path& path, const std::string& wh
     const std::string msg = e.what();
     EXPECT_NE(msg.find(path.filename().string()), std::string::npos) << what << ": " << msg;
     EXPECT_EQ(msg.find('\n'), std::string::npos) << what << ": " << msg;
+    return msg;
   } catch (const std::exception& e) {
     ADD_FAILURE() << what << ": wrong exception type: " << e.what();
   }
+  return {};
 }
 
 } // namespace
@@ -425,6 +427,16 @@ TEST(MeshIoBadInput, WrongMagicAndHeaders) {
   expect_error<FormatError>(dir / "notoff.off", "OFF wrong magic");
   write_bytes(dir / "nan.off", "OFF\n3 1 0\n0 0 0\nnan 1 0\n0 1 1\n3 0 1 2\n");
   expect_error<InputError>(dir / "nan.off", "OFF with NaN");
+  // OBJ is read by VTK after a scan of ours, and VTK makes "nan" and "inf" 0: the scan refuses
+  // them (before, such a vertex was silently read at 0).
+  write_bytes(dir / "nan.obj", "v 0 0 0\nv nan 1 0\nv 0 1 1\nf 1 2 3\n");
+  const std::string obj_msg = expect_error<InputError>(dir / "nan.obj", "OBJ with NaN");
+  EXPECT_NE(obj_msg.find("line 2"), std::string::npos) << obj_msg;
+  write_bytes(dir / "inf.obj", "v 0 0 0\nv 1 1 0\nv 0 -inf 1\nf 1 2 3\n");
+  expect_error<InputError>(dir / "inf.obj", "OBJ with -inf");
+  write_bytes(dir / "nan.stl", "solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\n"
+                               "vertex nan 0 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid x\n");
+  expect_error<InputError>(dir / "nan.stl", "ASCII STL with NaN");
 }
 
 TEST(MeshIoBadInput, IndicesOutOfRange) {

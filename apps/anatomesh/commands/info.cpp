@@ -214,7 +214,10 @@ private:
       std::cout << fmt::format("  non-manifold: {} edges, {} vertices\n", topo.nonmanifold_edges,
                                topo.nonmanifold_vertices);
       std::cout << fmt::format("  euler:       {}\n", topo.euler);
-      std::cout << fmt::format("  genus:       {}\n", topo.genus);
+      if (topo.genus < 0) // the library's −1: no genus for a non-manifold or non-orientable mesh
+        std::cout << "  genus:       undefined (non-manifold or non-orientable)\n";
+      else
+        std::cout << fmt::format("  genus:       {}\n", topo.genus);
       std::cout << fmt::format("  closed:      {}\n", topo.closed ? "yes" : "no");
       std::cout << fmt::format("  oriented:    {}\n", topo.oriented ? "yes" : "no");
     }

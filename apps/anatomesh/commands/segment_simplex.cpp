@@ -62,8 +62,14 @@ SimplexMesh initial_mesh(const SimplexArgs& a, const ImageGeometry& g, int level
     if (n == 0) throw InputError("--init-mask: '" + a.init_mask + "' is empty");
     t = cuberille(mask.cview(), {});
   }
-  if (t.empty()) throw InputError("segment simplex: the initial mesh is empty");
-  return SimplexMesh::dual_of(t);
+  const std::string from = !a.init_mesh.empty() ? "--init-mesh '" + a.init_mesh + "'"
+                                                : "--init-mask '" + a.init_mask + "'";
+  if (t.empty()) throw InputError(from + ": the initial mesh is empty");
+  try {
+    return SimplexMesh::dual_of(t);
+  } catch (const TopologyError& e) { // the library cannot name the file
+    throw TopologyError(from + ": " + e.what());
+  }
 }
 
 } // namespace
