@@ -239,6 +239,32 @@ TEST(CliBadInput, NonManifoldInitialMeshIsNamedAndHasNoGenus) {
   EXPECT_FALSE(fs::exists(out));
 }
 
+TEST(CliBadInput, InitialModelOffTheImageIsRefused) {
+  // A sphere that holds the whole image (every vertex beyond its corners) and a mesh 1 m away:
+  // no vertex lies over the image, the model could only follow its balloon force.
+  const auto dir = test::scratch_dir("CliInitOff");
+  ImageGeometry g;
+  g.size = {16, 16, 16, 1};
+  const auto img = dir / "img.nrrd";
+  write_image(AnyImage(Image<float>(g, 1.0f)), img);
+  const auto far = dir / "far.stl";
+  write_mesh(make_icosphere(Vec3d(1000, 0, 0), 5.0, 2), far);
+  const auto near = dir / "near.stl";
+  write_mesh(make_icosphere(Vec3d(7.5, 7.5, 7.5), 4.0, 2), near);
+  const auto out = dir / "m.vtp";
+  for (const std::string& init :
+       {std::string("--init sphere:7.5,7.5,7.5,1000"), "--init-mesh " + q(far)}) {
+    const auto r = run_cli("segment simplex --quiet " + q(img) + " " + q(out) + " " + init);
+    EXPECT_EQ(r.exit_code, 1) << init << ": " << r.err;
+    EXPECT_NE(r.err.find(init.substr(0, init.find(' '))), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("img.nrrd"), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(out)) << init;
+  }
+  const auto ok = run_cli("segment simplex --quiet --iterations 3 " + q(img) + " " + q(out) +
+                          " --init-mesh " + q(near));
+  EXPECT_EQ(ok.exit_code, 0) << ok.err;
+}
+
 TEST(CliConvert, ImageRoundTripWithPixelTypeKeepsObliqueGeometry) {
   const auto dir = test::scratch_dir("CliConvertImage");
   ImageGeometry g;

@@ -234,6 +234,23 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
     auto t = ctx.time(Phase::read);
     mesh = initial_mesh(a, img.geometry(), coarse);
   }
+  {
+    // A model with no vertex over the image finds no boundary anywhere: it would only inflate
+    // or shrink under its balloon force, and "converge" to a meaningless surface.
+    const ImageGeometry& g = img.geometry();
+    std::size_t over = 0;
+    for (const Vec3d& p : mesh.points) {
+      const Vec3d c = g.world_to_index(p);
+      over += c.minCoeff() >= -0.5 && c[0] <= g.size[0] - 0.5 && c[1] <= g.size[1] - 0.5 &&
+              c[2] <= g.size[2] - 0.5;
+    }
+    if (over == 0)
+      throw InputError(std::string(!a.init.empty()        ? "--init"
+                                   : !a.init_mesh.empty() ? "--init-mesh"
+                                                          : "--init-mask") +
+                       ": no vertex of the initial model lies over '" + a.image +
+                       "' (check its world coordinates, LPS mm, against the image's bounds)");
+  }
   // Default target edge: the mean edge of the initial mesh at the vertex count of --vertices
   // (the coarse mesh's edges halve with each icosphere level up to the fine one).
   double target_edge = a.target_edge;
