@@ -1,9 +1,19 @@
 #include "anatomesh/core/error.hpp"
 
+#include <charconv>
+#include <cmath>
 #include <exception>
 #include <new>
 
 namespace anatomesh {
+
+std::string error_number(double v) {
+  if (std::isnan(v)) return "nan";
+  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, r.ptr);
+}
 
 void rethrow_with_context(const std::string& context) {
   try {

@@ -58,9 +58,8 @@ Image<float> anisotropic_diffusion(ImageView<const float> in, const DiffusionOpt
   detail::check_finite_positive(opt.conductance, "conductance", 1e6);
   const double bound = diffusion_stable_time_step(g);
   if (!std::isfinite(opt.time_step) || opt.time_step < 0 || opt.time_step > bound * (1 + 1e-9))
-    throw ParameterError("time_step must be in [0, " + std::to_string(bound) +
-                         "] (h_min / 2^(d+1); 0 = that bound), got " +
-                         std::to_string(opt.time_step));
+    throw ParameterError("time_step must be in [0, " + error_number(bound) +
+                         "] (h_min / 2^(d+1); 0 = that bound), got " + error_number(opt.time_step));
   const double dt = opt.time_step > 0 ? opt.time_step : bound;
   for (std::int64_t i = 0; i < in.count(); ++i)
     if (!std::isfinite(in[i]))

@@ -40,7 +40,7 @@ void check_gradient_sigma(double sigma) {
   if (!std::isfinite(sigma) || sigma < 0 || sigma > 1e6)
     throw ParameterError("sigma (mm) must be a finite number in [0, 1e6] (0 = central "
                          "differences), got " +
-                         std::to_string(sigma));
+                         error_number(sigma));
 }
 
 // Gradient components along the index axes (1/mm).

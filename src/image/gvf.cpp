@@ -69,10 +69,9 @@ void check_gvf_options(const GvfOptions& o) {
   if (o.iterations < 1 || o.iterations > 1000000)
     throw ParameterError("iterations must be in [1, 1000000], got " + std::to_string(o.iterations));
   if (!std::isfinite(o.time_step) || o.time_step < 0)
-    throw ParameterError("time_step must be ≥ 0 (0 = automatic), got " +
-                         std::to_string(o.time_step));
+    throw ParameterError("time_step must be ≥ 0 (0 = automatic), got " + error_number(o.time_step));
   if (!std::isfinite(o.tolerance) || o.tolerance <= 0 || o.tolerance >= 1)
-    throw ParameterError("tolerance must be in (0, 1), got " + std::to_string(o.tolerance));
+    throw ParameterError("tolerance must be in (0, 1), got " + error_number(o.tolerance));
   if (o.cycles < 1 || o.cycles > 10000)
     throw ParameterError("cycles must be in [1, 10000], got " + std::to_string(o.cycles));
   if (o.solver != GvfSolver::explicit_euler && o.solver != GvfSolver::conjugate_gradient &&
@@ -315,8 +314,8 @@ VectorImage solve_gvf(const VectorImage& grad, const GvfOptions& opt, GvfStats* 
   const double bound = gvf_stable_time_step(g, opt.mu);
   double dt = opt.time_step;
   if (dt > bound * (1 + 1e-9))
-    throw ParameterError("time_step " + std::to_string(dt) +
-                         " exceeds the stable bound 1/(2 mu sum 1/h^2) = " + std::to_string(bound) +
+    throw ParameterError("time_step " + error_number(dt) +
+                         " exceeds the stable bound 1/(2 mu sum 1/h^2) = " + error_number(bound) +
                          " for this spacing and mu");
   if (dt == 0) {
     // 0.95 × the bound of the full iteration, 2 / (b_max + 4 μ Σ 1/h²) (= the Courant bound when

@@ -46,7 +46,7 @@ Image<std::uint8_t> morphology(ImageView<const std::uint8_t> mask, MorphOp op,
   detail::check_filter_input(g, mask.count(), "morphology");
   if (!std::isfinite(opt.radius_mm) || opt.radius_mm < 0 || opt.radius_mm > 1e5)
     throw ParameterError("radius (mm) must be a finite number in [0, 1e5], got " +
-                         std::to_string(opt.radius_mm));
+                         error_number(opt.radius_mm));
   const double r = opt.radius_mm;
   switch (op) {
   case MorphOp::dilate: return dilate_impl(g, mask.data, r);

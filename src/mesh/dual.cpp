@@ -17,7 +17,7 @@ TriMesh dual_surface(ImageView<const std::uint8_t> mask, const DualOptions& opti
     throw ParameterError("dual: iterations " + std::to_string(options.iterations) +
                          " is outside [0, 1000]");
   if (!(options.relaxation > 0 && options.relaxation <= 1))
-    throw ParameterError("dual: relaxation " + std::to_string(options.relaxation) +
+    throw ParameterError("dual: relaxation " + error_number(options.relaxation) +
                          " is outside (0, 1]");
   if (!mask.data || mask.count() == 0) throw InputError("dual: the mask is empty");
   if (mask.geometry.size[3] != 1)

@@ -82,7 +82,7 @@ Vec3d image_centre(const ImageGeometry& g) {
 SlicePlane make_slice_plane(const ImageGeometry& g, SliceOrientation o, const Vec3d& world_point,
                             double pixel_mm) {
   if (!(pixel_mm > 0) || !std::isfinite(pixel_mm))
-    throw ParameterError("slice pixel size must be > 0 mm, got " + std::to_string(pixel_mm));
+    throw ParameterError("slice pixel size must be > 0 mm, got " + error_number(pixel_mm));
   if (!world_point.allFinite()) throw ParameterError("slice world point must be finite");
   const Axes ax = axes_of(o);
   const auto corners = grid_corners(g);
@@ -91,8 +91,8 @@ SlicePlane make_slice_plane(const ImageGeometry& g, SliceOrientation o, const Ve
   const double w = std::ceil((u1 - u0) / pixel_mm - 1e-9);
   const double h = std::ceil((v1 - v0) / pixel_mm - 1e-9);
   if (w > kMaxPanelPixels || h > kMaxPanelPixels)
-    throw ParameterError("slice pixel size " + std::to_string(pixel_mm) + " mm gives a panel of " +
-                         std::to_string(w) + " x " + std::to_string(h) + " pixels (at most " +
+    throw ParameterError("slice pixel size " + error_number(pixel_mm) + " mm gives a panel of " +
+                         error_number(w) + " x " + error_number(h) + " pixels (at most " +
                          std::to_string(kMaxPanelPixels) + " per side): use larger pixels");
   SlicePlane p;
   p.orientation = o;

@@ -29,7 +29,7 @@ void set_log_moments(EmClass& c) {
 
 void check_mrf(double lambda, int sweeps) {
   if (!(lambda >= 0) || !(lambda <= 10))
-    throw ParameterError("--mrf: " + std::to_string(lambda) + " is out of range (allowed 0..10)");
+    throw ParameterError("--mrf: " + error_number(lambda) + " is out of range (allowed 0..10)");
   if (sweeps < 0 || sweeps > 100)
     throw ParameterError("--mrf-iterations: " + std::to_string(sweeps) +
                          " is out of range (allowed 0..100)");
@@ -52,7 +52,7 @@ EmSegmenter::EmSegmenter(const Image<float>& image, const Image<std::uint8_t>* m
   if (!(o.tolerance > 0) || !std::isfinite(o.tolerance))
     throw ParameterError("--tolerance: must be > 0");
   if (!(o.bias_smoothness_mm > 0) || !(o.bias_smoothness_mm <= 1e4))
-    throw ParameterError("--bias-smoothness: " + std::to_string(o.bias_smoothness_mm) +
+    throw ParameterError("--bias-smoothness: " + error_number(o.bias_smoothness_mm) +
                          " mm is out of range (allowed 0 < sigma <= 10000)");
   check_mrf(o.mrf_strength, o.mrf_iterations);
   if (image.empty()) throw InputError("EM: the image is empty");

@@ -58,8 +58,8 @@ Image<std::uint8_t> connected_threshold(ImageView<const float> img,
                                         const std::vector<Index3>& seeds,
                                         const ConnectedThresholdOptions& o) {
   if (std::isnan(o.lower) || std::isnan(o.upper) || o.lower > o.upper)
-    throw ParameterError("--lower/--upper: need lower <= upper (got " + std::to_string(o.lower) +
-                         ", " + std::to_string(o.upper) + ")");
+    throw ParameterError("--lower/--upper: need lower <= upper (got " + error_number(o.lower) +
+                         ", " + error_number(o.upper) + ")");
   check_connectivity(o.connectivity);
   check_seeds(img.geometry, seeds);
   const float lo = static_cast<float>(o.lower), hi = static_cast<float>(o.upper);
@@ -70,7 +70,7 @@ ConfidenceConnectedResult confidence_connected(ImageView<const float> img,
                                                const std::vector<Index3>& seeds,
                                                const ConfidenceConnectedOptions& o) {
   if (!(o.multiplier > 0) || !std::isfinite(o.multiplier))
-    throw ParameterError("--multiplier: must be > 0 (got " + std::to_string(o.multiplier) + ")");
+    throw ParameterError("--multiplier: must be > 0 (got " + error_number(o.multiplier) + ")");
   if (o.iterations < 0 || o.iterations > 100)
     throw ParameterError("--iterations: " + std::to_string(o.iterations) +
                          " is out of range (0..100)");

@@ -70,8 +70,8 @@ Image<std::uint8_t> binary_threshold(ImageView<const float> img, double lower, d
   if (std::isnan(lower)) throw ParameterError("--lower: must be a number");
   if (std::isnan(upper)) throw ParameterError("--upper: must be a number");
   if (lower > upper)
-    throw ParameterError("--lower/--upper: lower (" + std::to_string(lower) +
-                         ") is greater than upper (" + std::to_string(upper) + ")");
+    throw ParameterError("--lower/--upper: lower (" + error_number(lower) +
+                         ") is greater than upper (" + error_number(upper) + ")");
   Image<std::uint8_t> out(img.geometry);
   std::uint8_t* o = out.data();
   parallel_for(0, img.count(), 1 << 16, [&](std::int64_t a, std::int64_t b) {

@@ -184,3 +184,15 @@ TEST(Errors, ContextKeepsType) {
   }
   FAIL();
 }
+
+TEST(Errors, NumbersInMessagesAreShortAndExact) {
+  EXPECT_EQ(error_number(1e6), "1e+06");
+  EXPECT_EQ(error_number(1e9), "1e+09");
+  EXPECT_EQ(error_number(0.25), "0.25");
+  EXPECT_EQ(error_number(10), "10");
+  EXPECT_EQ(error_number(-3.5), "-3.5");
+  EXPECT_EQ(error_number(1e-9), "1e-09"); // std::to_string gave "0.000000"
+  EXPECT_EQ(error_number(0.1), "0.1");    // the shortest form that reads back exactly
+  EXPECT_EQ(error_number(std::nan("")), "nan");
+  EXPECT_EQ(error_number(-INFINITY), "-inf");
+}

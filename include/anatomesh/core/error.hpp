@@ -51,6 +51,10 @@ public:
   Cancelled() : Error("cancelled") {}
 };
 
+/// A number for an error message, in its shortest exact form: 1e+06, 0.25, -3, nan, inf (where
+/// std::to_string gives "1000000.000000" and "0.000000" for 1e-9).
+std::string error_number(double v);
+
 /// Rethrows the exception in flight with "context: " prepended, keeping its type.
 /// Use as `catch (...) { rethrow_with_context("while reading '" + path + "'"); }`.
 [[noreturn]] void rethrow_with_context(const std::string& context);

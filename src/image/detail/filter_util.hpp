@@ -26,7 +26,7 @@ inline void check_filter_input(const ImageGeometry& g, std::int64_t count, const
 inline void check_finite_positive(double v, const char* name, double max = 1e6) {
   if (!std::isfinite(v) || v <= 0 || v > max)
     throw ParameterError(std::string(name) + " must be a finite number in (0, " +
-                         std::to_string(max) + "], got " + std::to_string(v));
+                         error_number(max) + "], got " + error_number(v));
 }
 
 /// Geometry of the lines along `axis`: `count` lines of `length` samples with `stride`; line l
