@@ -265,6 +265,31 @@ TEST(CliBadInput, InitialModelOffTheImageIsRefused) {
   EXPECT_EQ(ok.exit_code, 0) << ok.err;
 }
 
+TEST(CliBadInput, WrongOutputFormatIsRefusedBeforeAnyWork) {
+  // An image command given a mesh name and the reverse: refused before the input is read, so
+  // stderr has the error line alone (no progress) even without --quiet.
+  const auto dir = test::scratch_dir("CliWrongOutput");
+  ImageGeometry g;
+  g.size = {12, 12, 12, 1};
+  Image<float> img(g, 0.0f);
+  img(6, 6, 6) = 100.0f;
+  const auto in = dir / "in.nrrd";
+  write_image(AnyImage(img), in);
+  for (const std::string args : {"surface --iso 50 IN OUT.nii.gz", "filter gaussian IN OUT.stl",
+                                 "morph dilate --radius 1 IN OUT.vtp", "components IN OUT.obj"}) {
+    std::string cmd = args;
+    cmd.replace(cmd.find("IN"), 2, q(in));
+    const auto pos = cmd.find("OUT");
+    const std::string out = (dir / ("out" + cmd.substr(pos + 3))).string();
+    cmd.replace(pos, cmd.size() - pos, q(out));
+    const auto r = run_cli(cmd);
+    EXPECT_EQ(r.exit_code, 1) << args << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << args << ": " << r.err;
+    EXPECT_EQ(r.err.rfind("anatomesh: error: ", 0), 0u) << args << ": " << r.err;
+    EXPECT_FALSE(fs::exists(out)) << args;
+  }
+}
+
 TEST(CliConvert, ImageRoundTripWithPixelTypeKeepsObliqueGeometry) {
   const auto dir = test::scratch_dir("CliConvertImage");
   ImageGeometry g;

@@ -27,7 +27,7 @@ public:
   }
 
   void run(Context& ctx) override {
-    ctx.check_output_with_sidecar(out_);
+    ctx.check_image_output(out_, true);
     Image<float> in;
     {
       auto t = ctx.time(Phase::read);

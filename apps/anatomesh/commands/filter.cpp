@@ -78,7 +78,7 @@ public:
     std::error_code ec;
     if (!fs::exists(in_, ec)) throw IoError("'" + in_ + "' does not exist");
     check_options();
-    ctx.check_output_with_sidecar(out_);
+    ctx.check_image_output(out_, true);
     AnyImage img;
     {
       auto t = ctx.time(Phase::read);

@@ -39,7 +39,7 @@ public:
     if (!ball && radius_) throw ParameterError("--radius does not apply to 'morph " + op_ + "'");
     if (ball && connectivity_)
       throw ParameterError("--connectivity does not apply to 'morph " + op_ + "'");
-    ctx.check_output_with_sidecar(out_);
+    ctx.check_image_output(out_, true);
     AnyImage img;
     {
       auto t = ctx.time(Phase::read);

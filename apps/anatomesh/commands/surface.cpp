@@ -210,7 +210,7 @@ public:
   }
 
   void run(Context& ctx) override {
-    ctx.check_output_with_sidecar(out_);
+    ctx.check_mesh_output(out_, true);
     const bool label_input = label_.has_value() || labels_.has_value();
     // Options that do not go together are refused before the image is read.
     if (labels_) {
@@ -393,7 +393,7 @@ private:
       }
       if (fs::is_directory(split_))
         for (const auto& p : files)
-          ctx.check_output_with_sidecar(p);
+          ctx.check_mesh_output(p, true);
     }
     if (!keeps_attributes(out_))
       ctx.warn("'" + out_ + "' cannot store the face attributes label_high/label_low; write .vtp "
