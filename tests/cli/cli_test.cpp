@@ -290,6 +290,24 @@ TEST(CliBadInput, WrongOutputFormatIsRefusedBeforeAnyWork) {
   }
 }
 
+TEST(CliBadInput, LabelImagesOnTwoGridsAreNamedWithTheirGrids) {
+  const auto dir = test::scratch_dir("CliCompareGrids");
+  ImageGeometry g;
+  g.size = {8, 8, 8, 1};
+  ImageGeometry h = g;
+  h.origin = Vec3d(2.5, 0, 0);
+  const auto a = dir / "a.nrrd", b = dir / "b.nrrd";
+  write_image(AnyImage(Image<std::uint8_t>(g, 1)), a);
+  write_image(AnyImage(Image<std::uint8_t>(h, 1)), b);
+  const auto r = run_cli("compare " + q(a) + " " + q(b));
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("a.nrrd"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("b.nrrd"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("(2.5, 0, 0)"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_EQ(run_cli("compare " + q(a) + " " + q(a)).exit_code, 0);
+}
+
 TEST(CliConvert, ImageRoundTripWithPixelTypeKeepsObliqueGeometry) {
   const auto dir = test::scratch_dir("CliConvertImage");
   ImageGeometry g;

@@ -134,6 +134,19 @@ private:
       la = read_labels(a_);
       lb = read_labels(b_);
     }
+    if (!la.geometry().same_grid(lb.geometry(), 1e-4)) {
+      const auto grid = [](const ImageGeometry& g) {
+        return fmt::format("{}x{}x{} voxels of {:g}x{:g}x{:g} mm at ({:g}, {:g}, {:g})", g.size[0],
+                           g.size[1], g.size[2], g.spacing[0], g.spacing[1], g.spacing[2],
+                           g.origin[0], g.origin[1], g.origin[2]);
+      };
+      throw InputError(fmt::format(
+          "'{}' ({}) and '{}' ({}{}) are not on one grid, which Dice and Jaccard need; compare "
+          "their surfaces instead (anatomesh surface --label L for each, then compare the meshes)",
+          a_, grid(la.geometry()), b_, grid(lb.geometry()),
+          la.geometry().direction.isApprox(lb.geometry().direction, 1e-6) ? ""
+                                                                          : ", another direction"));
+    }
     std::vector<LabelComparison> r;
     {
       auto t = ctx.time(Phase::compute);
