@@ -308,6 +308,29 @@ TEST(CliBadInput, LabelImagesOnTwoGridsAreNamedWithTheirGrids) {
   EXPECT_EQ(run_cli("compare " + q(a) + " " + q(a)).exit_code, 0);
 }
 
+TEST(CliBadInput, SingleSliceSurfaceNamesTheFileAndCapClosesIt) {
+  // One slice has no cell of marching cubes: the library's error reaches the user with the
+  // file's name; with --cap the slice's thresholded region becomes a closed slab.
+  const auto dir = test::scratch_dir("CliSingleSlice");
+  ImageGeometry g;
+  g.size = {10, 10, 1, 1};
+  Image<float> img(g, 0.0f);
+  for (std::int64_t y = 3; y < 7; ++y)
+    for (std::int64_t x = 3; x < 7; ++x)
+      img(x, y, 0) = 100.0f;
+  const auto in = dir / "slice.nrrd";
+  write_image(AnyImage(img), in);
+  const auto r = run_cli("surface --quiet --iso 50 " + q(in) + " " + q(dir / "s.stl"));
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("slice.nrrd"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir / "s.stl"));
+  const auto c = run_cli("surface --quiet --json --cap --iso 50 " + q(in) + " " + q(dir / "c.stl"));
+  const auto j = parse_json(c);
+  ASSERT_TRUE(j.contains("metrics")) << c.out;
+  EXPECT_EQ(j["metrics"]["closed"], true) << c.out;
+  EXPECT_EQ(j["metrics"]["genus"], 0) << c.out;
+}
+
 TEST(CliConvert, ImageRoundTripWithPixelTypeKeepsObliqueGeometry) {
   const auto dir = test::scratch_dir("CliConvertImage");
   ImageGeometry g;

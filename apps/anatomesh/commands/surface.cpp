@@ -272,8 +272,10 @@ public:
         params["iso"] = iso;
         try {
           mesh = extract(method, f, iso, cap, ctx);
-        } catch (const InputError& e) { // NaN samples: the library cannot name the file
-          throw InputError("'" + in_ + "': " + e.what());
+        } catch (const InputError&) { // NaN samples, a single slice: the library cannot name
+          rethrow_with_context("'" + in_ + "'"); // the file
+        } catch (const ParameterError&) {
+          rethrow_with_context("'" + in_ + "'");
         }
       } else {
         const Image<std::int32_t> lab =
