@@ -61,3 +61,25 @@ TEST(OverlayCli, DrawsTheMeshContourAndRejectsBadInput) {
   EXPECT_NE(r.err.find("--window"), std::string::npos) << r.err;
   EXPECT_FALSE(std::filesystem::exists(dir / "a.png"));
 }
+
+TEST(OverlayCli, WarnsWhenTheMeshLiesBesideTheImage) {
+  // A mesh 500 mm to the side draws over black panels: the picture is still written, with a
+  // warning giving both extents; a mesh inside the image gets no warning.
+  const auto dir = test::scratch_dir("overlay_beside");
+  ImageGeometry g;
+  g.size = {20, 20, 20, 1};
+  write_image(AnyImage(Image<float>(g, 1.0f)), dir / "img.nrrd");
+  write_mesh(make_icosphere(Vec3d(510, 10, 10), 5.0, 2), dir / "far.vtp");
+  write_mesh(make_icosphere(Vec3d(10, 10, 10), 5.0, 2), dir / "near.vtp");
+  auto r = run_cli("overlay " + q(dir / "img.nrrd") + " " + q(dir / "far.vtp") + " " +
+                   q(dir / "far.png"));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("warning"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("far.vtp"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("x 505.0..515.0"), std::string::npos) << r.err;
+  EXPECT_TRUE(std::filesystem::exists(dir / "far.png"));
+  r = run_cli("overlay " + q(dir / "img.nrrd") + " " + q(dir / "near.vtp") + " " +
+              q(dir / "near.png"));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.err.find("warning"), std::string::npos) << r.err;
+}

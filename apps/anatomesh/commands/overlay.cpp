@@ -3,12 +3,14 @@
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/io/image_io.hpp"
 #include "anatomesh/io/mesh_io.hpp"
+#include "anatomesh/mesh/measures.hpp"
 #include "anatomesh/report/slices.hpp"
 
 #include "command.hpp"
 
 #include <fmt/format.h>
 
+#include <cmath>
 #include <filesystem>
 #include <iostream>
 
@@ -56,6 +58,27 @@ public:
         lab = std::get<Image<std::int32_t>>(cast_image(read_image(labels_), PixelType::i32));
     }
     if (mesh.empty()) throw InputError("'" + mesh_ + "' has no triangles");
+    {
+      // A mesh beside the image (RAS written without saying so, another patient position) gives
+      // panels with the contour over black, or no contour: say so instead of a quiet picture.
+      const ImageGeometry& g = img.geometry();
+      Vec3d lo = Vec3d::Constant(INFINITY), hi = Vec3d::Constant(-INFINITY);
+      for (int c = 0; c < 8; ++c) {
+        const Vec3d ijk((c & 1) ? g.size[0] - 0.5 : -0.5, (c & 2) ? g.size[1] - 0.5 : -0.5,
+                        (c & 4) ? g.size[2] - 0.5 : -0.5);
+        const Vec3d w = g.index_to_world(ijk);
+        lo = lo.cwiseMin(w);
+        hi = hi.cwiseMax(w);
+      }
+      const Bounds b = mesh_bounds(mesh);
+      if (!b.empty && ((b.max.array() < lo.array()).any() || (b.min.array() > hi.array()).any()))
+        ctx.warn(fmt::format(
+            "'{}' (x {:.1f}..{:.1f}, y {:.1f}..{:.1f}, z {:.1f}..{:.1f} mm LPS) lies outside "
+            "'{}' (x {:.1f}..{:.1f}, y {:.1f}..{:.1f}, z {:.1f}..{:.1f}): check that both are in "
+            "the same world coordinates",
+            mesh_, b.min[0], b.max[0], b.min[1], b.max[1], b.min[2], b.max[2], image_, lo[0], hi[0],
+            lo[1], hi[1], lo[2], hi[2]));
+    }
     report::SliceViewOptions o;
     if (!window_.empty()) {
       auto w = parse_numbers(window_, 2, "--window");
