@@ -135,3 +135,41 @@ TEST(SegmentCli, BadInputGivesOneLineErrors) {
   expect_fail(run_cli("components " + q(b.mask) + " " + q(out)), "exists");
   EXPECT_EQ(run_cli("components " + q(b.mask) + " " + q(out) + " --force").exit_code, 0);
 }
+
+TEST(SegmentCli, SeedsAndEmptyRegionsAreSpokenOf) {
+  // A 2-coordinate seed on a 3D image is refused (it used to mean z = 0 silently); a region
+  // grown from seeds outside [lower, upper] is empty: an error naming the seed's value, no
+  // output; a threshold that selects nothing writes its empty mask with a warning.
+  const auto dir = test::scratch_dir("SegmentCliSeeds");
+  ImageGeometry g;
+  g.size = {10, 10, 10, 1};
+  Image<float> img(g, 0.0f);
+  for (std::int64_t z = 3; z < 7; ++z)
+    for (std::int64_t y = 3; y < 7; ++y)
+      for (std::int64_t x = 3; x < 7; ++x)
+        img(x, y, z) = 100.0f;
+  const auto in = dir / "cube.nrrd";
+  write_image(AnyImage(img), in);
+  const auto out = dir / "g.nii.gz";
+  auto r = run_cli("segment grow --quiet " + q(in) + " " + q(out) +
+                   " --seed 5,5 --lower 50 --upper 150");
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("--seed"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(out));
+  r = run_cli("segment grow --quiet " + q(in) + " " + q(out) +
+              " --seed 5,5,5 --lower 500 --upper 900");
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("has 100"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_FALSE(fs::exists(out));
+  r = run_cli("segment grow --json " + q(in) + " " + q(out) +
+              " --seed 5,5,5 --lower 50 --upper 150");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["voxels"], 64);
+  const auto t = dir / "t.nii.gz";
+  r = run_cli("segment threshold " + q(in) + " " + q(t) + " --lower 1000");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("warning: the mask is empty"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("0..100"), std::string::npos) << r.err;
+  EXPECT_TRUE(fs::exists(t));
+}

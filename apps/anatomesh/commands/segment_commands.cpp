@@ -25,6 +25,9 @@ namespace {
 Index3 parse_seed(const std::string& text, const ImageGeometry& g, bool world) {
   const auto n = static_cast<std::size_t>(std::count(text.begin(), text.end(), ',')) + 1;
   if (n != 2 && n != 3) throw ParameterError("--seed: '" + text + "' is not X,Y,Z");
+  if (n == 2 && g.dimension >= 3 && g.size[2] > 1)
+    throw ParameterError("--seed: '" + text + "' has two coordinates, but the image is 3D (" +
+                         std::to_string(g.size[2]) + " slices): give X,Y,Z");
   std::vector<double> v = parse_numbers(text, n, "--seed");
   if (v.size() == 2) v.push_back(0);
   if (v.size() != 3 || !std::isfinite(v[0]) || !std::isfinite(v[1]) || !std::isfinite(v[2]))
@@ -190,6 +193,12 @@ private:
       params = {{"method", "band"}, {"lower", lo}, {"upper", hi}};
     }
     metrics["foreground_voxels"] = count_nonzero(out);
+    if (metrics["foreground_voxels"] == 0) {
+      const ImageStats st = image_stats(AnyImage(img));
+      ctx.warn(fmt::format("the mask is empty: no voxel of '{}' passes the threshold (its finite "
+                           "values span {:g}..{:g})",
+                           in_, st.min, st.max));
+    }
   }
 
   void run_grow(Context& ctx, const Image<float>& img, Image<std::uint8_t>& out,
@@ -216,6 +225,14 @@ private:
       metrics["upper"] = r.upper;
     }
     const std::int64_t n = count_nonzero(out);
+    if (n == 0 && grow_->parsed()) {
+      // every seed lies outside [lower, upper]: say where, rather than write an empty mask
+      const Index3& s0 = seeds.front();
+      throw InputError(fmt::format("segment grow: the region is empty: no seed lies in [--lower "
+                                   "{:g}, --upper {:g}] (seed {},{},{} has {:g} in '{}')",
+                                   lower_, upper_, s0[0], s0[1], s0[2], img(s0[0], s0[1], s0[2]),
+                                   in_));
+    }
     metrics["voxels"] = n;
     metrics["volume_mm3"] = double(n) * img.geometry().voxel_volume();
   }
