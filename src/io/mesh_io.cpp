@@ -133,10 +133,12 @@ void install_silent_output() {
   });
 }
 
-/// Collects ErrorEvents of one VTK algorithm (and any error shown while it runs).
+/// Collects ErrorEvents of one VTK algorithm (and any error shown while it runs). The observer
+/// goes with this object: the algorithm, which outlives it, must not call back into it later
+/// (a reader's CanReadFile checked under one VtkErrors and its Update under another).
 class VtkErrors {
 public:
-  explicit VtkErrors(vtkObject* obj) {
+  explicit VtkErrors(vtkObject* obj) : obj_(obj) {
     install_silent_output();
     SilentOutputWindow::last_error().clear();
     cb_->SetClientData(this);
@@ -144,8 +146,11 @@ public:
       auto* me = static_cast<VtkErrors*>(self);
       if (me->first_.empty()) me->first_ = call ? static_cast<const char*>(call) : "error";
     });
-    obj->AddObserver(vtkCommand::ErrorEvent, cb_);
+    tag_ = obj->AddObserver(vtkCommand::ErrorEvent, cb_);
   }
+  ~VtkErrors() { obj_->RemoveObserver(tag_); }
+  VtkErrors(const VtkErrors&) = delete;
+  VtkErrors& operator=(const VtkErrors&) = delete;
   bool failed() const { return !first_.empty() || !SilentOutputWindow::last_error().empty(); }
   /// The first error, reduced to one line without VTK's "ERROR: In file, line ..." prefix.
   std::string message() const {
@@ -157,6 +162,8 @@ public:
   }
 
 private:
+  vtkObject* obj_;
+  unsigned long tag_ = 0;
   vtkNew<vtkCallbackCommand> cb_;
   std::string first_;
 };
