@@ -21,11 +21,12 @@
 #include <nifti1_io.h>
 
 #include <algorithm>
+#include <cctype>
 #include <fstream>
 #include <iostream>
 #include <mutex>
-#include <regex>
 #include <sstream>
+#include <string_view>
 
 namespace anatomesh::detail {
 namespace {
@@ -51,12 +52,22 @@ std::vector<std::string> lines_of(const std::string& text) {
 /// with the next line where the first ends in a colon (NRRD's "Error reading X:" is followed by
 /// the reason).
 std::string first_line(const std::string& description) {
-  static const std::regex prefix(
-      R"(^(itk::ERROR|ITK ERROR|itk::ExceptionObject)?:?\s*(\w+\(0x[0-9a-fA-F]+\):\s*)?)");
   const auto ls = lines_of(description);
   if (ls.empty()) return "ITK error";
-  std::string out = std::regex_replace(ls[0], prefix, "", std::regex_constants::format_first_only);
-  if (out.empty()) out = ls[0];
+  std::string_view v = ls[0];
+  for (const std::string_view p : {"itk::ERROR: ", "ITK ERROR: ", "itk::ExceptionObject: "})
+    if (v.substr(0, p.size()) == p) v.remove_prefix(p.size());
+  // "ClassName(0x55d0c3a1b2c0): "
+  if (const auto open = v.find("(0x"); open != std::string_view::npos && open > 0) {
+    const bool name =
+        std::all_of(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(open),
+                    [](char c) { return std::isalnum(static_cast<unsigned char>(c)) || c == '_'; });
+    std::size_t k = open + 3;
+    while (k < v.size() && std::isxdigit(static_cast<unsigned char>(v[k])))
+      ++k;
+    if (name && k > open + 3 && v.substr(k, 3) == "): ") v.remove_prefix(k + 3);
+  }
+  std::string out(v.empty() ? std::string_view(ls[0]) : v);
   for (std::size_t k = 1; k < ls.size() && !out.empty() && out.back() == ':'; ++k)
     out += " " + ls[k];
   while (!out.empty() && out.back() == ':')
@@ -65,8 +76,8 @@ std::string first_line(const std::string& description) {
 }
 
 /// Holds back what the format libraries inside ITK print on std::cerr (MetaIO's parse errors,
-/// for one) while a file is read or written: the library never prints. `text()` is what was
-/// printed, for an error message. One at a time (std::cerr is process-wide).
+/// for one) while a file is read or written: the library never prints. `first()` is the first
+/// line printed, for an error message. One at a time (std::cerr is process-wide).
 class CerrCapture {
 public:
   CerrCapture() : lock_(mutex()), old_(std::cerr.rdbuf(buf_.rdbuf())) {}
