@@ -256,6 +256,16 @@ void require_finite(const Image<float>& image, const std::string& path, const st
   require_finite_samples(image, path, what);
 }
 
+void add_assume_ras_flag(CLI::App& app, bool& flag) {
+  app.add_flag("--assume-ras", flag,
+               "read mesh files that do not say their coordinate system as RAS (3D Slicer's, "
+               "x and y negated) instead of LPS; a file that says is read as it says");
+}
+
+MeshReadOptions mesh_read_options(bool assume_ras) {
+  return {.assume = assume_ras ? CoordinateSystem::RAS : CoordinateSystem::LPS};
+}
+
 std::vector<double> parse_numbers(const std::string& text, std::size_t n, const std::string& what) {
   std::vector<double> out;
   std::string item;

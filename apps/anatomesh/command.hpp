@@ -63,6 +63,7 @@
 
 #include "anatomesh/core/progress.hpp"
 #include "anatomesh/image/image.hpp"
+#include "anatomesh/io/mesh_io.hpp"
 #include "anatomesh/io/provenance.hpp"
 
 #include <CLI/CLI.hpp>
@@ -227,6 +228,13 @@ std::vector<double> parse_numbers(const std::string& text, std::size_t n, const 
 /// the step that needs finite intensities ("filter gaussian"). Integer images pass at once.
 void require_finite(const AnyImage& image, const std::string& path, const std::string& what);
 void require_finite(const Image<float>& image, const std::string& path, const std::string& what);
+
+/// Adds `--assume-ras` to a command that reads meshes: a mesh file that does not say which
+/// coordinate system it uses is then read as RAS (3D Slicer's convention; older Slicer versions
+/// wrote STL and OBJ files without saying so) instead of LPS. A file that says wins.
+void add_assume_ras_flag(CLI::App& app, bool& flag);
+/// The mesh read options of `--assume-ras`.
+MeshReadOptions mesh_read_options(bool assume_ras);
 
 /// Runs the CLI (what main does): returns the process exit code.
 int run_main(int argc, char** argv);

@@ -331,6 +331,41 @@ TEST(CliBadInput, SingleSliceSurfaceNamesTheFileAndCapClosesIt) {
   EXPECT_EQ(j["metrics"]["genus"], 0) << c.out;
 }
 
+TEST(CliMeshInput, AssumeRasReadsUndeclaredFilesAsRas) {
+  // An OBJ that does not say its coordinate system is LPS by default and RAS with --assume-ras
+  // (x and y negated into our LPS); a file that says LPS stays LPS with the flag.
+  const auto dir = test::scratch_dir("CliAssumeRas");
+  const auto und = dir / "undeclared.obj";
+  {
+    std::ofstream o(und);
+    o << "v 10 20 30\nv 11 20 30\nv 10 21 30\nf 1 2 3\n";
+  }
+  auto j = parse_json(run_cli("info --json " + q(und)));
+  EXPECT_EQ(j["file_coordinate_system"], "LPS");
+  EXPECT_EQ(j["bounds"]["min"], nlohmann::json({10.0, 20.0, 30.0}));
+  j = parse_json(run_cli("info --json --assume-ras " + q(und)));
+  EXPECT_EQ(j["file_coordinate_system"], "RAS");
+  EXPECT_EQ(j["file_coordinates_declared"], false);
+  EXPECT_EQ(j["bounds"]["min"], nlohmann::json({-11.0, -21.0, 30.0}));
+  // convert writes what it read, in LPS: the flip reaches the output
+  const auto out = dir / "lps.vtp";
+  ASSERT_EQ(run_cli("convert --quiet --assume-ras " + q(und) + " " + q(out)).exit_code, 0);
+  const TriMesh m = read_mesh(out);
+  ASSERT_EQ(m.vertex_count(), 3u);
+  EXPECT_EQ(m.points[0], Vec3d(-10, -20, 30));
+  // a declared file is read as it says
+  const auto decl = dir / "declared.vtp";
+  write_mesh(make_icosphere(Vec3d(5, 6, 7), 2.0, 1), decl);
+  const auto a = parse_json(run_cli("info --json " + q(decl)));
+  const auto b = parse_json(run_cli("info --json --assume-ras " + q(decl)));
+  EXPECT_EQ(b["file_coordinates_declared"], true);
+  EXPECT_EQ(a["bounds"], b["bounds"]);
+  // the commands that read meshes take the flag
+  for (const char* cmd : {"compare", "overlay", "segment simplex"})
+    EXPECT_NE(run_cli(std::string(cmd) + " --help").out.find("--assume-ras"), std::string::npos)
+        << cmd;
+}
+
 TEST(CliConvert, ImageRoundTripWithPixelTypeKeepsObliqueGeometry) {
   const auto dir = test::scratch_dir("CliConvertImage");
   ImageGeometry g;

@@ -57,6 +57,7 @@ public:
   void add_options(CLI::App& app) override {
     app.add_option("A", a_, "first mesh or label image (the reference)")->required();
     app.add_option("B", b_, "second mesh or label image")->required();
+    add_assume_ras_flag(app, assume_ras_);
     app.add_option("--label", label_,
                    "mesh + label image: the label whose boundary is compared (0 = every nonzero "
                    "voxel; 0..255)")
@@ -80,14 +81,15 @@ public:
   }
 
 private:
+  bool assume_ras_ = false; ///< --assume-ras
   void compare_meshes(Context& ctx, nlohmann::json& j, Kind ka, Kind kb) {
     TriMesh ma, mb;
     Image<std::uint8_t> mask;
     const bool with_image = ka == Kind::image || kb == Kind::image;
     {
       auto t = ctx.time(Phase::read);
-      if (ka == Kind::mesh) ma = read_mesh(a_);
-      if (kb == Kind::mesh) mb = read_mesh(b_);
+      if (ka == Kind::mesh) ma = read_mesh(a_, mesh_read_options(assume_ras_));
+      if (kb == Kind::mesh) mb = read_mesh(b_, mesh_read_options(assume_ras_));
       if (with_image) {
         const Image<std::int32_t> l = read_labels(ka == Kind::image ? a_ : b_);
         mask = Image<std::uint8_t>(l.geometry(), 0);

@@ -22,6 +22,7 @@ class Convert final : public Command {
 public:
   void add_options(CLI::App& app) override {
     app.add_option("IN", in_, "input image (file or DICOM folder) or mesh")->required();
+    add_assume_ras_flag(app, assume_ras_);
     app.add_option("OUT", out_, "output image or mesh; the format follows the extension")
         ->required();
     app.add_option("--pixel-type", pixel_type_,
@@ -96,7 +97,7 @@ public:
       MeshReadResult r;
       {
         auto t = ctx.time(Phase::read);
-        r = read_mesh_ex(in_);
+        r = read_mesh_ex(in_, mesh_read_options(assume_ras_));
       }
       if (r.mesh.empty()) ctx.warn("'" + in_ + "' has no triangles");
       const CoordinateSystem cs = ras_ ? CoordinateSystem::RAS : CoordinateSystem::LPS;
@@ -125,6 +126,7 @@ public:
   }
 
 private:
+  bool assume_ras_ = false; ///< --assume-ras
   std::string in_, out_, pixel_type_;
   bool ras_ = false, allow_irregular_ = false;
 };

@@ -33,6 +33,7 @@ class Info final : public Command {
 public:
   void add_options(CLI::App& app) override {
     app.add_option("PATH", path_, "image file, DICOM folder, or mesh file")->required();
+    add_assume_ras_flag(app, assume_ras_);
   }
 
   void run(Context& ctx) override {
@@ -49,6 +50,7 @@ public:
   }
 
 private:
+  bool assume_ras_ = false; ///< --assume-ras
   void run_image(Context& ctx) {
     ImageReadResult r;
     {
@@ -151,7 +153,7 @@ private:
     MeshReadResult r;
     {
       auto t = ctx.time(Phase::read);
-      r = read_mesh_ex(path_);
+      r = read_mesh_ex(path_, mesh_read_options(assume_ras_));
     }
     MeshTopology topo;
     double area = 0, volume = 0;

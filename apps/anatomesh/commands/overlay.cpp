@@ -26,6 +26,7 @@ public:
     app.add_option("MESH", mesh_, "surface mesh in world LPS mm (.vtp .vtk .stl .ply .obj .off)")
         ->required();
     app.add_option("OUT", out_, "output picture (.png)")->required();
+    add_assume_ras_flag(app, assume_ras_);
     app.add_option("--labels", labels_, "label map blended in colour under the contour");
     app.add_option("--reference", reference_,
                    "second mesh drawn in another colour (e.g. a reference surface)");
@@ -52,8 +53,8 @@ public:
     {
       auto t = ctx.time(Phase::read);
       img = to_float(read_image(image_));
-      mesh = read_mesh(mesh_);
-      if (!reference_.empty()) ref = read_mesh(reference_);
+      mesh = read_mesh(mesh_, mesh_read_options(assume_ras_));
+      if (!reference_.empty()) ref = read_mesh(reference_, mesh_read_options(assume_ras_));
       if (!labels_.empty())
         lab = std::get<Image<std::int32_t>>(cast_image(read_image(labels_), PixelType::i32));
     }
@@ -124,6 +125,7 @@ public:
   }
 
 private:
+  bool assume_ras_ = false; ///< --assume-ras
   std::string image_, mesh_, out_, labels_, reference_, world_, window_;
 };
 

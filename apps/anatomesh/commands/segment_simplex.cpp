@@ -53,7 +53,7 @@ SimplexMesh initial_mesh(const SimplexArgs& a, const ImageGeometry& g, int level
   }
   TriMesh t;
   if (!a.init_mesh.empty()) {
-    t = read_mesh(a.init_mesh);
+    t = read_mesh(a.init_mesh, mesh_read_options(a.assume_ras));
   } else {
     const Image<float> m = to_float(read_image(a.init_mask));
     Image<std::uint8_t> mask(m.geometry(), 0);
@@ -79,6 +79,7 @@ void add_simplex_options(CLI::App* s, SimplexArgs& a) {
   s->add_option("OUT_MESH", a.out_mesh, "output mesh (.vtp .vtk .stl .ply .obj .off)")->required();
   s->add_option("--init", a.init, "initial sphere sphere:X,Y,Z,R (world LPS mm)");
   s->add_option("--init-mesh", a.init_mesh, "initial closed triangle mesh (its dual is used)");
+  add_assume_ras_flag(*s, a.assume_ras);
   s->add_option("--init-mask", a.init_mask, "initial label image (its block surface is used)");
   s->add_option("--vertices", a.vertices, "vertices of the initial sphere (80..400000)")
       ->check(CLI::Range(80, 400000))->default_val(2000);

@@ -20,6 +20,7 @@ struct SimplexArgs {
   // Adaptive refinement / mesh levels (engineer E): --adapt, --target-edge, --adapt-every,
   // --adapt-rounds, --adapt-curvature, --adapt-elongation, --refine-levels.
   bool adapt = false;
+  bool assume_ras = false; ///< --assume-ras: an undeclared --init-mesh is RAS
   double target_edge = 0, adapt_curvature = 0, adapt_elongation = 3.0;
   int adapt_every = 20, adapt_rounds = 3;
   std::string refine_levels;
