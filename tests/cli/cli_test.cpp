@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <fstream>
 #include <iterator>
@@ -28,6 +29,21 @@ namespace {
 using test::run_cli;
 
 std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
+
+/// A float image of `size` (unit spacing, origin 0): 100 in the box [lo, hi) of voxel indices,
+/// 0 elsewhere.
+Image<float> box_image(const std::array<std::int64_t, 3>& size,
+                       const std::array<std::int64_t, 3>& lo,
+                       const std::array<std::int64_t, 3>& hi) {
+  ImageGeometry g;
+  g.size = {size[0], size[1], size[2], 1};
+  Image<float> img(g, 0.0f);
+  for (std::int64_t z = lo[2]; z < hi[2]; ++z)
+    for (std::int64_t y = lo[1]; y < hi[1]; ++y)
+      for (std::int64_t x = lo[0]; x < hi[0]; ++x)
+        img(x, y, z) = 100.0f;
+  return img;
+}
 
 fs::path real_t1() { return test::itk_examples_dir() / "KmeansTest_T1UCharRaw.nii.gz"; }
 fs::path real_mask() { return test::itk_examples_dir() / "KmeansTest_T1RawSkullStrip.nii.gz"; }
@@ -175,13 +191,7 @@ TEST(CliBadInput, NanImageRefusedWhereItWouldSpreadAndNamed) {
   // or an infinity: one line naming the file, exit 1, no output. Resampling keeps them local,
   // and a distance map reads NaN as background, as masks do everywhere.
   const auto dir = test::scratch_dir("CliNanRefused");
-  ImageGeometry g;
-  g.size = {12, 12, 12, 1};
-  Image<float> img(g, 0.0f);
-  for (std::int64_t z = 3; z < 9; ++z)
-    for (std::int64_t y = 3; y < 9; ++y)
-      for (std::int64_t x = 3; x < 9; ++x)
-        img(x, y, z) = 100.0f;
+  Image<float> img = box_image({12, 12, 12}, {3, 3, 3}, {9, 9, 9});
   img(1, 1, 1) = std::numeric_limits<float>::quiet_NaN();
   img(10, 10, 10) = std::numeric_limits<float>::infinity();
   const auto in = dir / "nan.nrrd";
@@ -269,10 +279,7 @@ TEST(CliBadInput, WrongOutputFormatIsRefusedBeforeAnyWork) {
   // An image command given a mesh name and the reverse: refused before the input is read, so
   // stderr has the error line alone (no progress) even without --quiet.
   const auto dir = test::scratch_dir("CliWrongOutput");
-  ImageGeometry g;
-  g.size = {12, 12, 12, 1};
-  Image<float> img(g, 0.0f);
-  img(6, 6, 6) = 100.0f;
+  const Image<float> img = box_image({12, 12, 12}, {6, 6, 6}, {7, 7, 7});
   const auto in = dir / "in.nrrd";
   write_image(AnyImage(img), in);
   for (const std::string args : {"surface --iso 50 IN OUT.nii.gz", "filter gaussian IN OUT.stl",
@@ -312,12 +319,7 @@ TEST(CliBadInput, SingleSliceSurfaceNamesTheFileAndCapClosesIt) {
   // One slice has no cell of marching cubes: the library's error reaches the user with the
   // file's name; with --cap the slice's thresholded region becomes a closed slab.
   const auto dir = test::scratch_dir("CliSingleSlice");
-  ImageGeometry g;
-  g.size = {10, 10, 1, 1};
-  Image<float> img(g, 0.0f);
-  for (std::int64_t y = 3; y < 7; ++y)
-    for (std::int64_t x = 3; x < 7; ++x)
-      img(x, y, 0) = 100.0f;
+  const Image<float> img = box_image({10, 10, 1}, {3, 3, 0}, {7, 7, 1});
   const auto in = dir / "slice.nrrd";
   write_image(AnyImage(img), in);
   const auto r = run_cli("surface --quiet --iso 50 " + q(in) + " " + q(dir / "s.stl"));

@@ -272,10 +272,8 @@ public:
         params["iso"] = iso;
         try {
           mesh = extract(method, f, iso, cap, ctx);
-        } catch (const InputError&) { // NaN samples, a single slice: the library cannot name
-          rethrow_with_context("'" + in_ + "'"); // the file
-        } catch (const ParameterError&) {
-          rethrow_with_context("'" + in_ + "'");
+        } catch (const Error&) { // NaN samples, a single slice: the library cannot name the
+          rethrow_with_context("'" + in_ + "'"); // file (the error keeps its type)
         }
       } else {
         const Image<std::int32_t> lab =
