@@ -266,6 +266,18 @@ MeshReadOptions mesh_read_options(bool assume_ras) {
   return {.assume = assume_ras ? CoordinateSystem::RAS : CoordinateSystem::LPS};
 }
 
+CLI::Validator real_range(double lo, double hi) {
+  const std::string bounds = "[" + error_number(lo) + ", " + error_number(hi) + "]";
+  return CLI::Validator(
+      [=](std::string& text) -> std::string {
+        double v = 0;
+        if (!CLI::detail::lexical_cast(text, v)) return "must be a number, got '" + text + "'";
+        if (!(v >= lo && v <= hi)) return "must be in " + bounds + ", got " + text;
+        return {};
+      },
+      "in " + bounds);
+}
+
 std::vector<double> parse_numbers(const std::string& text, std::size_t n, const std::string& what) {
   std::vector<double> out;
   std::string item;

@@ -236,6 +236,11 @@ void add_assume_ras_flag(CLI::App& app, bool& flag);
 /// The mesh read options of `--assume-ras`.
 MeshReadOptions mesh_read_options(bool assume_ras);
 
+/// A CLI11 check that a number lies in [lo, hi], whose message prints the bounds and the value
+/// in their shortest form ("must be in [0, 1000], got -1"; CLI::Range prints doubles with six
+/// decimals, and its open-ended checks print the largest double in full).
+CLI::Validator real_range(double lo, double hi);
+
 /// Runs the CLI (what main does): returns the process exit code.
 int run_main(int argc, char** argv);
 

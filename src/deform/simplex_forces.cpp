@@ -21,6 +21,27 @@
 namespace anatomesh {
 namespace {
 
+/// The search samples ceil(range / step) points on each side of every vertex, every iteration:
+/// a range of metres on a sub-millimetre grid would take hours (and overflow the sample count
+/// for absurd ranges), so it is refused up front, naming the option.
+constexpr double kMaxSearchSteps = 100000; // in the message below too
+void check_search_steps(double range_mm, double step_mm) {
+  const double steps = std::ceil(range_mm / step_mm);
+  if (steps > kMaxSearchSteps)
+    throw ParameterError("--range: " + error_number(range_mm) + " mm needs " +
+                         (std::isfinite(steps) ? error_number(steps) + " search" : "countless") +
+                         " steps of " + error_number(step_mm) +
+                         " mm along each normal, more than 100000; use a shorter range");
+}
+
+/// --threshold: a gradient magnitude (image units per mm), 0 = a tenth of the maximum.
+void check_threshold(double t) {
+  if (!(t >= 0) || !std::isfinite(t))
+    throw ParameterError("--threshold: must be a finite gradient magnitude >= 0 (0 = a tenth "
+                         "of the image's maximum), got " +
+                         error_number(t));
+}
+
 /// Trilinear sample of a scalar image at continuous index `x`; false outside the grid.
 bool sample_scalar(const Image<float>& img, const Vec3d& x, double& out) {
   const auto& s = img.geometry().size;
@@ -351,6 +372,9 @@ GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz
     throw ParameterError("--range: must be positive (mm)");
   if (!(opt_.min_cos >= 0 && opt_.min_cos < 1))
     throw ParameterError("gradient search: min_cos must be in [0, 1)");
+  if (!(opt_.step_mm >= 0) || !std::isfinite(opt_.step_mm))
+    throw ParameterError("search step: must be >= 0 mm (0 = half the smallest spacing)");
+  check_threshold(opt_.threshold);
   if (!std::isfinite(opt_.balloon_mm)) throw ParameterError("--balloon: must be finite");
   const bool window = std::isfinite(opt_.window_low) || std::isfinite(opt_.window_high);
   if (std::isnan(opt_.window_low) || std::isnan(opt_.window_high) ||
@@ -374,6 +398,7 @@ GradientSearch::GradientSearch(Image<float> gx, Image<float> gy, Image<float> gz
     mx = std::max(mx, static_cast<double>(g_[static_cast<std::size_t>(i)].norm()));
   }
   if (opt_.step_mm <= 0) opt_.step_mm = 0.5 * grid_.spacing.minCoeff();
+  check_search_steps(opt_.range_mm, opt_.step_mm);
   if (opt_.threshold <= 0) opt_.threshold = 0.1 * mx;
 
   // Cell bits: a voxel is hot when |g| exceeds the threshold less a relative margin that covers
@@ -771,6 +796,7 @@ void check_line_options(const GradientSearchOptions& o) {
   if (!(o.step_mm >= 0) || !std::isfinite(o.step_mm))
     throw ParameterError("search step: must be >= 0 mm (0 = half the smallest spacing)");
   if (!std::isfinite(o.balloon_mm)) throw ParameterError("--balloon: must be finite");
+  check_threshold(o.threshold);
 }
 
 double log_likelihood_ratio(double v, const IntensityModel& in, const IntensityModel& out) {
@@ -784,6 +810,7 @@ public:
       : img_(std::move(smoothed)), in_(in), out_(out), opt_(o) {
     w2i_ = world_to_index_matrix(img_.geometry());
     if (opt_.step_mm <= 0) opt_.step_mm = 0.5 * img_.geometry().spacing.minCoeff();
+    check_search_steps(opt_.range_mm, opt_.step_mm);
   }
   void compute(const SimplexMesh& mesh, const SimplexGeometry& g, std::vector<Vec3d>& f,
                std::vector<std::uint8_t>& found) const override {
@@ -1079,6 +1106,10 @@ std::unique_ptr<ExternalForce> make_external_force(const Image<float>& image,
   if (image.geometry().dimension < 3 || image.size(2) < 2)
     throw InputError("external force: the image must be 3D");
   check_line_options(opt.search);
+  if (opt.kind != ExternalForceKind::distance) // before the filtering, which takes a while
+    check_search_steps(opt.search.range_mm, opt.search.step_mm > 0
+                                                ? opt.search.step_mm
+                                                : 0.5 * image.geometry().spacing.minCoeff());
   switch (opt.kind) {
   case ExternalForceKind::gradient: {
     const VectorImage grad = gradient(image.cview(), {.sigma_mm = opt.sigma_mm});
@@ -1107,8 +1138,8 @@ std::unique_ptr<ExternalForce> make_external_force(const Image<float>& image,
     }
     if (std::abs(in.mean - out.mean) < 1e-3 * std::min(in.sigma, out.sigma))
       throw InputError("region force: the inside and outside intensity models are "
-                       "indistinguishable (means " + std::to_string(in.mean) + " and " +
-                       std::to_string(out.mean) + ")");
+                       "indistinguishable (means " +
+                       error_number(in.mean) + " and " + error_number(out.mean) + ")");
     return std::make_unique<RegionSearch>(gaussian(image.cview(), {.sigma_mm = opt.sigma_mm}), in,
                                           out, opt.search);
   }

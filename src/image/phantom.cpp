@@ -105,15 +105,16 @@ void validate(PhantomKind kind, const PhantomOptions& o) {
   for (int a = 0; a < 3; ++a)
     if (!(o.spacing[a] > 0) || !std::isfinite(o.spacing[a]) || o.spacing[a] > 1e6)
       bad("--spacing: every component must be positive and finite (got " +
-          std::to_string(o.spacing[a]) + ")");
+          error_number(o.spacing[a]) + ")");
   if (!o.origin.allFinite()) bad("--origin: must be finite");
   if (!o.direction.allFinite() ||
       !(o.direction.transpose() * o.direction).isApprox(Mat3d::Identity(), 1e-6))
     bad("--direction: must be an orthonormal 3x3 matrix");
-  if (!(o.noise_sigma >= 0) || !std::isfinite(o.noise_sigma))
-    bad("--noise: must be >= 0 and finite (got " + std::to_string(o.noise_sigma) + ")");
+  // (the samples are floats: a larger sigma would also make some of them infinite)
+  if (!(o.noise_sigma >= 0 && o.noise_sigma <= 1e6))
+    bad("--noise: must be in [0, 1e6] intensity units (got " + error_number(o.noise_sigma) + ")");
   if (!(o.bias >= 0 && o.bias < 0.9))
-    bad("--bias: " + std::to_string(o.bias) + " is out of range (allowed 0 <= F < 0.9)");
+    bad("--bias: " + error_number(o.bias) + " is out of range (allowed 0 <= F < 0.9)");
   if (kind == PhantomKind::beating && (o.frames < 8 || o.frames > 1024))
     bad("--frames: " + std::to_string(o.frames) + " is out of range (allowed 8..1024)");
   if (kind == PhantomKind::ultrasound && (o.planes < 2 || o.planes > 3600))

@@ -1,5 +1,8 @@
 // Resampling to a new spacing: (bi/tri)linear or nearest neighbour.
 #include "anatomesh/image/resample.hpp"
+
+#include "anatomesh/core/error.hpp"
+
 #include "image/detail/filter_util.hpp"
 
 #include <cmath>
@@ -16,7 +19,7 @@ ImageGeometry resampled_geometry(const ImageGeometry& in, const Vec3d& spacing) 
     const double s = spacing[a];
     if (!std::isfinite(s) || s <= 0 || s > 1e6)
       throw ParameterError("spacing must be finite and in (0, 1e6] mm on every axis, got " +
-                           std::to_string(s) + " on axis " + std::to_string(a));
+                           error_number(s) + " on axis " + std::to_string(a));
     const double n = std::max(1.0, std::round(static_cast<double>(in.size[static_cast<std::size_t>(a)]) *
                                               in.spacing[a] / s));
     total *= n;

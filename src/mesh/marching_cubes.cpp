@@ -34,7 +34,7 @@ void check_iso_input(const ImageGeometry& g, double iso, bool cap, const char* w
     throw ParameterError(std::string(what) + ": invalid image geometry (" + why + ")");
   if (!std::isfinite(iso))
     throw ParameterError(std::string(what) + ": iso-value must be finite (got " +
-                         std::to_string(iso) + ")");
+                         error_number(iso) + ")");
   if (g.size[3] != 1)
     throw ParameterError(std::string(what) + ": image must be 3D (got " +
                          std::to_string(g.size[3]) + " frames; extract one frame first)");

@@ -22,8 +22,8 @@ std::int32_t idx(std::size_t i) { return static_cast<std::int32_t>(i); }
 } // namespace
 
 TriMesh make_icosahedron(const Vec3d& center, double radius) {
-  require(positive(radius), "icosahedron radius must be finite and > 0 (got " +
-                                std::to_string(radius) + ")");
+  require(positive(radius),
+          "icosahedron radius must be finite and > 0 (got " + error_number(radius) + ")");
   require(center.allFinite(), "icosahedron center must be finite");
   const double phi = (1.0 + std::sqrt(5.0)) / 2.0;
   const double s = radius / std::sqrt(1.0 + phi * phi);
@@ -67,8 +67,8 @@ TriMesh make_icosphere(const Vec3d& center, double radius, int subdivisions) {
     }
     m.triangles = std::move(next);
   }
-  require(positive(radius), "icosphere radius must be finite and > 0 (got " +
-                                std::to_string(radius) + ")");
+  require(positive(radius),
+          "icosphere radius must be finite and > 0 (got " + error_number(radius) + ")");
   require(center.allFinite(), "icosphere center must be finite");
   for (auto& p : m.points) p = center + radius * p;
   return m;
@@ -104,8 +104,8 @@ TriMesh make_torus(double R, double r, int nu, int nv, const Vec3d& center) {
 
 TriMesh make_cylinder(double radius, double height, int n_around, int n_along, bool capped,
                       const Vec3d& center) {
-  require(positive(radius), "cylinder radius must be finite and > 0 (got " +
-                                std::to_string(radius) + ")");
+  require(positive(radius),
+          "cylinder radius must be finite and > 0 (got " + error_number(radius) + ")");
   require(positive(height), "cylinder height must be finite and > 0 (got " +
                                 std::to_string(height) + ")");
   require(n_around >= 3 && n_around <= 1000000,

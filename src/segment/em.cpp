@@ -92,7 +92,7 @@ EmSegmenter::EmSegmenter(const Image<float>& image, const Image<std::uint8_t>* m
     if (static_cast<int>(distinct.size()) >= K) break;
   }
   if (distinct.size() == 1)
-    throw InputError("EM: the image is constant inside the mask (" + std::to_string(vals[0]) +
+    throw InputError("EM: the image is constant inside the mask (" + error_number(vals[0]) +
                      "): nothing to classify");
   if (static_cast<int>(distinct.size()) < K)
     throw ParameterError("--classes: " + std::to_string(K) + " classes but the image has only " +

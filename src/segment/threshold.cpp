@@ -45,8 +45,9 @@ Histogram histogram(ImageView<const float> img, const OtsuOptions& o, int cap_di
   }
   if (n == 0)
     throw InputError(std::string(what) + ": no finite samples" + (m ? " inside the mask" : ""));
-  if (!(hi > lo)) throw InputError(std::string(what) + ": the image is constant (" +
-                                   std::to_string(lo) + "): no threshold separates it");
+  if (!(hi > lo))
+    throw InputError(std::string(what) + ": the image is constant (" + error_number(lo) +
+                     "): no threshold separates it");
   Histogram h;
   h.min = lo;
   const double max = hi + (hi - lo) / o.bins / 100.0;

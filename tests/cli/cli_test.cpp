@@ -333,6 +333,105 @@ TEST(CliBadInput, SingleSliceSurfaceNamesTheFileAndCapClosesIt) {
   EXPECT_EQ(j["metrics"]["genus"], 0) << c.out;
 }
 
+TEST(CliBadInput, AbsurdNumbersAreRefusedInOneLineNamingTheOption) {
+  // Each of these ran before: a search range of 1e9 mm overflowed the sample count (an
+  // allocator's message, or a crash for 1e308), --threshold nan and --locality nan were taken
+  // for "not given", a seed of 1e20 wrapped to -2^63 in the message, noise of 1e308 wrote
+  // infinite samples. Now: exit 1, one line naming the option, no output.
+  const auto dir = test::scratch_dir("CliAbsurdNumbers");
+  const auto in = dir / "box.nrrd";
+  write_image(AnyImage(box_image({16, 16, 16}, {4, 4, 4}, {12, 12, 12})), in);
+  struct Case {
+    std::string args, output, option, shown;
+  };
+  const std::string simplex = "segment simplex --init sphere:8,8,8,3 ";
+  for (const Case& c :
+       {Case{simplex + "--range 1e9", "m.vtp", "--range", "2e+09 search steps"},
+        Case{simplex + "--range 1e308", "m.vtp", "--range", "1e+308"},
+        Case{simplex + "--threshold nan", "m.vtp", "--threshold", "nan"},
+        Case{simplex + "--threshold -1", "m.vtp", "--threshold", "-1"},
+        Case{simplex + "--locality nan", "m.vtp", "--locality", "[0, 1]"},
+        Case{"segment threshold --otsu --lower nan", "t.nrrd", "--lower", "nan"},
+        Case{"segment grow --seed 1e20,8,8 --lower 50 --upper 150", "g.nrrd", "--seed", "1e20,8,8"},
+        Case{"segment grow --seed-world --seed 8,8,1e20 --lower 50 --upper 150", "g.nrrd", "--seed",
+             "voxel 8,8,1e+20"},
+        Case{"filter resample --spacing 1e9,1,1", "r.nrrd", "spacing", "got 1e+09 on axis 0"}}) {
+    const auto out = dir / c.output;
+    const std::string verb = c.args.substr(0, c.args.find(" --"));
+    const auto r = run_cli(verb + " --quiet " + q(in) + " " + q(out) + c.args.substr(verb.size()));
+    EXPECT_EQ(r.exit_code, 1) << c.args << ": " << r.err;
+    EXPECT_EQ(r.err.rfind("anatomesh: error: ", 0), 0u) << c.args << ": " << r.err;
+    EXPECT_NE(r.err.find(c.option), std::string::npos) << c.args << ": " << r.err;
+    EXPECT_NE(r.err.find(c.shown), std::string::npos) << c.args << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c.args << ": " << r.err;
+    EXPECT_FALSE(fs::exists(out)) << c.args;
+  }
+  const auto noise = run_cli("phantom sphere --quiet --size 16 --noise 1e308 " + q(dir / "p.nrrd"));
+  EXPECT_EQ(noise.exit_code, 1) << noise.err;
+  EXPECT_NE(noise.err.find("--noise"), std::string::npos) << noise.err;
+  EXPECT_FALSE(fs::exists(dir / "p.nrrd"));
+  // the same range that is refused at 1e9 mm works at a sensible length
+  const auto ok =
+      run_cli("segment simplex --quiet --iterations 3 --range 20 --init sphere:8,8,8,3 " + q(in) +
+              " " + q(dir / "ok.vtp"));
+  EXPECT_EQ(ok.exit_code, 0) << ok.err;
+  // usage errors print their bounds in the shortest form, not CLI11's six decimals
+  const auto px = run_cli("slices --pixel-size -1 " + q(in) + " " + q(dir / "s.png"));
+  EXPECT_EQ(px.exit_code, 2) << px.err;
+  EXPECT_NE(px.err.find("must be in [0, 1000], got -1"), std::string::npos) << px.err;
+  const auto mt = run_cli("components --max-table -5 " + q(in) + " " + q(dir / "c.nrrd"));
+  EXPECT_EQ(mt.exit_code, 2) << mt.err;
+  EXPECT_EQ(mt.err.find(".000000"), std::string::npos) << mt.err;
+}
+
+TEST(CompareCli, LabelSelectsOneLabelOfTwoLabelImages) {
+  // Before, --label was ignored for two label images (every label was reported) and accepted
+  // for two meshes. Now it reports that label alone, with the values the full comparison gives
+  // it, and is refused where it has no meaning or names a label neither image has.
+  const auto dir = test::scratch_dir("CliCompareLabel");
+  ImageGeometry g;
+  g.size = {12, 12, 12, 1};
+  Image<std::uint8_t> a(g, 0), b(g, 0);
+  for (std::int64_t z = 2; z < 10; ++z)
+    for (std::int64_t y = 2; y < 10; ++y)
+      for (std::int64_t x = 2; x < 10; ++x) {
+        a(x, y, z) = x < 6 ? 1 : 2;
+        b(x, y, z) = x < 7 ? 1 : 2; // label 1 one column wider in b, label 2 one narrower
+      }
+  const auto pa = dir / "a.nrrd", pb = dir / "b.nrrd";
+  write_image(AnyImage(a), pa);
+  write_image(AnyImage(b), pb);
+  const auto all = parse_json(run_cli("compare --json " + q(pa) + " " + q(pb)));
+  ASSERT_EQ(all["labels"].size(), 2u) << all.dump();
+  for (int label : {1, 2}) {
+    const auto one = parse_json(
+        run_cli("compare --json --label " + std::to_string(label) + " " + q(pa) + " " + q(pb)));
+    ASSERT_EQ(one["labels"].size(), 1u) << one.dump();
+    const auto& full = all["labels"][std::size_t(label - 1)];
+    const auto& sel = one["labels"][0];
+    EXPECT_EQ(sel["label"], label);
+    EXPECT_EQ(sel["voxels_a"], full["voxels_a"]);
+    EXPECT_EQ(sel["voxels_b"], full["voxels_b"]);
+    EXPECT_DOUBLE_EQ(sel["dice"].get<double>(), full["dice"].get<double>());
+    EXPECT_DOUBLE_EQ(sel["hausdorff_mm"].get<double>(), full["hausdorff_mm"].get<double>());
+  }
+  // label 1: 4 vs 5 columns of 8x8 voxels: Dice = 2*4/(4+5)
+  EXPECT_NEAR(all["labels"][0]["dice"].get<double>(), 8.0 / 9.0, 1e-12);
+  const auto absent = run_cli("compare --label 7 " + q(pa) + " " + q(pb));
+  EXPECT_EQ(absent.exit_code, 1) << absent.err;
+  EXPECT_NE(absent.err.find("--label 7"), std::string::npos) << absent.err;
+  EXPECT_NE(absent.err.find("a.nrrd"), std::string::npos) << absent.err;
+  const auto m = dir / "s.stl";
+  write_mesh(make_icosphere(Vec3d(6, 6, 6), 3.0, 2), m);
+  const auto meshes = run_cli("compare --label 1 " + q(m) + " " + q(m));
+  EXPECT_EQ(meshes.exit_code, 1) << meshes.err;
+  EXPECT_NE(meshes.err.find("--label"), std::string::npos) << meshes.err;
+  const auto ml = run_cli("compare --label 7 " + q(m) + " " + q(pa));
+  EXPECT_EQ(ml.exit_code, 1) << ml.err;
+  EXPECT_NE(ml.err.find("a.nrrd"), std::string::npos) << ml.err;
+  EXPECT_EQ(run_cli("compare --label 2 " + q(m) + " " + q(pa)).exit_code, 0);
+}
+
 TEST(CliMeshInput, AssumeRasReadsUndeclaredFilesAsRas) {
   // An OBJ that does not say its coordinate system is LPS by default and RAS with --assume-ras
   // (x and y negated into our LPS); a file that says LPS stays LPS with the flag.

@@ -59,9 +59,10 @@ public:
     app.add_option("B", b_, "second mesh or label image")->required();
     add_assume_ras_flag(app, assume_ras_);
     app.add_option("--label", label_,
-                   "mesh + label image: the label whose boundary is compared (0 = every nonzero "
-                   "voxel; 0..255)")
-        ->check(CLI::Range(0, 255));
+                   "the label compared (0 = all, the default): mesh + label image, the label "
+                   "whose boundary the mesh is compared with (0 = every nonzero voxel); two label "
+                   "images, only this label's measures")
+        ->check(CLI::Range(0, 2147483647));
     app.add_option("--subdivision", subdivision_,
                    "meshes: samples on each triangle are the centroids of its k×k subdivision "
                    "besides the vertices (0..16)")
@@ -83,6 +84,8 @@ public:
 private:
   bool assume_ras_ = false; ///< --assume-ras
   void compare_meshes(Context& ctx, nlohmann::json& j, Kind ka, Kind kb) {
+    if (ka == Kind::mesh && kb == Kind::mesh && label_ != 0)
+      throw ParameterError("--label: only applies when one of A and B is a label image");
     TriMesh ma, mb;
     Image<std::uint8_t> mask;
     const bool with_image = ka == Kind::image || kb == Kind::image;
@@ -93,10 +96,16 @@ private:
       if (with_image) {
         const Image<std::int32_t> l = read_labels(ka == Kind::image ? a_ : b_);
         mask = Image<std::uint8_t>(l.geometry(), 0);
+        std::int64_t in = 0;
         for (std::int64_t n = 0; n < l.count(); ++n) {
           const std::int32_t v = l[n];
-          mask[n] = label_ == 0 ? (v != 0) : (v == label_);
+          in += mask[n] = label_ == 0 ? (v != 0) : (v == label_);
         }
+        if (in == 0)
+          throw InputError(label_ == 0 ? fmt::format("'{}' has no labelled (nonzero) voxel",
+                                                     ka == Kind::image ? a_ : b_)
+                                       : fmt::format("--label {}: no voxel of '{}' has this label",
+                                                     label_, ka == Kind::image ? a_ : b_));
       }
     }
     SurfaceDistance d;
@@ -152,7 +161,21 @@ private:
     std::vector<LabelComparison> r;
     {
       auto t = ctx.time(Phase::compute);
-      r = compare_labels(la.cview(), lb.cview());
+      if (label_ != 0) { // only this label: compared as two masks, the others never measured
+        std::int64_t na = 0, nb = 0;
+        for (std::int64_t i = 0; i < la.count(); ++i) {
+          na += la[i] = la[i] == label_;
+          nb += lb[i] = lb[i] == label_;
+        }
+        if (na == 0 && nb == 0)
+          throw InputError(
+              fmt::format("--label {}: no voxel of '{}' or '{}' has this label", label_, a_, b_));
+        r = compare_labels(la.cview(), lb.cview());
+        for (auto& c : r)
+          c.label = label_;
+      } else {
+        r = compare_labels(la.cview(), lb.cview());
+      }
     }
     j["kind"] = "label-label";
     auto arr = nlohmann::json::array();

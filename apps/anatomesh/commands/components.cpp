@@ -23,6 +23,7 @@ public:
     app.add_flag("--fill-holes", fill_holes_, "fill enclosed background cavities first");
     app.add_flag("--largest", largest_, "write only the largest component (as a 0/1 mask)");
     app.add_option("--max-table", max_table_, "rows of the printed table (0 = all)")
+        ->check(CLI::Range(0, 1000000000))
         ->default_val(20);
   }
 

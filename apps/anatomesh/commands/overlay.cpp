@@ -90,6 +90,13 @@ public:
     if (!world_.empty()) {
       auto v = parse_numbers(world_, 3, "--world");
       o.world_point = Vec3d{v[0], v[1], v[2]};
+      const ImageGeometry& g = img.geometry();
+      const Vec3d ijk = g.world_to_index(*o.world_point);
+      for (int a = 0; a < 3; ++a)
+        if (ijk[a] < -0.5 || ijk[a] > double(g.size[std::size_t(a)]) - 0.5) {
+          ctx.warn("--world " + world_ + " lies outside '" + image_ + "': some panels are black");
+          break;
+        }
     } else {
       Vec3d lo = mesh.points[0], hi = mesh.points[0];
       for (const auto& p : mesh.points) {
@@ -117,8 +124,8 @@ public:
     j["contour_segments"] = segments;
     j["world_point"] = {view.world_point[0], view.world_point[1], view.world_point[2]};
     if (!ctx.json())
-      std::cout << fmt::format("wrote {} ({} contour segments; planes through ({:.1f}, {:.1f}, "
-                               "{:.1f}) mm LPS)\n",
+      std::cout << fmt::format("wrote {} ({} contour segments; planes through ({:g}, {:g}, "
+                               "{:g}) mm LPS)\n",
                                out_, segments, view.world_point[0], view.world_point[1],
                                view.world_point[2]);
     ctx.finish(j);

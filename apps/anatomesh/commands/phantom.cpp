@@ -55,8 +55,9 @@ public:
       auto s = parse_numbers(origin_, 3, "--origin");
       o.origin = {s[0], s[1], s[2]};
     }
-    if (!(noise_ >= 0) || !std::isfinite(noise_))
-      throw ParameterError(fmt::format("--noise must be a finite value >= 0, got {}", noise_));
+    if (!(noise_ >= 0 && noise_ <= 1e6)) // objects are ~100; floats overflow near 1e38
+      throw ParameterError("--noise must be in [0, 1e6] intensity units, got " +
+                           error_number(noise_));
     o.noise_sigma = noise_;
     o.bias = bias_;
     o.seed = seed_;

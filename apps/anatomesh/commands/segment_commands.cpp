@@ -11,6 +11,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
@@ -37,6 +38,15 @@ Index3 parse_seed(const std::string& text, const ImageGeometry& g, bool world) {
   for (int a = 0; a < 3; ++a)
     if (!world && idx[a] != std::round(idx[a]))
       throw ParameterError("--seed: '" + text + "' must be integer voxel indices (or use --seed-world)");
+  // checked here, before rounding to integers, which would wrap coordinates beyond 2^63
+  const std::int64_t nz = g.dimension >= 3 ? g.size[2] : 1;
+  const std::array<std::int64_t, 3> size{g.size[0], g.size[1], nz};
+  for (int a = 0; a < 3; ++a)
+    if (!(std::round(idx[a]) >= 0 && std::round(idx[a]) <= double(size[std::size_t(a)] - 1)))
+      throw ParameterError(
+          fmt::format("--seed: {}{} is outside the image (size {}x{}x{}{})", text,
+                      world ? " mm" : "", size[0], size[1], size[2],
+                      world ? fmt::format("; voxel {:g},{:g},{:g}", idx[0], idx[1], idx[2]) : ""));
   return {std::llround(idx[0]), std::llround(idx[1]), std::llround(idx[2])};
 }
 
@@ -165,6 +175,10 @@ private:
   void run_threshold(Context& ctx, const Image<float>& img, Image<std::uint8_t>& out,
                      nlohmann::json& params, nlohmann::json& metrics,
                      std::vector<fs::path>& inputs) {
+    for (const char* name : {"--lower", "--upper"}) // NaN stands for "not given" below
+      if (threshold_->get_option(name)->count() > 0 &&
+          std::isnan(std::string(name) == "--lower" ? lower_ : upper_))
+        throw ParameterError(std::string(name) + ": must be a number, got nan");
     const int modes = (otsu_ ? 1 : 0) + (multi_otsu_ ? 1 : 0) +
                       (!std::isnan(lower_) || !std::isnan(upper_) ? 1 : 0);
     if (modes != 1)

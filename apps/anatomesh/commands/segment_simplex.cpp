@@ -206,7 +206,8 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
   opt.rigidity = a.rigidity;
   opt.iterations = a.iterations;
   if (!a.schedule.empty()) opt.schedule = parse_schedule(a.schedule);
-  else if (a.locality >= 0) opt.schedule = {{TransformClass::affine, a.locality}};
+  else if (a.locality)
+    opt.schedule = {{TransformClass::affine, *a.locality}};
   else opt.schedule = parse_schedule("rigid,similarity,affine,local");
 
   Image<float> img;

@@ -3,6 +3,7 @@
 // Declared here and hooked into the `segment` command (segment_commands.cpp) as a subcommand.
 #include "command.hpp"
 
+#include <optional>
 #include <string>
 
 namespace anatomesh::cli {
@@ -13,7 +14,8 @@ struct SimplexArgs {
   std::string labels_out, trace;
   int vertices = 2000, rigidity = 1, levels = 1, iterations = 200;
   double threshold = 0, range = 10, sigma = 1.0, alpha = 0.3, beta = 0.5, damping = 0.35;
-  double locality = -1, balloon = 0;
+  std::optional<double> locality; ///< --locality (unset: the default schedule)
+  double balloon = 0;
   // External-force options (engineer D): --window LO,HI, --inside/--outside MEAN,SD, --edges, --band.
   std::string window, inside, outside, edges;
   double band = 0;

@@ -30,13 +30,14 @@ public:
     auto* world = app.add_option("--world", world_, "world point X,Y,Z (mm, LPS) the planes pass "
                                                     "through (default: the image centre)");
     idx->excludes(world);
-    app.add_option("--pixel-size", pixel_mm_, "pixel size in mm (0 = automatic: the smallest "
-                                              "spacing, finer for small images)")
+    app.add_option("--pixel-size", pixel_mm_,
+                   "pixel size in mm (0 = automatic: the smallest "
+                   "spacing, finer for small images)")
         ->default_val(0.0)
-        ->check(CLI::Range(0.0, 1000.0));
+        ->check(real_range(0, 1000));
     app.add_option("--opacity", opacity_, "label overlay opacity (0..1)")
         ->default_val(0.45)
-        ->check(CLI::Range(0.0, 1.0));
+        ->check(real_range(0, 1));
   }
 
   void run(Context& ctx) override {
@@ -85,8 +86,10 @@ public:
       o.world_point = Vec3d{v[0], v[1], v[2]};
       const Vec3d ijk = g.world_to_index(*o.world_point);
       for (int a = 0; a < 3; ++a)
-        if (ijk[a] < -0.5 || ijk[a] > double(g.size[std::size_t(a)]) - 0.5)
-          ctx.warn("--world " + world_ + " lies outside the image: some panels are black");
+        if (ijk[a] < -0.5 || ijk[a] > double(g.size[std::size_t(a)]) - 0.5) {
+          ctx.warn("--world " + world_ + " lies outside '" + image_ + "': some panels are black");
+          break;
+        }
     }
 
     report::SliceView view;

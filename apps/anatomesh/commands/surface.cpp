@@ -172,7 +172,7 @@ public:
     auto* g = app.add_option_group("level", "what to extract (one of)");
     g->add_option("--iso", iso_, "iso-value in image units (default: mid-range of the image)");
     g->add_option("--label", label_, "extract the voxels equal to this label (1..2^31-1)")
-        ->check(CLI::PositiveNumber);
+        ->check(CLI::Range(1, 2147483647));
     g->add_option(
         "--labels", labels_,
         "'all' or a comma-separated list L1,L2,... of distinct nonzero labels: OUT is one "
