@@ -370,6 +370,18 @@ TEST(CliBadInput, AbsurdNumbersAreRefusedInOneLineNamingTheOption) {
   EXPECT_EQ(noise.exit_code, 1) << noise.err;
   EXPECT_NE(noise.err.find("--noise"), std::string::npos) << noise.err;
   EXPECT_FALSE(fs::exists(dir / "p.nrrd"));
+  // an option of another phantom kind was ignored, unchecked
+  const auto frames = run_cli("phantom sphere --quiet --size 16 --frames 5 " + q(dir / "p.nrrd"));
+  EXPECT_EQ(frames.exit_code, 1) << frames.err;
+  EXPECT_NE(frames.err.find("--frames: only applies to the beating phantom"), std::string::npos)
+      << frames.err;
+  EXPECT_FALSE(fs::exists(dir / "p.nrrd"));
+  // --multi-otsu 0 stood for "not given"
+  const auto k0 =
+      run_cli("segment threshold --otsu --multi-otsu 0 " + q(in) + " " + q(dir / "k.nrrd"));
+  EXPECT_EQ(k0.exit_code, 2) << k0.err;
+  EXPECT_NE(k0.err.find("--multi-otsu"), std::string::npos) << k0.err;
+  EXPECT_FALSE(fs::exists(dir / "k.nrrd"));
   // the same range that is refused at 1e9 mm works at a sensible length
   const auto ok =
       run_cli("segment simplex --quiet --iterations 3 --range 20 --init sphere:8,8,8,3 " + q(in) +

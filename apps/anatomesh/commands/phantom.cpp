@@ -10,6 +10,7 @@
 #include <cmath>
 #include <filesystem>
 #include <iostream>
+#include <tuple>
 
 namespace fs = std::filesystem;
 
@@ -32,17 +33,27 @@ public:
     app.add_option("--noise", noise_, "standard deviation of Gaussian noise (intensity units; "
                                       "objects are ~100)")
         ->default_val(0.0);
-    app.add_option("--bias", bias_, "brain3: smooth multiplicative bias field of +-F (0..0.9)")
-        ->default_val(0.0);
+    bias_opt_ =
+        app.add_option("--bias", bias_, "brain3: smooth multiplicative bias field of +-F (0..0.9)")
+            ->default_val(0.0);
     app.add_option("--seed", seed_, "noise seed")->default_val(1);
-    app.add_option("--frames", frames_, "beating: number of frames (>= 8)")->default_val(8);
-    app.add_option("--planes", planes_, "ultrasound: image planes through the common axis")
-        ->default_val(32);
+    frames_opt_ =
+        app.add_option("--frames", frames_, "beating: number of frames (8..1024)")->default_val(8);
+    planes_opt_ = app.add_option("--planes", planes_,
+                                 "ultrasound: image planes through the common axis (2..3600)")
+                      ->default_val(32);
     app.add_option("--labels", labels_, "also write the exact label map to this file");
   }
 
   void run(Context& ctx) override {
     const PhantomKind kind = parse_phantom_kind(kind_);
+    // an option of another kind would be ignored without a word (and unchecked)
+    for (const auto& [opt, owner, name] :
+         {std::tuple{bias_opt_, PhantomKind::brain3, "brain3"},
+          std::tuple{frames_opt_, PhantomKind::beating, "beating"},
+          std::tuple{planes_opt_, PhantomKind::ultrasound, "ultrasound"}})
+      if (opt->count() > 0 && kind != owner)
+        throw ParameterError(opt->get_name() + ": only applies to the " + name + " phantom");
     PhantomOptions o;
     o.size = size_;
     if (!spacing_.empty()) {
@@ -145,6 +156,7 @@ private:
   std::int64_t size_ = 64;
   double noise_ = 0, bias_ = 0;
   std::uint64_t seed_ = 1;
+  CLI::Option *bias_opt_ = nullptr, *frames_opt_ = nullptr, *planes_opt_ = nullptr;
   int frames_ = 8, planes_ = 32;
 };
 

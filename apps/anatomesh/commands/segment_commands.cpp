@@ -84,7 +84,8 @@ public:
     threshold_->add_option("--lower", lower_, "lower bound (inclusive) of the band");
     threshold_->add_option("--upper", upper_, "upper bound (inclusive) of the band");
     threshold_->add_flag("--otsu", otsu_, "Otsu's threshold: foreground is I > t");
-    threshold_->add_option("--multi-otsu", multi_otsu_, "K classes (2..16): labels 0..K-1");
+    threshold_->add_option("--multi-otsu", multi_otsu_, "K classes (2..16): labels 0..K-1")
+        ->check(CLI::Range(2, 16));
     threshold_->add_option("--bins", bins_, "histogram bins for Otsu (2..65536)")->default_val(128);
     threshold_->add_option("--mask", mask_, "only voxels with mask != 0 (output 0 outside)");
 
