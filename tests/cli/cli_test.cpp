@@ -396,6 +396,42 @@ TEST(CliBadInput, AbsurdNumbersAreRefusedInOneLineNamingTheOption) {
   EXPECT_EQ(mt.err.find(".000000"), std::string::npos) << mt.err;
 }
 
+TEST(CliBadInput, OptionsOfAnotherMethodAreRefusedNotIgnored) {
+  // Each was accepted and had no effect: a user who asks for 5-tetrahedra cells, a voxel
+  // connectivity for marching cubes, histogram bins for a band threshold or an adaptation
+  // cadence without adaptation would believe the result followed it.
+  const auto dir = test::scratch_dir("CliOptionsOfAnotherMethod");
+  const auto in = dir / "box.nrrd";
+  write_image(AnyImage(box_image({16, 16, 16}, {4, 4, 4}, {12, 12, 12})), in);
+  struct Case {
+    std::string args, output, shown;
+  };
+  for (const Case& c :
+       {Case{"surface --iso 50 --mt-split 5", "s.vtp", "--mt-split applies to --method mt only"},
+        Case{"surface --iso 50 --connectivity 18", "s.vtp", "--connectivity applies to"},
+        Case{"segment threshold --lower 50 --bins 64", "t.nrrd", "--bins: only applies"},
+        Case{"segment simplex --init sphere:8,8,8,3 --adapt-rounds 5", "m.vtp",
+             "--adapt-rounds: only applies with --adapt"}}) {
+    const auto out = dir / c.output;
+    const std::string verb = c.args.substr(0, c.args.find(" --"));
+    const auto r = run_cli(verb + " --quiet " + q(in) + " " + q(out) + c.args.substr(verb.size()));
+    EXPECT_EQ(r.exit_code, 1) << c.args << ": " << r.err;
+    EXPECT_NE(r.err.find(c.shown), std::string::npos) << c.args << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c.args << ": " << r.err;
+    EXPECT_FALSE(fs::exists(out)) << c.args;
+  }
+  // where they apply they are taken
+  for (const std::string& ok :
+       {"surface --iso 50 --method mt --mt-split 5 IN " + q(dir / "mt.vtp"),
+        "segment threshold --otsu --bins 64 IN " + q(dir / "o.nrrd"),
+        "segment simplex --iterations 3 --init sphere:8,8,8,3 --adapt --adapt-rounds 1 IN " +
+            q(dir / "a.vtp")}) {
+    std::string cmd = ok;
+    cmd.replace(cmd.find("IN"), 2, q(in));
+    EXPECT_EQ(run_cli(cmd + " --quiet").exit_code, 0) << cmd;
+  }
+}
+
 TEST(CompareCli, LabelSelectsOneLabelOfTwoLabelImages) {
   // Before, --label was ignored for two label images (every label was reported) and accepted
   // for two meshes. Now it reports that label alone, with the values the full comparison gives

@@ -86,7 +86,8 @@ public:
     threshold_->add_flag("--otsu", otsu_, "Otsu's threshold: foreground is I > t");
     threshold_->add_option("--multi-otsu", multi_otsu_, "K classes (2..16): labels 0..K-1")
         ->check(CLI::Range(2, 16));
-    threshold_->add_option("--bins", bins_, "histogram bins for Otsu (2..65536)")->default_val(128);
+    bins_opt_ = threshold_->add_option("--bins", bins_, "histogram bins for Otsu (2..65536)")
+                    ->default_val(128);
     threshold_->add_option("--mask", mask_, "only voxels with mask != 0 (output 0 outside)");
 
     grow_ = app.add_subcommand("grow", "connected threshold region growing from seeds");
@@ -185,6 +186,8 @@ private:
     if (modes != 1)
       throw ParameterError("segment threshold: give exactly one of --lower/--upper, --otsu, "
                            "--multi-otsu K");
+    if (bins_opt_->count() > 0 && !otsu_ && !multi_otsu_)
+      throw ParameterError("--bins: only applies to --otsu and --multi-otsu");
     Image<std::uint8_t> mask;
     if (!mask_.empty()) {
       auto t = ctx.time(Phase::read);
@@ -322,6 +325,7 @@ private:
   std::vector<std::string> seeds_;
   double lower_ = NAN, upper_ = NAN, multiplier_ = 2.5, smoothness_ = 30;
   bool otsu_ = false, seed_world_ = false, no_bias_ = false;
+  CLI::Option* bins_opt_ = nullptr;
   int multi_otsu_ = 0, bins_ = 128, connectivity_ = 6, iterations_ = 4, radius_ = 1;
   int classes_ = 3, em_iterations_ = 30, mrf_iterations_ = 3;
   double mrf_ = 1.0;

@@ -144,6 +144,10 @@ void add_simplex_options(CLI::App* s, SimplexArgs& a) {
   s->add_option("--adapt-elongation", a.adapt_elongation,
                 "also split faces more elongated than this (0 = off, else > 1)")
       ->default_val(3.0);
+  // the tuning of the adaptation is ignored without it: remembered to be refused
+  for (const char* name :
+       {"--adapt-every", "--adapt-rounds", "--adapt-curvature", "--adapt-elongation"})
+    s->get_option(name)->each([&a, name](const std::string&) { a.adapt_tuning = name; });
   s->add_option("--refine-levels", a.refine_levels,
                 "mesh levels of coarse-to-fine: global (dual, 1-to-4 subdivision, dual: x4 "
                 "vertices per level up to --vertices), adapt (adapt to 2^l x the target edge at "
@@ -182,6 +186,8 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
   if (!(a.band >= 0) || !std::isfinite(a.band))
     throw ParameterError("--band: must be >= 0 mm");
   const bool adapt = a.adapt || a.target_edge != 0;
+  if (!adapt && !a.adapt_tuning.empty())
+    throw ParameterError(a.adapt_tuning + ": only applies with --adapt or --target-edge");
   if (!(a.target_edge >= 0) || !std::isfinite(a.target_edge))
     throw ParameterError("--target-edge: must be > 0 mm");
   if (a.adapt_every < 0 || a.adapt_every > 100000)

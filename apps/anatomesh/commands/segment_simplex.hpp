@@ -26,6 +26,7 @@ struct SimplexArgs {
   double target_edge = 0, adapt_curvature = 0, adapt_elongation = 3.0;
   int adapt_every = 20, adapt_rounds = 3;
   std::string refine_levels;
+  std::string adapt_tuning; ///< an --adapt-* option given (its name), for the check of --adapt
 };
 
 void add_simplex_options(CLI::App* sub, SimplexArgs& a);

@@ -188,13 +188,16 @@ public:
                    "--labels and --merge-faces), dual (surface nets on the voxel faces; --label "
                    "only)")
         ->check(CLI::IsMember({"mc", "mt", "cuberille", "dual"}));
-    app.add_option("--mt-split", mt_split_, "tetrahedra per cell for --method mt: 5 or 6")
-        ->check(CLI::IsMember({5, 6}));
-    app.add_option("--connectivity", connectivity_,
-                   "foreground connectivity of a label for cuberille/dual/--labels: 6 (default), "
-                   "18 or 26 (with --labels, only 6 makes the per-label surfaces share the "
-                   "complex's triangles exactly)")
-        ->check(CLI::IsMember({6, 18, 26}));
+    mt_split_opt_ =
+        app.add_option("--mt-split", mt_split_, "tetrahedra per cell for --method mt: 5 or 6")
+            ->check(CLI::IsMember({5, 6}));
+    connectivity_opt_ =
+        app.add_option(
+               "--connectivity", connectivity_,
+               "foreground connectivity of a label for cuberille/dual/--labels: 6 (default), "
+               "18 or 26 (with --labels, only 6 makes the per-label surfaces share the "
+               "complex's triangles exactly)")
+            ->check(CLI::IsMember({6, 18, 26}));
     app.add_flag("--merge-faces", merge_faces_,
                  "block form only (--label L or --labels, method cuberille): merge coplanar voxel "
                  "faces (of one label pair, with --labels) into planar polygons (face attribute "
@@ -240,6 +243,13 @@ public:
         method_ ? *method_ : (labels_ || merge_faces_ ? std::string("cuberille") : "mc");
     if ((method == "cuberille" || method == "dual") && !label_input)
       throw ParameterError("--method " + method + " needs --label or --labels");
+    // options of another method would be ignored without a word
+    if (mt_split_opt_->count() > 0 && method != "mt")
+      throw ParameterError("--mt-split applies to --method mt only (the method is " + method + ")");
+    if (connectivity_opt_->count() > 0 && (method == "mc" || method == "mt"))
+      throw ParameterError("--connectivity applies to the voxel-face methods (cuberille, dual) "
+                           "and --labels: --method " +
+                           method + " follows the interpolated image");
 
     AnyImage img;
     {
@@ -588,6 +598,7 @@ private:
   std::optional<double> iso_;
   std::optional<int> label_;
   int mt_split_ = 6, connectivity_ = 6;
+  CLI::Option *mt_split_opt_ = nullptr, *connectivity_opt_ = nullptr;
   bool largest_ = false, cap_ = false, no_normals_ = false, merge_faces_ = false;
 };
 
