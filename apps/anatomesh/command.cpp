@@ -188,7 +188,17 @@ void Context::warn(const std::string& msg) const {
   std::cerr << "anatomesh: warning: " << msg << "\n";
 }
 
-void Context::check_output(const fs::path& path) const { check_output_path(path, options_.force); }
+void Context::check_output(const fs::path& path) const {
+  std::error_code ec;
+  fs::path key = fs::weakly_canonical(fs::absolute(path, ec), ec); // resolves links and ".."
+  if (ec) key = fs::absolute(path).lexically_normal();
+  if (std::find(outputs_.begin(), outputs_.end(), key) != outputs_.end())
+    throw ParameterError("'" + path.string() +
+                         "' would be written twice by this command (named for two "
+                         "outputs, or for an output and another's sidecar <output>.json)");
+  check_output_path(path, options_.force);
+  outputs_.push_back(std::move(key));
+}
 
 void Context::check_output_with_sidecar(const fs::path& path) const {
   check_output(path);

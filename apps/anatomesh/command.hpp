@@ -164,7 +164,9 @@ public:
   /// The progress sink for library calls (renders on stderr; cancelled by SIGINT).
   CliProgress& progress() { return progress_; }
 
-  /// Refuses (IoError) an output whose folder is missing, or which exists without --force.
+  /// Refuses (IoError) an output whose folder is missing, or which exists without --force, and
+  /// (ParameterError) one that names the same file as an output checked before (two options
+  /// given one name: the second write would fail or replace the first after all the work).
   /// Call for every output before the expensive work.
   void check_output(const std::filesystem::path& path) const;
   /// check_output for `path` and for its provenance sidecar `<path>.json`: the sidecar is
@@ -190,6 +192,7 @@ private:
   std::string command_line_;
   std::array<double, 3> seconds_{0, 0, 0};
   CliProgress progress_;
+  mutable std::vector<std::filesystem::path> outputs_; ///< checked so far (absolute, normal)
 };
 
 /// A command: its members hold the parsed arguments; `add_options` binds them, `run` does the work.

@@ -432,6 +432,29 @@ TEST(CliBadInput, OptionsOfAnotherMethodAreRefusedNotIgnored) {
   }
 }
 
+TEST(CliExitCodes, OneFileNamedForTwoOutputsIsRefusedBeforeAnyWork) {
+  // segment simplex --trace OUT_MESH wrote the mesh, then failed on the trace after the whole
+  // deformation, leaving the mesh; the same for a trace named like the mesh's sidecar.
+  const auto dir = test::scratch_dir("CliTwoOutputsOneFile");
+  const auto in = dir / "box.nrrd";
+  write_image(AnyImage(box_image({16, 16, 16}, {4, 4, 4}, {12, 12, 12})), in);
+  const auto mesh = dir / "m.vtp";
+  for (const std::string& trace :
+       {q(mesh), q(dir / "m.vtp.json"), q(dir / "sub" / ".." / "m.vtp")}) {
+    fs::create_directories(dir / "sub");
+    const auto r = run_cli("segment simplex --quiet --iterations 3 --init sphere:8,8,8,3 " + q(in) +
+                           " " + q(mesh) + " --trace " + trace);
+    EXPECT_EQ(r.exit_code, 1) << trace << ": " << r.err;
+    EXPECT_NE(r.err.find("would be written twice"), std::string::npos) << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_FALSE(fs::exists(mesh)) << trace;
+  }
+  EXPECT_EQ(run_cli("segment simplex --quiet --iterations 3 --init sphere:8,8,8,3 " + q(in) + " " +
+                    q(mesh) + " --trace " + q(dir / "trace.json"))
+                .exit_code,
+            0);
+}
+
 TEST(CompareCli, LabelSelectsOneLabelOfTwoLabelImages) {
   // Before, --label was ignored for two label images (every label was reported) and accepted
   // for two meshes. Now it reports that label alone, with the values the full comparison gives
