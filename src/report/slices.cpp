@@ -86,8 +86,13 @@ SlicePlane make_slice_plane(const ImageGeometry& g, SliceOrientation o, const Ve
   if (!world_point.allFinite()) throw ParameterError("slice world point must be finite");
   const Axes ax = axes_of(o);
   const auto corners = grid_corners(g);
-  const auto [u0, u1] = projected_range(corners, world_point, ax.right);
-  const auto [v0, v1] = projected_range(corners, world_point, ax.down);
+  // The panel's extent is measured from the image centre, not from the point: a point far from
+  // the image (1e29 mm) would cancel the image's extent away in (corner − point)·axis. Only
+  // the point's coordinate along the plane's normal places the plane.
+  const Vec3d centre = image_centre(g);
+  const Vec3d normal = ax.right.cross(ax.down);
+  const auto [u0, u1] = projected_range(corners, centre, ax.right);
+  const auto [v0, v1] = projected_range(corners, centre, ax.down);
   const double w = std::ceil((u1 - u0) / pixel_mm - 1e-9);
   const double h = std::ceil((v1 - v0) / pixel_mm - 1e-9);
   if (w > kMaxPanelPixels || h > kMaxPanelPixels)
@@ -104,7 +109,7 @@ SlicePlane make_slice_plane(const ImageGeometry& g, SliceOrientation o, const Ve
   // Centre the pixel grid on the projected box.
   const double uc = 0.5 * (u0 + u1) - 0.5 * (p.width - 1) * pixel_mm;
   const double vc = 0.5 * (v0 + v1) - 0.5 * (p.height - 1) * pixel_mm;
-  p.top_left = world_point + uc * ax.right + vc * ax.down;
+  p.top_left = centre + uc * ax.right + vc * ax.down + (world_point - centre).dot(normal) * normal;
   return p;
 }
 
@@ -243,7 +248,7 @@ SliceView render_orthogonal_slices(const Image<float>& image, const Image<std::i
       const Axes ax = axes_of(orient);
       const auto corners = grid_corners(g);
       for (const Vec3d& a : {ax.right, ax.down}) {
-        const auto [lo, hi] = projected_range(corners, view.world_point, a);
+        const auto [lo, hi] = projected_range(corners, image_centre(g), a);
         longest = std::max(longest, hi - lo);
       }
     }

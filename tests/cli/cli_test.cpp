@@ -501,6 +501,16 @@ TEST(CompareCli, LabelSelectsOneLabelOfTwoLabelImages) {
   EXPECT_EQ(ml.exit_code, 1) << ml.err;
   EXPECT_NE(ml.err.find("a.nrrd"), std::string::npos) << ml.err;
   EXPECT_EQ(run_cli("compare --label 2 " + q(m) + " " + q(pa)).exit_code, 0);
+  // a mesh without triangles is named (the library can only say "second mesh")
+  const auto empty = dir / "empty.ply";
+  {
+    std::ofstream o(empty);
+    o << "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\n"
+         "property float z\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n";
+  }
+  const auto e = run_cli("compare " + q(m) + " " + q(empty));
+  EXPECT_EQ(e.exit_code, 1) << e.err;
+  EXPECT_NE(e.err.find("empty.ply' has no triangles"), std::string::npos) << e.err;
 }
 
 TEST(CliMeshInput, AssumeRasReadsUndeclaredFilesAsRas) {

@@ -251,6 +251,31 @@ TEST(Slices, DefaultPointIsImageCentreAndPanelsAreLargeEnough) {
   EXPECT_LT(v.window[0], v.window[1]);
 }
 
+TEST(Slices, PanelsThroughAFarPointKeepTheImageExtent) {
+  // A point 1e29 mm away used to cancel the image's extent out of (corner − point)·axis: the
+  // panels had no width and the pixel size came out as 0. The extent does not depend on where
+  // in the plane the point lies; only its coordinate along the normal places the plane.
+  const ImageGeometry g = oblique_geometry();
+  for (auto o : {SliceOrientation::axial, SliceOrientation::coronal, SliceOrientation::sagittal}) {
+    const auto near = report::make_slice_plane(g, o, kCentre, 0.7);
+    const Vec3d n = near.right.cross(near.down);
+    const Vec3d far_in_plane = kCentre + 1e29 * near.right - 3e28 * near.down;
+    const auto far = report::make_slice_plane(g, o, far_in_plane, 0.7);
+    EXPECT_EQ(far.width, near.width);
+    EXPECT_EQ(far.height, near.height);
+    EXPECT_NEAR((far.top_left - near.top_left).norm(), 0, 1e-9);
+    const Vec3d off_plane = kCentre + 1e29 * near.right + 5.0 * n;
+    const auto shifted = report::make_slice_plane(g, o, off_plane, 0.7);
+    EXPECT_NEAR((shifted.top_left - (near.top_left + 5.0 * n)).norm(), 0, 1e-9);
+  }
+  report::SliceViewOptions opt;
+  opt.world_point = Vec3d(1e29, 1e29, 1e29);
+  const auto [img, lab] = make_scene(g);
+  const auto v = report::render_orthogonal_slices(img, nullptr, opt);
+  for (const auto& p : v.panels)
+    EXPECT_GT(p.plane.pixel_mm, 0);
+}
+
 TEST(Slices, PngRoundTripKeepsRowsTopToBottom) {
   report::RgbImage pic(5, 3);
   pic.at(0, 0)[0] = 255;          // top-left red

@@ -1,17 +1,18 @@
 // `anatomesh compare A B`: distances between two meshes, overlap and boundary distances between
 // two label images, or the distance from a mesh to a label image's boundary.
-#include "command.hpp"
-
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/io/image_io.hpp"
 #include "anatomesh/io/mesh_io.hpp"
 #include "anatomesh/mesh/distance.hpp"
+
+#include "command.hpp"
 
 #include <fmt/format.h>
 
 #include <cmath>
 #include <filesystem>
 #include <iostream>
+#include <tuple>
 
 namespace fs = std::filesystem;
 
@@ -93,6 +94,9 @@ private:
       auto t = ctx.time(Phase::read);
       if (ka == Kind::mesh) ma = read_mesh(a_, mesh_read_options(assume_ras_));
       if (kb == Kind::mesh) mb = read_mesh(b_, mesh_read_options(assume_ras_));
+      for (const auto& [m, k, path] : {std::tuple{&ma, ka, &a_}, std::tuple{&mb, kb, &b_}})
+        if (k == Kind::mesh && m->triangles.empty())
+          throw InputError("'" + *path + "' has no triangles: there is no surface to measure");
       if (with_image) {
         const Image<std::int32_t> l = read_labels(ka == Kind::image ? a_ : b_);
         mask = Image<std::uint8_t>(l.geometry(), 0);

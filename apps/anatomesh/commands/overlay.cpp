@@ -73,12 +73,12 @@ public:
       }
       const Bounds b = mesh_bounds(mesh);
       if (!b.empty && ((b.max.array() < lo.array()).any() || (b.min.array() > hi.array()).any()))
-        ctx.warn(fmt::format(
-            "'{}' (x {:.1f}..{:.1f}, y {:.1f}..{:.1f}, z {:.1f}..{:.1f} mm LPS) lies outside "
-            "'{}' (x {:.1f}..{:.1f}, y {:.1f}..{:.1f}, z {:.1f}..{:.1f}): check that both are in "
-            "the same world coordinates",
-            mesh_, b.min[0], b.max[0], b.min[1], b.max[1], b.min[2], b.max[2], image_, lo[0], hi[0],
-            lo[1], hi[1], lo[2], hi[2]));
+        ctx.warn(
+            fmt::format("'{}' (x {:g}..{:g}, y {:g}..{:g}, z {:g}..{:g} mm LPS) lies outside "
+                        "'{}' (x {:g}..{:g}, y {:g}..{:g}, z {:g}..{:g}): check that both are in "
+                        "the same world coordinates",
+                        mesh_, b.min[0], b.max[0], b.min[1], b.max[1], b.min[2], b.max[2], image_,
+                        lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]));
     }
     report::SliceViewOptions o;
     if (!window_.empty()) {

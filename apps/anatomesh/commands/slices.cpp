@@ -130,7 +130,7 @@ public:
     for (auto& [k, v] : metrics.items()) j[k] = v;
     if (!ctx.json())
       std::cout << fmt::format("wrote {} ({} x {} pixels: axial | coronal | sagittal through "
-                               "({:.1f}, {:.1f}, {:.1f}) mm LPS, window {:.4g}..{:.4g})\n",
+                               "({:g}, {:g}, {:g}) mm LPS, window {:.4g}..{:.4g})\n",
                                out_, view.image.width, view.image.height, view.world_point[0],
                                view.world_point[1], view.world_point[2], view.window[0],
                                view.window[1]);
