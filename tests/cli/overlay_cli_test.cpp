@@ -76,7 +76,7 @@ TEST(OverlayCli, WarnsWhenTheMeshLiesBesideTheImage) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.err.find("warning"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("far.vtp"), std::string::npos) << r.err;
-  EXPECT_NE(r.err.find("x 505.0..515.0"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("x 505..515"), std::string::npos) << r.err;
   EXPECT_TRUE(std::filesystem::exists(dir / "far.png"));
   r = run_cli("overlay " + q(dir / "img.nrrd") + " " + q(dir / "near.vtp") + " " +
               q(dir / "near.png"));
