@@ -279,6 +279,68 @@ void check_meta_size(const fs::path& file, std::uint64_t data_bytes) {
   }
 }
 
+/// NRRD with raw or gzip encoding (attached, or one detached data file): the data must hold
+/// the pixel bytes after its byte skip. ITK's reader (teem) reports a short file as "trouble
+/// reading" only, and leaks what it allocated; this names the file, the sizes and the cause.
+void check_nrrd_size(const fs::path& file, std::uint64_t data_bytes) {
+  std::ifstream in(file, std::ios::binary);
+  std::string line;
+  if (!std::getline(in, line) || line.rfind("NRRD", 0) != 0) return; // ITK reports it
+  std::string encoding = "raw", data_file;
+  std::int64_t byte_skip = 0, line_skip = 0;
+  bool ended = false; // the blank line that ends an attached header
+  while (std::getline(in, line)) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty()) {
+      ended = true;
+      break;
+    }
+    if (line[0] == '#') continue;
+    const auto colon = line.find(':');
+    if (colon == std::string::npos) continue;
+    std::string key = lower(line.substr(0, colon));
+    std::string val = line.substr(colon + 1);
+    if (!val.empty() && val[0] == '=') continue; // key/value pairs ("key:=value")
+    val.erase(0, val.find_first_not_of(" \t"));
+    val.erase(val.find_last_not_of(" \t") + 1);
+    if (key == "encoding") encoding = lower(val);
+    if (key == "byte skip" || key == "byteskip") byte_skip = std::atoll(val.c_str());
+    if (key == "line skip" || key == "lineskip") line_skip = std::atoll(val.c_str());
+    if (key == "data file" || key == "datafile") data_file = val;
+  }
+  const bool gzip = encoding == "gzip" || encoding == "gz";
+  if ((encoding != "raw" && !gzip) || byte_skip < 0 || line_skip != 0) return; // ITK decides
+  fs::path data = file;
+  std::uint64_t start = 0;
+  if (!data_file.empty()) {
+    // a list of files, or a printf pattern of several: ITK checks those
+    if (data_file.find(' ') != std::string::npos || data_file == "LIST" ||
+        data_file.find('%') != std::string::npos)
+      return;
+    data = fs::path(data_file).is_absolute() ? fs::path(data_file) : file.parent_path() / data_file;
+    if (!fs::exists(data))
+      throw IoError(quoted(file) + ": its data file " + quoted(data) + " does not exist");
+  } else {
+    if (!ended) return; // no data in this file: ITK reports it
+    const auto pos = in.tellg();
+    if (pos < 0) return;
+    start = static_cast<std::uint64_t>(pos);
+  }
+  const std::uint64_t need = static_cast<std::uint64_t>(byte_skip) + data_bytes;
+  if (gzip) {
+    if (!gz_holds(data.string(), need, start))
+      throw FormatError(quoted(data) + ": truncated or corrupt gzip NRRD data (the header " +
+                        (data == file ? std::string() : quoted(file) + " ") + "needs " +
+                        std::to_string(need) + " bytes of decompressed data)");
+    return;
+  }
+  const std::uint64_t size = file_size_or_zero(data);
+  const std::uint64_t have = size > start ? size - start : 0;
+  if (have < need)
+    throw FormatError(quoted(data) + ": truncated NRRD data (" + std::to_string(have) +
+                      " bytes, the header " + (data == file ? std::string() : quoted(file) + " ") +
+                      "needs " + std::to_string(need) + ")");
+}
 
 /// niftilib (inside ITK) replaces NaN and ±Inf float samples by 0 on reading. When a float
 /// NIfTI image read through ITK holds zeros and the file is not rescaled, the raw samples are
@@ -610,6 +672,8 @@ AnyImage read_with_itk(const fs::path& file, const ImageReadOptions& opt, const 
     if (f == Format::nifti || f == Format::nifti_gz)
       check_nifti_size(file, static_cast<std::uint64_t>(in_bytes), f == Format::nifti_gz);
     if (f == Format::mha || f == Format::mhd) check_meta_size(file, static_cast<std::uint64_t>(in_bytes));
+    if (f == Format::nrrd || f == Format::nhdr)
+      check_nrrd_size(file, static_cast<std::uint64_t>(in_bytes));
     if (!converted) {
       is_direct = true;
       switch (h.component) {

@@ -466,6 +466,9 @@ TEST(ImageIoBadInput, TruncatedFiles) {
     spit(dir / c.name, bytes);
     const auto msg = expect_error<FormatError>([&] { read_image(dir / c.name); });
     EXPECT_NE(msg.find(c.name), std::string::npos) << c.name << (c.compress ? " compressed: " : ": ") << msg;
+    if (std::string(c.name) == "t.nrrd") { // our own check, before ITK's reader (which leaks)
+      EXPECT_NE(msg.find("truncated"), std::string::npos) << c.name << ": " << msg;
+    }
   }
   // A detached .mhd whose data file is short.
   write_image(im, dir / "d.mhd", {.compress = false});
@@ -473,6 +476,61 @@ TEST(ImageIoBadInput, TruncatedFiles) {
   raw.resize(raw.size() / 2);
   spit(dir / "d.raw", raw);
   expect_error<FormatError>([&] { read_image(dir / "d.mhd"); });
+  // Detached NRRD (.nhdr), raw and gzip: the data file is named, with the header.
+  for (const bool gz : {false, true}) {
+    const fs::path h = dir / (gz ? "nz.nhdr" : "n.nhdr");
+    write_image(im, h, {.compress = gz});
+    const fs::path data = dir / (gz ? "nz.raw.gz" : "n.raw");
+    ASSERT_TRUE(fs::exists(data)) << data;
+    auto d = slurp(data);
+    d.resize(d.size() / 2);
+    spit(data, d);
+    const auto msg = expect_error<FormatError>([&] { read_image(h); });
+    EXPECT_NE(msg.find(data.filename().string()), std::string::npos) << msg;
+    EXPECT_NE(msg.find(h.filename().string()), std::string::npos) << msg;
+    EXPECT_NE(msg.find("truncated"), std::string::npos) << msg;
+  }
+}
+
+TEST(ImageIoBadInput, NrrdSizeCheckReadsEveryHeaderForm) {
+  // The NRRD size check parses the header itself: byte skip, CRLF line ends, byte skip -1 (data
+  // at the end) and key/value lines must not make it refuse a whole file.
+  const auto dir = test::scratch_dir("nrrd_forms");
+  std::string data(240, '\0');
+  for (int k = 0; k < 120; ++k) {
+    const std::int16_t v = static_cast<std::int16_t>(3 * k - 100);
+    std::memcpy(&data[static_cast<std::size_t>(2 * k)], &v, 2);
+  }
+  const std::string hdr = "NRRD0004\ntype: short\ndimension: 3\nsizes: 4 5 6\nspacings: 1 2 3\n"
+                          "endian: little\nencoding: raw\nanatomesh_note:=a: b\n";
+  struct Case {
+    std::string name, bytes;
+    bool whole;
+  };
+  std::string crlf = hdr + "\n";
+  for (std::size_t at = crlf.find('\n'); at != std::string::npos; at = crlf.find('\n', at + 2))
+    crlf.replace(at, 1, "\r\n");
+  for (const Case& c :
+       {Case{"plain.nrrd", hdr + "\n" + data, true},
+        Case{"skip.nrrd", hdr + "byte skip: 16\n\n" + std::string(16, 'x') + data, true},
+        Case{"tail.nrrd", hdr + "byte skip: -1\n\n" + std::string(7, 'x') + data, true},
+        Case{"crlf.nrrd", crlf + data, true},
+        Case{"short.nrrd", hdr + "\n" + data.substr(0, 230), false},
+        Case{"skipshort.nrrd",
+             hdr + "byte skip: 16\n\n" + std::string(16, 'x') + data.substr(0, 238), false}}) {
+    spit(dir / c.name, std::vector<char>(c.bytes.begin(), c.bytes.end()));
+    if (c.whole) {
+      const auto img = std::get<Image<std::int16_t>>(read_image(dir / c.name));
+      ASSERT_EQ(img.count(), 120) << c.name;
+      for (std::int64_t k = 0; k < 120; ++k)
+        ASSERT_EQ(img[k], 3 * k - 100) << c.name << " " << k;
+      EXPECT_EQ(img.geometry().spacing, Vec3d(1, 2, 3)) << c.name;
+    } else {
+      const auto msg = expect_error<FormatError>([&] { read_image(dir / c.name); });
+      EXPECT_NE(msg.find("truncated NRRD data"), std::string::npos) << c.name << ": " << msg;
+      EXPECT_NE(msg.find(c.name), std::string::npos) << msg;
+    }
+  }
 }
 
 TEST(ImageIoBadInput, NiftiHeaderWithoutVoxelSizeOrWithEmptyAxisIsRefused) {

@@ -5,6 +5,7 @@
 
 #include "anatomesh/core/error.hpp"
 
+#include <fcntl.h>
 #include <itkGDCMImageIO.h>
 #include <itkGDCMImageIOFactory.h>
 #include <itkGDCMSeriesFileNames.h>
@@ -19,6 +20,7 @@
 #include <itkTIFFImageIOFactory.h>
 #include <itk_zlib.h>
 #include <nifti1_io.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cctype>
@@ -293,7 +295,7 @@ std::string gz_prefix(const std::string& file, std::size_t n) {
   return out;
 }
 
-bool gz_holds(const std::string& file, std::uint64_t need) {
+bool gz_holds(const std::string& file, std::uint64_t need, std::uint64_t offset) {
   {
     std::ifstream in(file, std::ios::binary | std::ios::ate);
     const auto size = static_cast<std::int64_t>(in.tellg());
@@ -305,7 +307,17 @@ bool gz_holds(const std::string& file, std::uint64_t need) {
       if (isize == static_cast<std::uint32_t>(need & 0xffffffffu)) return true;
     }
   }
-  gzFile f = gzopen(file.c_str(), "rb");
+  gzFile f = nullptr;
+  if (offset == 0) {
+    f = gzopen(file.c_str(), "rb");
+  } else { // zlib reads from the descriptor's position (and closes it with gzclose)
+    const int fd = ::open(file.c_str(), O_RDONLY);
+    if (fd < 0) return false;
+    if (::lseek(fd, static_cast<off_t>(offset), SEEK_SET) < 0 || !(f = gzdopen(fd, "rb"))) {
+      ::close(fd);
+      return false;
+    }
+  }
   if (!f) return false;
   std::vector<char> buf(1 << 20);
   std::uint64_t total = 0;

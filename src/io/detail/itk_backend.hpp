@@ -66,7 +66,8 @@ std::vector<std::pair<std::string, std::vector<std::string>>> itk_dicom_series(c
 /// is shorter or corrupt), and whether it decompresses cleanly to at least `need` bytes. The
 /// latter trusts the gzip trailer (ISIZE) when it matches, and decompresses fully otherwise.
 std::string gz_prefix(const std::string& file, std::size_t n);
-bool gz_holds(const std::string& file, std::uint64_t need);
+/// (`offset`: where the gzip stream starts in the file, after an attached NRRD header.)
+bool gz_holds(const std::string& file, std::uint64_t need, std::uint64_t offset = 0);
 /// Streams decompressed bytes [offset, offset + n) of a gzip file to `sink` in chunks; false
 /// when the file ends early.
 bool gz_stream(const std::string& file, std::uint64_t offset, std::uint64_t n,
