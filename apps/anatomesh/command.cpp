@@ -5,6 +5,7 @@
 #include "anatomesh/core/parallel.hpp"
 #include "anatomesh/io/image_io.hpp"
 #include "anatomesh/io/mesh_io.hpp"
+#include "anatomesh/report/slices.hpp"
 
 #include <unistd.h>
 
@@ -408,6 +409,28 @@ int run_main(int argc, char** argv) {
     std::cerr << "anatomesh: error: unknown error\n";
   }
   return 1;
+}
+
+nlohmann::json slice_view_metrics(const report::SliceView& view, const ImageGeometry& g) {
+  const auto vec = [](const Vec3d& v) { return nlohmann::json{v[0], v[1], v[2]}; };
+  nlohmann::json panels = nlohmann::json::array();
+  for (const auto& p : view.panels)
+    panels.push_back(
+        {{"orientation", std::string(report::slice_orientation_name(p.plane.orientation))},
+         {"x0", p.x0},
+         {"y0", p.y0},
+         {"width", p.plane.width},
+         {"height", p.plane.height},
+         {"pixel_mm", p.plane.pixel_mm},
+         {"top_left", vec(p.plane.top_left)},
+         {"right", vec(p.plane.right)},
+         {"down", vec(p.plane.down)}});
+  return {{"world_point", vec(view.world_point)},
+          {"index", vec(g.world_to_index(view.world_point))},
+          {"window", {view.window[0], view.window[1]}},
+          {"width", view.image.width},
+          {"height", view.image.height},
+          {"panels", panels}};
 }
 
 } // namespace anatomesh::cli

@@ -77,6 +77,10 @@
 #include <string>
 #include <vector>
 
+namespace anatomesh::report {
+struct SliceView;
+}
+
 namespace anatomesh::cli {
 
 /// The standard options every command has (filled by main before `run`).
@@ -243,6 +247,12 @@ MeshReadOptions mesh_read_options(bool assume_ras);
 /// in their shortest form ("must be in [0, 1000], got -1"; CLI::Range prints doubles with six
 /// decimals, and its open-ended checks print the largest double in full).
 CLI::Validator real_range(double lo, double hi);
+
+/// What a slice picture (slices, overlay) reports in its summary and sidecar: the world point
+/// and its index in `g`, the grey window, the picture's size and each panel's placement
+/// (pixel offset, size, pixel_mm, world top-left corner and pixel axes), so that a pixel can
+/// be mapped back to world coordinates.
+nlohmann::json slice_view_metrics(const report::SliceView& view, const ImageGeometry& g);
 
 /// Runs the CLI (what main does): returns the process exit code.
 int run_main(int argc, char** argv);

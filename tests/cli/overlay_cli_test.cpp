@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include <filesystem>
+#include <fstream>
 
 using namespace anatomesh;
 using anatomesh::test::run_cli;
@@ -41,6 +42,17 @@ TEST(OverlayCli, DrawsTheMeshContourAndRejectsBadInput) {
   const auto j = nlohmann::json::parse(r.out);
   EXPECT_GT(j["contour_segments"].get<int>(), 3 * 30);
   EXPECT_TRUE(std::filesystem::exists(dir / "out.png"));
+  // The provenance sidecar names both inputs and says where each panel lies in the world, as
+  // `slices` does: the axial panel through the sphere's centre is the plane z = 0.
+  ASSERT_TRUE(std::filesystem::exists(dir / "out.png.json"));
+  const auto side = nlohmann::json::parse(std::ifstream(dir / "out.png.json"));
+  ASSERT_EQ(side["inputs"].size(), 2u) << side.dump();
+  EXPECT_NE(side["inputs"][1]["path"].get<std::string>().find("sphere.vtp"), std::string::npos);
+  EXPECT_EQ(side["metrics"]["contour_segments"], j["contour_segments"]);
+  ASSERT_EQ(side["metrics"]["panels"].size(), 3u);
+  EXPECT_EQ(side["metrics"]["panels"][0]["orientation"], "axial");
+  EXPECT_NEAR(side["metrics"]["panels"][0]["top_left"][2].get<double>(), 0.0, 1e-9);
+  EXPECT_EQ(j["panels"], side["metrics"]["panels"]);
   // No overwrite without --force.
   r = run_cli("overlay " + q(dir / "img.nii.gz") + " " + q(dir / "sphere.vtp") + " " +
               q(dir / "out.png"));

@@ -46,7 +46,7 @@ public:
         ch = char(std::tolower(static_cast<unsigned char>(ch)));
       if (ext != ".png") throw ParameterError("OUT '" + out_ + "' must be a .png file");
     }
-    ctx.check_output(out_);
+    ctx.check_output_with_sidecar(out_);
     Image<float> img;
     Image<std::int32_t> lab;
     TriMesh mesh, ref;
@@ -115,14 +115,26 @@ public:
       for (const auto& p : view.panels)
         segments += report::mesh_contour(mesh, p.plane).size();
     }
+    nlohmann::json metrics = slice_view_metrics(view, img.geometry());
+    metrics["contour_segments"] = segments;
     {
       auto t = ctx.time(Phase::write);
       report::write_png(view.image, out_, ctx.force());
+      std::vector<fs::path> inputs{fs::path(image_), fs::path(mesh_)};
+      for (const auto& f : {labels_, reference_})
+        if (!f.empty()) inputs.emplace_back(f);
+      ctx.write_sidecar(out_, inputs,
+                        {{"labels", labels_},
+                         {"reference", reference_},
+                         {"world", world_},
+                         {"window", window_},
+                         {"assume_ras", assume_ras_}},
+                        metrics);
     }
     nlohmann::json j = ctx.summary();
     j["output"] = out_;
-    j["contour_segments"] = segments;
-    j["world_point"] = {view.world_point[0], view.world_point[1], view.world_point[2]};
+    for (auto& [k, v] : metrics.items())
+      j[k] = v;
     if (!ctx.json())
       std::cout << fmt::format("wrote {} ({} contour segments; planes through ({:g}, {:g}, "
                                "{:g}) mm LPS)\n",

@@ -15,8 +15,6 @@ namespace fs = std::filesystem;
 namespace anatomesh::cli {
 namespace {
 
-nlohmann::json vec_json(const Vec3d& v) { return {v[0], v[1], v[2]}; }
-
 class Slices final : public Command {
 public:
   void add_options(CLI::App& app) override {
@@ -97,24 +95,7 @@ public:
       auto t = ctx.time(Phase::compute);
       view = report::render_orthogonal_slices(img, labels_.empty() ? nullptr : &lab, o);
     }
-    nlohmann::json panels = nlohmann::json::array();
-    for (const auto& p : view.panels)
-      panels.push_back({{"orientation", std::string(report::slice_orientation_name(p.plane.orientation))},
-                        {"x0", p.x0},
-                        {"y0", p.y0},
-                        {"width", p.plane.width},
-                        {"height", p.plane.height},
-                        {"pixel_mm", p.plane.pixel_mm},
-                        {"top_left", vec_json(p.plane.top_left)},
-                        {"right", vec_json(p.plane.right)},
-                        {"down", vec_json(p.plane.down)}});
-    const Vec3d ijk = g.world_to_index(view.world_point);
-    nlohmann::json metrics = {{"world_point", vec_json(view.world_point)},
-                              {"index", vec_json(ijk)},
-                              {"window", {view.window[0], view.window[1]}},
-                              {"width", view.image.width},
-                              {"height", view.image.height},
-                              {"panels", panels}};
+    const nlohmann::json metrics = slice_view_metrics(view, g);
     {
       auto t = ctx.time(Phase::write);
       report::write_png(view.image, out_, ctx.force());
