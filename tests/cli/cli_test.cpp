@@ -411,7 +411,13 @@ TEST(CliBadInput, OptionsOfAnotherMethodAreRefusedNotIgnored) {
         Case{"surface --iso 50 --connectivity 18", "s.vtp", "--connectivity applies to"},
         Case{"segment threshold --lower 50 --bins 64", "t.nrrd", "--bins: only applies"},
         Case{"segment simplex --init sphere:8,8,8,3 --adapt-rounds 5", "m.vtp",
-             "--adapt-rounds: only applies with --adapt"}}) {
+             "--adapt-rounds: only applies with --adapt"},
+        Case{"segment em --no-bias --bias-smoothness 5", "e.nrrd",
+             "--bias-smoothness: there is no gain field"},
+        Case{"segment em --no-bias --corrected " + q(dir / "c.nrrd"), "e.nrrd",
+             "--corrected: there is no gain field"},
+        Case{"segment em --mrf 0 --mrf-iterations 5", "e.nrrd",
+             "--mrf-iterations: only applies"}}) {
     const auto out = dir / c.output;
     const std::string verb = c.args.substr(0, c.args.find(" --"));
     const auto r = run_cli(verb + " --quiet " + q(in) + " " + q(out) + c.args.substr(verb.size()));

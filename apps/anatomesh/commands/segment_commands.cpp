@@ -262,6 +262,13 @@ private:
     if (label_rule_ != "nearest-mean" && label_rule_ != "posterior")
       throw ParameterError("--label-rule: '" + label_rule_ +
                            "' (allowed: nearest-mean, posterior)");
+    // options that --no-bias or --mrf 0 would leave without effect (or with an output of ones)
+    if (no_bias_)
+      for (const char* name : {"--bias-smoothness", "--bias-field", "--corrected"})
+        if (em_->get_option(name)->count() > 0)
+          throw ParameterError(std::string(name) + ": there is no gain field with --no-bias");
+    if (mrf_ == 0 && em_->get_option("--mrf-iterations")->count() > 0)
+      throw ParameterError("--mrf-iterations: only applies with --mrf > 0");
     Image<std::uint8_t> mask;
     if (!mask_.empty()) {
       auto t = ctx.time(Phase::read);
