@@ -416,8 +416,9 @@ TEST(CliBadInput, OptionsOfAnotherMethodAreRefusedNotIgnored) {
              "--bias-smoothness: there is no gain field"},
         Case{"segment em --no-bias --corrected " + q(dir / "c.nrrd"), "e.nrrd",
              "--corrected: there is no gain field"},
-        Case{"segment em --mrf 0 --mrf-iterations 5", "e.nrrd",
-             "--mrf-iterations: only applies"}}) {
+        Case{"segment em --mrf 0 --mrf-iterations 5", "e.nrrd", "--mrf-iterations: only applies"},
+        Case{"segment simplex --init sphere:8,8,8,3 --external-force region --polarity dark",
+             "m.vtp", "--polarity: only applies to the gradient and distance forces"}}) {
     const auto out = dir / c.output;
     const std::string verb = c.args.substr(0, c.args.find(" --"));
     const auto r = run_cli(verb + " --quiet " + q(in) + " " + q(out) + c.args.substr(verb.size()));

@@ -144,6 +144,10 @@ void add_simplex_options(CLI::App* s, SimplexArgs& a) {
   s->add_option("--adapt-elongation", a.adapt_elongation,
                 "also split faces more elongated than this (0 = off, else > 1)")
       ->default_val(3.0);
+  // the region force has its own intensity models: an edge threshold or polarity would be
+  // ignored (remembered to be refused)
+  for (const char* name : {"--threshold", "--polarity"})
+    s->get_option(name)->each([&a, name](const std::string&) { a.edge_option = name; });
   // the tuning of the adaptation is ignored without it: remembered to be refused
   for (const char* name :
        {"--adapt-every", "--adapt-rounds", "--adapt-curvature", "--adapt-elongation"})
@@ -167,6 +171,10 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
     throw ParameterError("--window: only applies to --external-force gradient");
   if ((!a.inside.empty() || !a.outside.empty() || a.band != 0) && force != ExternalForceKind::region)
     throw ParameterError("--inside/--outside/--band: only apply to --external-force region");
+  if (!a.edge_option.empty() && force == ExternalForceKind::region)
+    throw ParameterError(a.edge_option +
+                         ": only applies to the gradient and distance forces "
+                         "(the region force compares intensities with --inside/--outside)");
   if (!a.edges.empty() && force != ExternalForceKind::distance)
     throw ParameterError("--edges: only applies to --external-force distance");
   std::vector<double> window;

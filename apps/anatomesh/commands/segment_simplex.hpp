@@ -27,6 +27,7 @@ struct SimplexArgs {
   int adapt_every = 20, adapt_rounds = 3;
   std::string refine_levels;
   std::string adapt_tuning; ///< an --adapt-* option given (its name), for the check of --adapt
+  std::string edge_option;  ///< --threshold or --polarity given (its name), for the region force
 };
 
 void add_simplex_options(CLI::App* sub, SimplexArgs& a);
