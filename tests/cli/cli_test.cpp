@@ -418,7 +418,11 @@ TEST(CliBadInput, OptionsOfAnotherMethodAreRefusedNotIgnored) {
              "--corrected: there is no gain field"},
         Case{"segment em --mrf 0 --mrf-iterations 5", "e.nrrd", "--mrf-iterations: only applies"},
         Case{"segment simplex --init sphere:8,8,8,3 --external-force region --polarity dark",
-             "m.vtp", "--polarity: only applies to the gradient and distance forces"}}) {
+             "m.vtp", "--polarity: only applies to the gradient and distance forces"},
+        Case{"segment simplex --init sphere:8,8,8,3 --assume-ras", "m.vtp",
+             "--assume-ras applies to the file of --init-mesh only"},
+        Case{"convert --allow-irregular", "c.nii.gz", "--allow-irregular applies to DICOM"},
+        Case{"convert --assume-ras", "c.nii.gz", "--assume-ras applies to mesh inputs only"}}) {
     const auto out = dir / c.output;
     const std::string verb = c.args.substr(0, c.args.find(" --"));
     const auto r = run_cli(verb + " --quiet " + q(in) + " " + q(out) + c.args.substr(verb.size()));
@@ -427,6 +431,18 @@ TEST(CliBadInput, OptionsOfAnotherMethodAreRefusedNotIgnored) {
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c.args << ": " << r.err;
     EXPECT_FALSE(fs::exists(out)) << c.args;
   }
+  // two label images have no mesh to read nor triangles to sample
+  for (const std::string opt : {"--subdivision 4", "--assume-ras"}) {
+    const auto r = run_cli("compare " + opt + " " + q(in) + " " + q(in));
+    EXPECT_EQ(r.exit_code, 1) << opt << ": " << r.err;
+    EXPECT_NE(r.err.find(opt.substr(0, opt.find(' ')) + " applies when A or B is a mesh"),
+              std::string::npos)
+        << r.err;
+  }
+  const auto info = run_cli("info --assume-ras " + q(in));
+  EXPECT_EQ(info.exit_code, 1) << info.err;
+  EXPECT_NE(info.err.find("--assume-ras applies to mesh files only"), std::string::npos)
+      << info.err;
   // where they apply they are taken
   for (const std::string& ok :
        {"surface --iso 50 --method mt --mt-split 5 IN " + q(dir / "mt.vtp"),

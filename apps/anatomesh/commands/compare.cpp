@@ -64,10 +64,11 @@ public:
                    "whose boundary the mesh is compared with (0 = every nonzero voxel); two label "
                    "images, only this label's measures")
         ->check(CLI::Range(0, 2147483647));
-    app.add_option("--subdivision", subdivision_,
-                   "meshes: samples on each triangle are the centroids of its k×k subdivision "
-                   "besides the vertices (0..16)")
-        ->check(CLI::Range(0, 16));
+    subdivision_opt_ =
+        app.add_option("--subdivision", subdivision_,
+                       "meshes: samples on each triangle are the centroids of its k×k subdivision "
+                       "besides the vertices (0..16)")
+            ->check(CLI::Range(0, 16));
   }
 
   void run(Context& ctx) override {
@@ -75,10 +76,15 @@ public:
     nlohmann::json j = ctx.summary();
     j["a"] = a_;
     j["b"] = b_;
-    if (ka == Kind::image && kb == Kind::image)
+    if (ka == Kind::image && kb == Kind::image) {
+      // two label images are compared voxel by voxel: no triangles to sample, no mesh to read
+      if (subdivision_opt_->count() > 0)
+        throw ParameterError("--subdivision applies when A or B is a mesh");
+      if (assume_ras_) throw ParameterError("--assume-ras applies when A or B is a mesh");
       compare_images(ctx, j);
-    else
+    } else {
       compare_meshes(ctx, j, ka, kb);
+    }
     ctx.finish(j);
   }
 
@@ -210,6 +216,7 @@ private:
   std::string a_, b_;
   int label_ = 0;
   int subdivision_ = 2;
+  CLI::Option* subdivision_opt_ = nullptr;
 };
 
 const Registrar reg{{

@@ -39,11 +39,14 @@ public:
   void run(Context& ctx) override {
     std::error_code ec;
     if (!fs::exists(path_, ec)) throw IoError("'" + path_ + "' does not exist");
-    if (is_mesh_path(path_) && !fs::is_directory(path_, ec))
+    if (is_mesh_path(path_) && !fs::is_directory(path_, ec)) {
       run_mesh(ctx);
-    else if (is_image_path(path_))
+    } else if (is_image_path(path_)) {
+      if (assume_ras_)
+        throw ParameterError("--assume-ras applies to mesh files only (image files say their "
+                             "orientation)");
       run_image(ctx);
-    else
+    } else
       throw FormatError("'" + path_ + "': unknown file extension (images: .nii .nii.gz .nrrd .nhdr "
                         ".mha .mhd .png .tif .dcm or a DICOM folder; meshes: .vtp .vtk .stl .ply "
                         ".obj .off)");

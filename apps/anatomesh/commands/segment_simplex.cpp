@@ -171,6 +171,8 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
     throw ParameterError("--window: only applies to --external-force gradient");
   if ((!a.inside.empty() || !a.outside.empty() || a.band != 0) && force != ExternalForceKind::region)
     throw ParameterError("--inside/--outside/--band: only apply to --external-force region");
+  if (a.assume_ras && a.init_mesh.empty())
+    throw ParameterError("--assume-ras applies to the file of --init-mesh only");
   if (!a.edge_option.empty() && force == ExternalForceKind::region)
     throw ParameterError(a.edge_option +
                          ": only applies to the gradient and distance forces "
