@@ -71,6 +71,20 @@ void expect_no_temp_files(const fs::path& dir) {
         << e.path();
 }
 
+/// Runs `args` ("VERB [SUBVERB] --options...") as "VERB --quiet IN OUT --options..." and expects
+/// a refusal: exit 1, one line "anatomesh: error: ..." that contains each of `shown`, no OUT.
+void expect_refused(const std::string& args, const fs::path& in, const fs::path& out,
+                    const std::vector<std::string>& shown) {
+  const std::string verb = args.substr(0, args.find(" --"));
+  const auto r = run_cli(verb + " --quiet " + q(in) + " " + q(out) + args.substr(verb.size()));
+  EXPECT_EQ(r.exit_code, 1) << args << ": " << r.err;
+  EXPECT_EQ(r.err.rfind("anatomesh: error: ", 0), 0u) << args << ": " << r.err;
+  for (const auto& s : shown)
+    EXPECT_NE(r.err.find(s), std::string::npos) << args << ": " << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << args << ": " << r.err;
+  EXPECT_FALSE(fs::exists(out)) << args;
+}
+
 void expect_timing_keys(const nlohmann::json& j) {
   ASSERT_TRUE(j.contains("seconds"));
   for (const char* k : {"read", "compute", "write"}) {
@@ -203,14 +217,7 @@ TEST(CliBadInput, NanImageRefusedWhereItWouldSpreadAndNamed) {
                         Case{"filter gradient --sigma 1", "d.nii.gz"},
                         Case{"filter gvf", "v.nii.gz"}, Case{"surface --iso 50", "s.stl"},
                         Case{"segment simplex --init sphere:6,6,6,2", "m.vtp"}}) {
-    const auto out = dir / c.output;
-    const std::string verb = c.args.substr(0, c.args.find(" --"));
-    const auto r = run_cli(verb + " --quiet " + q(in) + " " + q(out) + c.args.substr(verb.size()));
-    EXPECT_EQ(r.exit_code, 1) << c.args << ": " << r.err;
-    EXPECT_EQ(r.err.rfind("anatomesh: error: ", 0), 0u) << c.args << ": " << r.err;
-    EXPECT_NE(r.err.find("nan.nrrd"), std::string::npos) << c.args << ": " << r.err;
-    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c.args << ": " << r.err;
-    EXPECT_FALSE(fs::exists(out)) << c.args;
+    expect_refused(c.args, in, dir / c.output, {"nan.nrrd"});
   }
   const auto r = run_cli("filter distance --quiet " + q(in) + " " + q(dir / "dist.nrrd"));
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -356,15 +363,7 @@ TEST(CliBadInput, AbsurdNumbersAreRefusedInOneLineNamingTheOption) {
         Case{"segment grow --seed-world --seed 8,8,1e20 --lower 50 --upper 150", "g.nrrd", "--seed",
              "voxel 8,8,1e+20"},
         Case{"filter resample --spacing 1e9,1,1", "r.nrrd", "spacing", "got 1e+09 on axis 0"}}) {
-    const auto out = dir / c.output;
-    const std::string verb = c.args.substr(0, c.args.find(" --"));
-    const auto r = run_cli(verb + " --quiet " + q(in) + " " + q(out) + c.args.substr(verb.size()));
-    EXPECT_EQ(r.exit_code, 1) << c.args << ": " << r.err;
-    EXPECT_EQ(r.err.rfind("anatomesh: error: ", 0), 0u) << c.args << ": " << r.err;
-    EXPECT_NE(r.err.find(c.option), std::string::npos) << c.args << ": " << r.err;
-    EXPECT_NE(r.err.find(c.shown), std::string::npos) << c.args << ": " << r.err;
-    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c.args << ": " << r.err;
-    EXPECT_FALSE(fs::exists(out)) << c.args;
+    expect_refused(c.args, in, dir / c.output, {c.option, c.shown});
   }
   const auto noise = run_cli("phantom sphere --quiet --size 16 --noise 1e308 " + q(dir / "p.nrrd"));
   EXPECT_EQ(noise.exit_code, 1) << noise.err;
@@ -423,13 +422,7 @@ TEST(CliBadInput, OptionsOfAnotherMethodAreRefusedNotIgnored) {
              "--assume-ras applies to the file of --init-mesh only"},
         Case{"convert --allow-irregular", "c.nii.gz", "--allow-irregular applies to DICOM"},
         Case{"convert --assume-ras", "c.nii.gz", "--assume-ras applies to mesh inputs only"}}) {
-    const auto out = dir / c.output;
-    const std::string verb = c.args.substr(0, c.args.find(" --"));
-    const auto r = run_cli(verb + " --quiet " + q(in) + " " + q(out) + c.args.substr(verb.size()));
-    EXPECT_EQ(r.exit_code, 1) << c.args << ": " << r.err;
-    EXPECT_NE(r.err.find(c.shown), std::string::npos) << c.args << ": " << r.err;
-    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c.args << ": " << r.err;
-    EXPECT_FALSE(fs::exists(out)) << c.args;
+    expect_refused(c.args, in, dir / c.output, {c.shown});
   }
   // two label images have no mesh to read nor triangles to sample
   for (const std::string opt : {"--subdivision 4", "--assume-ras"}) {
