@@ -331,8 +331,19 @@ TEST(CliBadInput, SingleSliceSurfaceNamesTheFileAndCapClosesIt) {
   write_image(AnyImage(img), in);
   const auto r = run_cli("surface --quiet --iso 50 " + q(in) + " " + q(dir / "s.stl"));
   EXPECT_EQ(r.exit_code, 1) << r.err;
-  EXPECT_NE(r.err.find("slice.nrrd"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("slice.nrrd' is a single slice (10x10)"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("--cap"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(dir / "s.stl"));
+  // the simplex mesh says the same of a slice, and counts the frames of a 4D image
+  expect_refused("segment simplex --init sphere:5,5,0,2", in, dir / "m.vtp",
+                 {"slice.nrrd' is a single slice (10x10)"});
+  ImageGeometry g4;
+  g4.dimension = 4;
+  g4.size = {6, 6, 6, 3};
+  const auto in4 = dir / "frames.nrrd";
+  write_image(AnyImage(Image<float>(g4, 1.0f)), in4);
+  expect_refused("segment simplex --init sphere:3,3,3,2", in4, dir / "m.vtp",
+                 {"frames.nrrd' is 4D (3 frames)"});
   const auto c = run_cli("surface --quiet --json --cap --iso 50 " + q(in) + " " + q(dir / "c.stl"));
   const auto j = parse_json(c);
   ASSERT_TRUE(j.contains("metrics")) << c.out;

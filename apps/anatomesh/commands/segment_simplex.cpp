@@ -231,8 +231,14 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
     auto t = ctx.time(Phase::read);
     img = to_float(read_image(a.image));
   }
+  if (img.geometry().size[3] > 1)
+    throw InputError("segment simplex: '" + a.image + "' is 4D (" +
+                     std::to_string(img.geometry().size[3]) +
+                     " frames); segment one frame (a 3D image) at a time");
   if (img.geometry().dimension != 3 || img.size(2) < 2)
-    throw InputError("segment simplex: '" + a.image + "' is not a 3D image");
+    throw InputError("segment simplex: '" + a.image + "' is a single slice (" +
+                     std::to_string(img.size(0)) + "x" + std::to_string(img.size(1)) +
+                     "); the simplex mesh needs a 3D image of 2 slices or more");
   require_finite(img, a.image, "segment simplex"); // the smoothed gradient would spread them
   Image<std::uint8_t> edges;
   if (!a.edges.empty()) {

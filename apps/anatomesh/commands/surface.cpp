@@ -260,6 +260,11 @@ public:
     if (g.size[3] != 1)
       throw InputError("'" + in_ + "' is 4D (" + std::to_string(g.size[3]) +
                        " frames); extract a frame first");
+    if (g.size[2] == 1 && !cap_ && !label_input)
+      throw InputError("'" + in_ + "' is a single slice (" + std::to_string(g.size[0]) + "x" +
+                       std::to_string(g.size[1]) +
+                       "): a surface needs 2 slices or more, or --cap to close the slice's "
+                       "region into a slab");
     if (labels_) return run_labels(ctx, img);
 
     const bool cap = cap_ || label_input;
