@@ -411,6 +411,19 @@ int run_main(int argc, char** argv) {
   return 1;
 }
 
+Vec3d parse_world_point(const Context& ctx, const std::string& text, const ImageGeometry& g,
+                        const std::string& image) {
+  const auto v = parse_numbers(text, 3, "--world");
+  const Vec3d p(v[0], v[1], v[2]);
+  const Vec3d ijk = g.world_to_index(p);
+  for (int a = 0; a < 3; ++a)
+    if (ijk[a] < -0.5 || ijk[a] > double(g.size[std::size_t(a)]) - 0.5) {
+      ctx.warn("--world " + text + " lies outside '" + image + "': some panels are black");
+      break;
+    }
+  return p;
+}
+
 nlohmann::json slice_view_metrics(const report::SliceView& view, const ImageGeometry& g) {
   const auto vec = [](const Vec3d& v) { return nlohmann::json{v[0], v[1], v[2]}; };
   nlohmann::json panels = nlohmann::json::array();

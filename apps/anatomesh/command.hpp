@@ -254,6 +254,11 @@ CLI::Validator real_range(double lo, double hi);
 /// be mapped back to world coordinates.
 nlohmann::json slice_view_metrics(const report::SliceView& view, const ImageGeometry& g);
 
+/// The slice pictures' `--world X,Y,Z` (LPS mm): parsed, with one warning when the point lies
+/// outside the grid `g` of `image` (the panels through it are then partly black).
+Vec3d parse_world_point(const Context& ctx, const std::string& text, const ImageGeometry& g,
+                        const std::string& image);
+
 /// Runs the CLI (what main does): returns the process exit code.
 int run_main(int argc, char** argv);
 

@@ -88,15 +88,7 @@ public:
       o.window = std::array<double, 2>{w[0], w[1]};
     }
     if (!world_.empty()) {
-      auto v = parse_numbers(world_, 3, "--world");
-      o.world_point = Vec3d{v[0], v[1], v[2]};
-      const ImageGeometry& g = img.geometry();
-      const Vec3d ijk = g.world_to_index(*o.world_point);
-      for (int a = 0; a < 3; ++a)
-        if (ijk[a] < -0.5 || ijk[a] > double(g.size[std::size_t(a)]) - 0.5) {
-          ctx.warn("--world " + world_ + " lies outside '" + image_ + "': some panels are black");
-          break;
-        }
+      o.world_point = parse_world_point(ctx, world_, img.geometry(), image_);
     } else {
       Vec3d lo = mesh.points[0], hi = mesh.points[0];
       for (const auto& p : mesh.points) {

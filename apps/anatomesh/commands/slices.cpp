@@ -80,14 +80,7 @@ public:
                                            index_, g.size[0] - 1, g.size[1] - 1, g.size[2] - 1));
       o.world_point = g.index_to_world({v[0], v[1], v[2]});
     } else if (!world_.empty()) {
-      auto v = parse_numbers(world_, 3, "--world");
-      o.world_point = Vec3d{v[0], v[1], v[2]};
-      const Vec3d ijk = g.world_to_index(*o.world_point);
-      for (int a = 0; a < 3; ++a)
-        if (ijk[a] < -0.5 || ijk[a] > double(g.size[std::size_t(a)]) - 0.5) {
-          ctx.warn("--world " + world_ + " lies outside '" + image_ + "': some panels are black");
-          break;
-        }
+      o.world_point = parse_world_point(ctx, world_, g, image_);
     }
 
     report::SliceView view;
