@@ -249,34 +249,48 @@ TEST(SimplexSegment, CoarseToFineRecoversDistantInitialisation) {
 
 TEST(SimplexDeformer, ResultDoesNotDependOnThreadCount) {
   // 5120 vertices: several chunks in every parallel pass (geometry, forces, search, update,
-  // reductions), global stages included. Positions and trace must be bit-identical.
+  // reductions), global stages included, for each scheme (the explicit and implicit-damping
+  // schemes run a step as two chunked passes, the semi-implicit one as separate loops around a
+  // sparse solve). Positions and trace must be bit-identical on 1, 2 and 3 threads.
   const auto pc = ellipsoid_phantom(true);
   const VectorImage grad = gradient(pc.ph.image.cview(), {.sigma_mm = 1.5});
   GradientSearch search(grad.c[0], grad.c[1], grad.c[2],
                         {.range_mm = 4.0, .polarity = Polarity::bright, .balloon_mm = 0.3});
-  SimplexDeformOptions opt;
-  opt.schedule = parse_schedule("rigid,affine,local");
-  opt.stage_iterations = 5;
-  opt.iterations = 15;
   const int before = thread_count();
-  std::vector<SimplexMesh> out;
-  std::vector<std::vector<DeformIteration>> traces;
-  for (int t : {1, 2}) {
-    set_threads(t);
-    SimplexDeformer d(sphere_mesh(fov_centre(pc.grid), 10.0, 4), &search, opt);
-    d.run();
-    out.push_back(d.mesh());
-    traces.push_back(d.trace());
+  for (const Scheme scheme :
+       {Scheme::explicit_euler, Scheme::implicit_damping, Scheme::semi_implicit}) {
+    SimplexDeformOptions opt;
+    opt.schedule = parse_schedule("rigid,affine,local");
+    opt.stage_iterations = 5;
+    opt.iterations = 15;
+    opt.scheme = scheme;
+    std::vector<SimplexMesh> out;
+    std::vector<std::vector<DeformIteration>> traces;
+    for (int t : {1, 2, 3}) {
+      set_threads(t);
+      SimplexDeformer d(sphere_mesh(fov_centre(pc.grid), 10.0, 4), &search, opt);
+      d.run();
+      out.push_back(d.mesh());
+      traces.push_back(d.trace());
+    }
+    const auto name = static_cast<int>(scheme);
+    for (std::size_t t = 1; t < out.size(); ++t) {
+      ASSERT_EQ(out[0].vertex_count(), out[t].vertex_count());
+      for (std::size_t i = 0; i < out[0].vertex_count(); ++i)
+        ASSERT_EQ(out[0].points[i], out[t].points[i]) << "scheme " << name << ", vertex " << i;
+      ASSERT_EQ(traces[0].size(), traces[t].size()) << "scheme " << name;
+      for (std::size_t k = 0; k < traces[0].size(); ++k) {
+        EXPECT_EQ(traces[0][k].mean_displacement_mm, traces[t][k].mean_displacement_mm);
+        EXPECT_EQ(traces[0][k].max_displacement_mm, traces[t][k].max_displacement_mm);
+        EXPECT_EQ(traces[0][k].external_energy, traces[t][k].external_energy);
+        EXPECT_EQ(traces[0][k].found_fraction, traces[t][k].found_fraction);
+      }
+    }
+    // the local stage ran, and moved the mesh
+    EXPECT_GT(traces[0].size(), 10u) << "scheme " << name;
+    EXPECT_GT(traces[0].back().found_fraction, 0.2) << "scheme " << name;
   }
   set_threads(before);
-  ASSERT_EQ(out[0].vertex_count(), out[1].vertex_count());
-  for (std::size_t i = 0; i < out[0].vertex_count(); ++i)
-    ASSERT_EQ(out[0].points[i], out[1].points[i]) << "vertex " << i;
-  ASSERT_EQ(traces[0].size(), traces[1].size());
-  for (std::size_t k = 0; k < traces[0].size(); ++k) {
-    EXPECT_EQ(traces[0][k].mean_displacement_mm, traces[1][k].mean_displacement_mm);
-    EXPECT_EQ(traces[0][k].external_energy, traces[1][k].external_energy);
-  }
 }
 
 /// The same search seen through the whole-mesh interface only (per_vertex() false), so that the
