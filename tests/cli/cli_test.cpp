@@ -386,6 +386,11 @@ TEST(CliBadInput, AbsurdNumbersAreRefusedInOneLineNamingTheOption) {
   EXPECT_NE(frames.err.find("--frames: only applies to the beating phantom"), std::string::npos)
       << frames.err;
   EXPECT_FALSE(fs::exists(dir / "p.nrrd"));
+  // a negative noise seed wrapped to 2^64 - 1
+  const auto seed = run_cli("phantom sphere --quiet --size 16 --seed -1 " + q(dir / "p.nrrd"));
+  EXPECT_EQ(seed.exit_code, 2) << seed.err;
+  EXPECT_NE(seed.err.find("--seed"), std::string::npos) << seed.err;
+  EXPECT_FALSE(fs::exists(dir / "p.nrrd"));
   // --multi-otsu 0 stood for "not given"
   const auto k0 =
       run_cli("segment threshold --otsu --multi-otsu 0 " + q(in) + " " + q(dir / "k.nrrd"));

@@ -36,7 +36,15 @@ public:
     bias_opt_ =
         app.add_option("--bias", bias_, "brain3: smooth multiplicative bias field of +-F (0..0.9)")
             ->default_val(0.0);
-    app.add_option("--seed", seed_, "noise seed")->default_val(1);
+    // CLI11 converts "-1" to an unsigned 2^64 - 1 without a word: refused instead
+    app.add_option("--seed", seed_, "noise seed (an integer >= 0)")
+        ->default_val(1)
+        ->check(CLI::Validator(
+            [](std::string& v) {
+              return v.find('-') != std::string::npos ? "a seed is an integer >= 0, got " + v
+                                                      : std::string();
+            },
+            ""));
     frames_opt_ =
         app.add_option("--frames", frames_, "beating: number of frames (8..1024)")->default_val(8);
     planes_opt_ = app.add_option("--planes", planes_,
