@@ -176,7 +176,38 @@ TEST(CliInfo, AnalyticMeshes) {
     EXPECT_EQ(j["boundary_edges"], 64);
     EXPECT_EQ(j["closed"], false);
     EXPECT_EQ(j["euler"], 0);
+    // no enclosed volume: the divergence sum of an open mesh moves with the origin (this one
+    // gave 0 mm^3 for a cylinder about the origin, and anything after a shift)
+    EXPECT_TRUE(j["volume_mm3"].is_null()) << j["volume_mm3"];
+    const auto text = run_cli("info " + q(path));
+    EXPECT_NE(text.out.find("volume:      undefined (the mesh is not closed and oriented)"),
+              std::string::npos)
+        << text.out;
   }
+}
+
+// A surface open at the image border has no enclosed volume (its divergence sum depends on the
+// origin): surface gives null and says so, and --cap closes it and gives the volume.
+TEST(CliSurface, OpenSurfaceHasNoVolumeUntilCapped) {
+  const auto dir = test::scratch_dir("CliSurfaceOpenVolume");
+  const auto in = dir / "border_box.nrrd";
+  write_image(AnyImage(box_image({12, 12, 12}, {0, 3, 3}, {6, 9, 9})), in); // touches x = 0
+  const auto open = run_cli("surface --json --iso 50 " + q(in) + " " + q(dir / "open.vtp"));
+  ASSERT_EQ(open.exit_code, 0) << open.err;
+  const auto jo = parse_json(open);
+  EXPECT_EQ(jo["metrics"]["closed"], false);
+  EXPECT_TRUE(jo["metrics"]["volume_mm3"].is_null()) << jo["metrics"]["volume_mm3"];
+  const auto text =
+      run_cli("surface --quiet --force --iso 50 " + q(in) + " " + q(dir / "open.vtp"));
+  EXPECT_NE(text.out.find("volume undefined"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("use --cap"), std::string::npos) << text.out;
+  const auto capped =
+      parse_json(run_cli("surface --json --cap --iso 50 " + q(in) + " " + q(dir / "cap.vtp")));
+  EXPECT_EQ(capped["metrics"]["closed"], true);
+  // 6 x 6 x 6 voxels of 100 in 0, capped by a layer of 0 beyond the border: the iso-50 surface
+  // is the cube of side 6 around them with its 12 edges bevelled by half a voxel (6 x 1/8 mm^3
+  // each); what the corners add back is below 1 mm^3
+  EXPECT_NEAR(capped["metrics"]["volume_mm3"].get<double>(), 216 - 12 * 6 * 0.125, 1.0);
 }
 
 TEST(CliInfo, NanImageReportsNanCount) {

@@ -179,7 +179,10 @@ private:
     j["bounds"] = b.empty ? nlohmann::json(nullptr)
                           : nlohmann::json{{"min", vec_json(b.min)}, {"max", vec_json(b.max)}};
     j["area_mm2"] = area;
-    j["volume_mm3"] = volume;
+    // The divergence theorem's sum is an enclosed volume only for a closed, oriented mesh; for
+    // an open one it depends on where the origin lies, so none is given.
+    const bool encloses = topo.closed && topo.oriented;
+    j["volume_mm3"] = encloses ? nlohmann::json(volume) : nlohmann::json(nullptr);
     j["components"] = topo.components;
     j["boundary_edges"] = topo.boundary_edges;
     j["boundary_loops"] = topo.boundary_loops;
@@ -212,7 +215,10 @@ private:
         std::cout << fmt::format("  bounds:      [{:.4g} {:.4g} {:.4g}] .. [{:.4g} {:.4g} {:.4g}] mm (LPS)\n",
                                  b.min[0], b.min[1], b.min[2], b.max[0], b.max[1], b.max[2]);
       std::cout << fmt::format("  area:        {:.6g} mm^2\n", area);
-      std::cout << fmt::format("  volume:      {:.6g} mm^3\n", volume);
+      if (encloses)
+        std::cout << fmt::format("  volume:      {:.6g} mm^3\n", volume);
+      else
+        std::cout << "  volume:      undefined (the mesh is not closed and oriented)\n";
       std::cout << fmt::format("  components:  {}\n", topo.components);
       std::cout << fmt::format("  boundary:    {} edges, {} loops\n", topo.boundary_edges,
                                topo.boundary_loops);
@@ -239,7 +245,8 @@ const Registrar reg{{
         "Images: size, spacing (mm), origin (mm, LPS), direction cosines (row-major), pixel type, "
         "min/max/mean over finite samples, counts of NaN and Inf, memory; DICOM series also show "
         "their slice spacing and any irregularity (gaps, unequal spacing, gantry tilt).\n"
-        "Meshes: vertices, triangles, bounds, area, enclosed volume (divergence theorem), "
+        "Meshes: vertices, triangles, bounds, area, enclosed volume (divergence theorem; closed, "
+        "oriented meshes only), "
         "connected components, boundary and non-manifold edges, Euler characteristic, genus, "
         "closed, oriented.\n"
         "--json prints one object with \"kind\" = \"image\" or \"mesh\" and the keys above.",

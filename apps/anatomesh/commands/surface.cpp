@@ -22,6 +22,7 @@
 #include <algorithm>
 #include <cmath>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <optional>
 #include <set>
@@ -148,12 +149,15 @@ bool keeps_attributes(const std::string& path) {
   return e == ".vtp" || e == ".vtk";
 }
 
+/// Measures of a surface. `volume_mm3` is null unless the surface is closed and oriented: the
+/// divergence theorem's sum over an open surface depends on where the origin lies.
 nlohmann::json mesh_metrics(const TriMesh& mesh) {
   const MeshTopology topo = mesh_topology(mesh);
+  const bool encloses = topo.closed && topo.oriented;
   return {{"vertices", topo.vertices},
           {"triangles", topo.triangles},
           {"area_mm2", mesh_area(mesh)},
-          {"volume_mm3", mesh_volume(mesh)},
+          {"volume_mm3", encloses ? nlohmann::json(mesh_volume(mesh)) : nlohmann::json(nullptr)},
           {"components", topo.components},
           {"euler", topo.euler},
           {"genus", topo.genus},
@@ -353,15 +357,15 @@ public:
     j["parameters"] = params;
     j["metrics"] = metrics;
     if (!ctx.json()) {
-      std::cout << fmt::format("wrote {}: {} vertices, {} triangles, area {:.6g} mm2, volume "
-                               "{:.6g} mm3, {} component(s), genus {}{}\n",
-                               out_, metrics["vertices"].get<std::int64_t>(),
-                               metrics["triangles"].get<std::int64_t>(),
-                               metrics["area_mm2"].get<double>(),
-                               metrics["volume_mm3"].get<double>(),
-                               metrics["components"].get<std::int64_t>(),
-                               metrics["genus"].get<std::int64_t>(),
-                               metrics["closed"].get<bool>() ? "" : " (open at the border; use --cap)");
+      const nlohmann::json& vol = metrics["volume_mm3"];
+      std::cout << fmt::format(
+          "wrote {}: {} vertices, {} triangles, area {:.6g} mm2, volume "
+          "{}, {} component(s), genus {}{}\n",
+          out_, metrics["vertices"].get<std::int64_t>(), metrics["triangles"].get<std::int64_t>(),
+          metrics["area_mm2"].get<double>(),
+          vol.is_null() ? std::string("undefined") : fmt::format("{:.6g} mm3", vol.get<double>()),
+          metrics["components"].get<std::int64_t>(), metrics["genus"].get<std::int64_t>(),
+          metrics["closed"].get<bool>() ? "" : " (open at the border; use --cap)");
       if (merged)
         std::cout << fmt::format("merged faces: {} voxel faces ({} triangles) -> {} polygons "
                                  "({} triangles)\n",
@@ -493,7 +497,10 @@ private:
       m["voxels"] = present.at(l);
       m["voxel_volume_mm3"] = static_cast<double>(present.at(l)) * g.voxel_volume();
       if (!files.empty()) m["file"] = files[i].string();
-      volume_sum += m["volume_mm3"].get<double>();
+      if (m["volume_mm3"].is_null())
+        volume_sum = std::numeric_limits<double>::quiet_NaN(); // one open surface: no sum
+      else
+        volume_sum += m["volume_mm3"].get<double>();
       label_json.push_back(std::move(m));
     }
     nlohmann::json metrics = mesh_metrics(cx);
@@ -502,7 +509,8 @@ private:
     metrics["interfaces"] = iface_json;
     metrics["labels"] = label_json;
     metrics["union_volume_mm3"] = union_volume;
-    metrics["label_volume_sum_mm3"] = volume_sum;
+    metrics["label_volume_sum_mm3"] =
+        std::isnan(volume_sum) ? nlohmann::json(nullptr) : nlohmann::json(volume_sum);
     if (merge_faces_) {
       const auto& poly = cx.face_attributes.get<std::int32_t>("polygon");
       metrics["face_merge"] = {
@@ -545,9 +553,11 @@ private:
                                  metrics["face_merge"]["polygons"].get<std::int64_t>(),
                                  cx.triangle_count());
       for (const auto& m : label_json)
-        std::cout << fmt::format("  label {}: area {:.6g} mm2, volume {:.6g} mm3, {}{}\n",
+        std::cout << fmt::format("  label {}: area {:.6g} mm2, volume {}, {}{}\n",
                                  m["label"].get<int>(), m["area_mm2"].get<double>(),
-                                 m["volume_mm3"].get<double>(),
+                                 m["volume_mm3"].is_null()
+                                     ? std::string("undefined")
+                                     : fmt::format("{:.6g} mm3", m["volume_mm3"].get<double>()),
                                  m["closed"].get<bool>() ? "closed" : "NOT closed",
                                  m.contains("file") ? " -> " + m["file"].get<std::string>() : "");
       for (const auto& [k, e] : ifaces)
