@@ -35,9 +35,9 @@
 #include "anatomesh/mesh/shapes.hpp"
 #include "anatomesh/mesh/voxelize.hpp"
 
+#include "bench_support.hpp"
 #include "support/itk_bridge.hpp"
 #include "support/itk_simplex.hpp"
-#include "bench_support.hpp"
 
 #include <benchmark/benchmark.h>
 #include <itkDefaultDynamicMeshTraits.h>
@@ -50,6 +50,7 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <chrono>
 #include <ctime>
 #include <map>
@@ -346,37 +347,63 @@ void BM_OursSteps(benchmark::State& s) {
 /// the initial sphere on 1 thread (t1), on 2 threads (t2), and as two single-threaded copies at
 /// once (bench::two_copies: each its own deformer on the same image), so that slow drifts hit
 /// all three alike. speedup = t1 / t2; copies_ceiling and copies_static as two_copies explains.
+/// Those two copies evolve identically and read the same voxels of the image at the same time.
+/// copies_ceiling_apart runs the second copy on the initial mesh turned 180° about the z axis
+/// through the phantom's centre instead (the ellipsoid is symmetric under it, so the work is
+/// the same; turned_1t_ms_it times it alone): it reads other voxels, as the two halves of one
+/// mesh do on two threads. On the 2-vCPU test machine both ceilings are about 2.0 at 2k and 10k
+/// vertices; at 40k the copies on the same voxels are the slower (1.67-1.79 against 1.97-2.03),
+/// below what our two threads reach there, so copies_ceiling_apart is the bound to compare with.
 /// Medians over the iterations.
 void BM_ThreadSpeedup(benchmark::State& s) {
   const int f = static_cast<int>(s.range(0));
   const SimplexMesh init = initial_mesh(f);
+  SimplexMesh turned = init;
+  for (auto& p : turned.points) {
+    p[0] = 2 * scene().centre[0] - p[0];
+    p[1] = 2 * scene().centre[1] - p[1];
+  }
   constexpr int kIters = 20;
   // the deformer is made before `start`; only the steps are timed
-  const auto twenty = [&](auto&& start) {
-    SimplexDeformer ours(init, scene().search.get(), our_options(kIters));
+  const auto steps_from = [&](const SimplexMesh& m, auto&& start) {
+    SimplexDeformer ours(m, scene().search.get(), our_options(kIters));
     start();
     const auto t0 = clock_type::now();
     for (int k = 0; k < kIters; ++k)
       ours.step();
     return secs(t0, clock_type::now());
   };
+  const auto twenty = [&](auto&& start) { return steps_from(init, start); };
   const auto alone = [] {};
-  std::vector<double> t1, t2, bal, fixed;
+  std::vector<double> t1, t1t, t2, bal, fixed, apart;
   for (auto _ : s) {
     threads(1);
     t1.push_back(twenty(alone));
+    t1t.push_back(steps_from(turned, alone));
     threads(2);
     t2.push_back(twenty(alone));
     const bench::Copies c = bench::two_copies(t1.back(), twenty);
     bal.push_back(c.ceiling);
     fixed.push_back(c.fixed);
-    s.SetIterationTime(t1.back() + t2.back() + c.slower_s);
+    // the same, the second copy on the turned mesh: t1 / ta + t1_turned / tb
+    std::atomic<int> copy{0};
+    double ta = 0, tb = 0;
+    bench::two_copies(t1.back(), [&](auto&& start) {
+      const bool second = copy.fetch_add(1) == 1;
+      const double t = steps_from(second ? turned : init, start);
+      (second ? tb : ta) = t;
+      return t;
+    });
+    apart.push_back(t1.back() / ta + t1t.back() / tb);
+    s.SetIterationTime(t1.back() + t1t.back() + t2.back() + c.slower_s + std::max(ta, tb));
   }
   s.counters["vertices"] = double(init.vertex_count());
   s.counters["ours_1t_ms_it"] = 1e3 * median(t1) / kIters;
+  s.counters["turned_1t_ms_it"] = 1e3 * median(t1t) / kIters;
   s.counters["ours_2t_ms_it"] = 1e3 * median(t2) / kIters;
   s.counters["speedup"] = median(t1) / median(t2);
   s.counters["copies_ceiling"] = median(bal);
+  s.counters["copies_ceiling_apart"] = median(apart);
   s.counters["copies_static"] = median(fixed);
 }
 
