@@ -7,6 +7,8 @@
 #include "anatomesh/io/mesh_io.hpp"
 #include "anatomesh/report/slices.hpp"
 
+#include <fmt/format.h>
+
 #include <unistd.h>
 
 #include <algorithm>
@@ -422,6 +424,16 @@ Vec3d parse_world_point(const Context& ctx, const std::string& text, const Image
       break;
     }
   return p;
+}
+
+nlohmann::json enclosed_volume(const TriMesh& mesh, const MeshTopology& topo) {
+  if (!topo.closed || !topo.oriented) return nullptr;
+  return mesh_volume(mesh);
+}
+
+std::string volume_text(const nlohmann::json& volume_mm3) {
+  return volume_mm3.is_null() ? std::string("undefined")
+                              : fmt::format("{:.6g} mm3", volume_mm3.get<double>());
 }
 
 nlohmann::json slice_view_metrics(const report::SliceView& view, const ImageGeometry& g) {

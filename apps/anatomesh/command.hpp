@@ -65,6 +65,7 @@
 #include "anatomesh/image/image.hpp"
 #include "anatomesh/io/mesh_io.hpp"
 #include "anatomesh/io/provenance.hpp"
+#include "anatomesh/mesh/measures.hpp"
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -258,6 +259,13 @@ nlohmann::json slice_view_metrics(const report::SliceView& view, const ImageGeom
 /// outside the grid `g` of `image` (the panels through it are then partly black).
 Vec3d parse_world_point(const Context& ctx, const std::string& text, const ImageGeometry& g,
                         const std::string& image);
+
+/// A surface's enclosed volume for a summary (`volume_mm3`): the divergence theorem's sum in mm³
+/// where the mesh is closed and oriented (`topo` is its topology), null otherwise: over an open
+/// surface the sum depends on where the origin lies.
+nlohmann::json enclosed_volume(const TriMesh& mesh, const MeshTopology& topo);
+/// "V mm3", or "undefined" for a null enclosed_volume.
+std::string volume_text(const nlohmann::json& volume_mm3);
 
 /// Runs the CLI (what main does): returns the process exit code.
 int run_main(int argc, char** argv);

@@ -159,13 +159,14 @@ private:
       r = read_mesh_ex(path_, mesh_read_options(assume_ras_));
     }
     MeshTopology topo;
-    double area = 0, volume = 0;
+    double area = 0;
+    nlohmann::json volume;
     Bounds b;
     {
       auto t = ctx.time(Phase::compute);
       topo = mesh_topology(r.mesh);
       area = mesh_area(r.mesh);
-      volume = mesh_volume(r.mesh);
+      volume = enclosed_volume(r.mesh, topo);
       b = mesh_bounds(r.mesh);
     }
     nlohmann::json j = ctx.summary();
@@ -179,10 +180,7 @@ private:
     j["bounds"] = b.empty ? nlohmann::json(nullptr)
                           : nlohmann::json{{"min", vec_json(b.min)}, {"max", vec_json(b.max)}};
     j["area_mm2"] = area;
-    // The divergence theorem's sum is an enclosed volume only for a closed, oriented mesh; for
-    // an open one it depends on where the origin lies, so none is given.
-    const bool encloses = topo.closed && topo.oriented;
-    j["volume_mm3"] = encloses ? nlohmann::json(volume) : nlohmann::json(nullptr);
+    j["volume_mm3"] = volume;
     j["components"] = topo.components;
     j["boundary_edges"] = topo.boundary_edges;
     j["boundary_loops"] = topo.boundary_loops;
@@ -215,10 +213,10 @@ private:
         std::cout << fmt::format("  bounds:      [{:.4g} {:.4g} {:.4g}] .. [{:.4g} {:.4g} {:.4g}] mm (LPS)\n",
                                  b.min[0], b.min[1], b.min[2], b.max[0], b.max[1], b.max[2]);
       std::cout << fmt::format("  area:        {:.6g} mm^2\n", area);
-      if (encloses)
-        std::cout << fmt::format("  volume:      {:.6g} mm^3\n", volume);
-      else
+      if (volume.is_null())
         std::cout << "  volume:      undefined (the mesh is not closed and oriented)\n";
+      else
+        std::cout << fmt::format("  volume:      {:.6g} mm^3\n", volume.get<double>());
       std::cout << fmt::format("  components:  {}\n", topo.components);
       std::cout << fmt::format("  boundary:    {} edges, {} loops\n", topo.boundary_edges,
                                topo.boundary_loops);

@@ -22,7 +22,6 @@
 #include <algorithm>
 #include <cmath>
 #include <iostream>
-#include <limits>
 #include <map>
 #include <optional>
 #include <set>
@@ -149,15 +148,13 @@ bool keeps_attributes(const std::string& path) {
   return e == ".vtp" || e == ".vtk";
 }
 
-/// Measures of a surface. `volume_mm3` is null unless the surface is closed and oriented: the
-/// divergence theorem's sum over an open surface depends on where the origin lies.
+/// Measures of a surface (`volume_mm3` null for an open one: enclosed_volume).
 nlohmann::json mesh_metrics(const TriMesh& mesh) {
   const MeshTopology topo = mesh_topology(mesh);
-  const bool encloses = topo.closed && topo.oriented;
   return {{"vertices", topo.vertices},
           {"triangles", topo.triangles},
           {"area_mm2", mesh_area(mesh)},
-          {"volume_mm3", encloses ? nlohmann::json(mesh_volume(mesh)) : nlohmann::json(nullptr)},
+          {"volume_mm3", enclosed_volume(mesh, topo)},
           {"components", topo.components},
           {"euler", topo.euler},
           {"genus", topo.genus},
@@ -357,13 +354,12 @@ public:
     j["parameters"] = params;
     j["metrics"] = metrics;
     if (!ctx.json()) {
-      const nlohmann::json& vol = metrics["volume_mm3"];
       std::cout << fmt::format(
           "wrote {}: {} vertices, {} triangles, area {:.6g} mm2, volume "
           "{}, {} component(s), genus {}{}\n",
           out_, metrics["vertices"].get<std::int64_t>(), metrics["triangles"].get<std::int64_t>(),
           metrics["area_mm2"].get<double>(),
-          vol.is_null() ? std::string("undefined") : fmt::format("{:.6g} mm3", vol.get<double>()),
+          volume_text(metrics["volume_mm3"]),
           metrics["components"].get<std::int64_t>(), metrics["genus"].get<std::int64_t>(),
           metrics["closed"].get<bool>() ? "" : " (open at the border; use --cap)");
       if (merged)
@@ -490,6 +486,7 @@ private:
     }
     nlohmann::json label_json = nlohmann::json::array();
     double volume_sum = 0;
+    bool all_enclose = true; // no sum once one label's surface is open
     for (std::size_t i = 0; i < r.surfaces.size(); ++i) {
       nlohmann::json m = mesh_metrics(r.surfaces[i]);
       const auto l = static_cast<std::int32_t>(r.labels[i]);
@@ -498,7 +495,7 @@ private:
       m["voxel_volume_mm3"] = static_cast<double>(present.at(l)) * g.voxel_volume();
       if (!files.empty()) m["file"] = files[i].string();
       if (m["volume_mm3"].is_null())
-        volume_sum = std::numeric_limits<double>::quiet_NaN(); // one open surface: no sum
+        all_enclose = false;
       else
         volume_sum += m["volume_mm3"].get<double>();
       label_json.push_back(std::move(m));
@@ -510,7 +507,7 @@ private:
     metrics["labels"] = label_json;
     metrics["union_volume_mm3"] = union_volume;
     metrics["label_volume_sum_mm3"] =
-        std::isnan(volume_sum) ? nlohmann::json(nullptr) : nlohmann::json(volume_sum);
+        all_enclose ? nlohmann::json(volume_sum) : nlohmann::json(nullptr);
     if (merge_faces_) {
       const auto& poly = cx.face_attributes.get<std::int32_t>("polygon");
       metrics["face_merge"] = {
@@ -555,9 +552,7 @@ private:
       for (const auto& m : label_json)
         std::cout << fmt::format("  label {}: area {:.6g} mm2, volume {}, {}{}\n",
                                  m["label"].get<int>(), m["area_mm2"].get<double>(),
-                                 m["volume_mm3"].is_null()
-                                     ? std::string("undefined")
-                                     : fmt::format("{:.6g} mm3", m["volume_mm3"].get<double>()),
+                                 volume_text(m["volume_mm3"]),
                                  m["closed"].get<bool>() ? "closed" : "NOT closed",
                                  m.contains("file") ? " -> " + m["file"].get<std::string>() : "");
       for (const auto& [k, e] : ifaces)
