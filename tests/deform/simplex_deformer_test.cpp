@@ -286,7 +286,7 @@ TEST(SimplexDeformer, ResultDoesNotDependOnThreadCount) {
         EXPECT_EQ(traces[0][k].found_fraction, traces[t][k].found_fraction);
       }
     }
-    // the local stage ran, and moved the mesh
+    // the local stage ran, and the search found the boundary
     EXPECT_GT(traces[0].size(), 10u) << "scheme " << name;
     EXPECT_GT(traces[0].back().found_fraction, 0.2) << "scheme " << name;
   }
