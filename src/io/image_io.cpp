@@ -716,6 +716,11 @@ bool is_image_path(const fs::path& path) {
   return format_of(path) != Format::unknown;
 }
 
+bool is_dicom_path(const fs::path& path) {
+  std::error_code ec;
+  return fs::is_directory(path, ec) || format_of(path) == Format::dicom;
+}
+
 ImageReadResult read_image_ex(const fs::path& path, const ImageReadOptions& opt) {
   std::error_code ec;
   if (!fs::exists(path, ec)) throw IoError("cannot read " + quoted(path) + ": no such file or folder");

@@ -170,6 +170,17 @@ template <class E, class F> std::string expect_error(F&& f) {
 
 // ------------------------------------------------------------------ round trips
 
+// is_dicom_path says what read_image would read as DICOM: a folder, or a file with a DICOM
+// extension in any case (convert's --allow-irregular applies to exactly these).
+TEST(ImageIoPaths, DicomPathsAreFoldersAndDicomExtensions) {
+  const auto dir = test::scratch_dir("dicom_paths");
+  EXPECT_TRUE(is_dicom_path(dir));
+  for (const char* name : {"a.dcm", "B.DCM", "c.dicom", "d.IMA"})
+    EXPECT_TRUE(is_dicom_path(dir / name)) << name;
+  for (const char* name : {"a.nii", "a.nii.gz", "a.nrrd", "a.mha", "a.png", "a.tif", "dcm", "a"})
+    EXPECT_FALSE(is_dicom_path(dir / name)) << name;
+}
+
 TEST(ImageIoRoundTrip, Nifti3dEveryTypeObliqueAndLeftHanded) {
   const auto dir = test::scratch_dir("rt_nii");
   for (bool lh : {false, true}) {

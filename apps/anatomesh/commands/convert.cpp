@@ -1,15 +1,14 @@
 // `anatomesh convert IN OUT`: image → image (optionally casting the pixel type), mesh → mesh
 // (optionally writing RAS coordinates for 3D Slicer).
+#include "command.hpp"
+
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/io/image_io.hpp"
 #include "anatomesh/io/mesh_io.hpp"
 #include "anatomesh/mesh/measures.hpp"
 
-#include "command.hpp"
-
 #include <fmt/format.h>
 
-#include <cctype>
 #include <filesystem>
 #include <iostream>
 #include <optional>
@@ -59,11 +58,9 @@ public:
     if (in_image && assume_ras_)
       throw ParameterError("--assume-ras applies to mesh inputs only (image files say their "
                            "orientation)");
-    std::string ext = fs::path(in_).extension().string();
-    for (auto& ch : ext)
-      ch = char(std::tolower(static_cast<unsigned char>(ch)));
-    if (allow_irregular_ && !(fs::is_directory(in_, ec) || ext == ".dcm"))
-      throw ParameterError("--allow-irregular applies to DICOM series only (a folder or .dcm)");
+    if (allow_irregular_ && !is_dicom_path(in_))
+      throw ParameterError("--allow-irregular applies to DICOM series only (a folder or a .dcm, "
+                           ".dicom or .ima file)");
     std::optional<PixelType> target;
     if (!pixel_type_.empty()) target = parse_pixel_type(pixel_type_, "--pixel-type");
     ctx.check_output_with_sidecar(out_);

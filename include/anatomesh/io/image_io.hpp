@@ -86,6 +86,9 @@ void write_image(const AnyImage& image, const std::filesystem::path& path,
 
 /// True when the path's extension is one of the image formats above (or it is a folder).
 bool is_image_path(const std::filesystem::path& path);
+/// True for what read_image reads as DICOM: a folder (a series) or a file ending .dcm, .dicom or
+/// .ima (any case).
+bool is_dicom_path(const std::filesystem::path& path);
 
 /// Throws write_image's FormatError when the extension of `path` names no format it can write:
 /// for commands that check every output before the work (so that a later output cannot fail on
