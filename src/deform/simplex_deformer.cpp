@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <string>
 
 namespace anatomesh {
@@ -45,10 +46,33 @@ std::vector<DeformStage> parse_schedule(std::string_view text) {
   return out;
 }
 
+namespace {
+/// The axis to number vertices along (see the header): the world direction of the slowest
+/// memory axis of `grid` that has more than one sample, or the longest side of the mesh's
+/// bounding box.
+Vec3d locality_axis(const SimplexMesh& mesh, const ImageGeometry* grid) {
+  if (grid != nullptr)
+    for (int a = 2; a >= 0; --a)
+      if (grid->size[static_cast<std::size_t>(a)] > 1) return grid->direction.col(a);
+  Vec3d lo = Vec3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  for (const Vec3d& p : mesh.points)
+    if (p.allFinite()) {
+      lo = lo.cwiseMin(p);
+      hi = hi.cwiseMax(p);
+    }
+  Vec3d axis = Vec3d::Zero();
+  if (!(hi[0] >= lo[0])) return Vec3d::UnitZ(); // no finite point
+  Eigen::Index longest = 0;
+  (hi - lo).maxCoeff(&longest);
+  axis[longest] = 1.0;
+  return axis;
+}
+} // namespace
+
 SimplexDeformer::SimplexDeformer(SimplexMesh mesh, const ExternalForce* search,
                                  SimplexDeformOptions opt)
-    : mesh_(std::move(mesh)), search_(search), opt_(std::move(opt)) {
-  if (mesh_.vertex_count() < 4) throw ParameterError("simplex mesh: fewer than 4 vertices");
+    : out_(std::move(mesh)), search_(search), opt_(std::move(opt)) {
+  if (out_.vertex_count() < 4) throw ParameterError("simplex mesh: fewer than 4 vertices");
   if (!(opt_.alpha > 0) || !std::isfinite(opt_.alpha) || opt_.alpha > 1e3)
     throw ParameterError("--alpha: must be in (0, 1000]");
   if (opt_.scheme != Scheme::semi_implicit && opt_.alpha >= 2.0)
@@ -65,10 +89,36 @@ SimplexDeformer::SimplexDeformer(SimplexMesh mesh, const ExternalForce* search,
   if (opt_.schedule.empty()) throw ParameterError("--schedule: empty");
   for (const auto& s : opt_.schedule)
     if (!(s.locality >= 0 && s.locality <= 1)) throw ParameterError("--locality: must be in [0, 1]");
+  order_ = order_along(out_, locality_axis(out_, search_ != nullptr ? search_->grid() : nullptr));
+  mesh_ = out_.permuted(order_);
   nbh_ = Neighborhoods::build(mesh_, opt_.rigidity);
   prev_ = mesh_.points;
   compute_geometry(mesh_, geom_);
   reference_ = SimplexReference::of(geom_);
+}
+
+void SimplexDeformer::set_reference(const SimplexReference& ref) {
+  const std::size_t n = order_.size();
+  if (ref.eps.size() != n || ref.phi.size() != n) {
+    reference_ = ref; // the wrong size is reported by the first step, as for any bad reference
+    return;
+  }
+  reference_.eps.resize(n);
+  reference_.phi.resize(n);
+  for (std::size_t j = 0; j < n; ++j) {
+    const auto o = static_cast<std::size_t>(order_[j]);
+    reference_.eps[j] = ref.eps[o];
+    reference_.phi[j] = ref.phi[o];
+  }
+}
+
+const SimplexMesh& SimplexDeformer::mesh() const {
+  if (out_stale_) {
+    for (std::size_t j = 0; j < order_.size(); ++j)
+      out_.points[static_cast<std::size_t>(order_[j])] = mesh_.points[j];
+    out_stale_ = false;
+  }
+  return out_;
 }
 
 void SimplexDeformer::solve_semi_implicit(const std::vector<Vec3d>& rhs, double a,
@@ -389,6 +439,7 @@ DeformIteration SimplexDeformer::step() {
   rec.mean_displacement_mm = n ? moved.a / static_cast<double>(n) : 0.0;
   rec.max_displacement_mm = mx;
   trace_.push_back(rec);
+  out_stale_ = true;
 
   // Stage control.
   ++stage_iter_;

@@ -855,6 +855,8 @@ public:
     });
   }
 
+  const ImageGeometry* grid() const override { return &img_.geometry(); }
+
 private:
   Image<float> img_;
   IntensityModel in_, out_;
@@ -980,6 +982,8 @@ public:
       }
     });
   }
+
+  const ImageGeometry* grid() const override { return &grid_; }
 
 private:
   Vec3d index_of(std::int64_t v) const {

@@ -167,6 +167,63 @@ TriMesh SimplexMesh::to_triangles() const {
   return out;
 }
 
+SimplexMesh SimplexMesh::permuted(std::span<const std::int32_t> order) const {
+  const std::size_t n = vertex_count();
+  if (order.size() != n)
+    throw ParameterError("vertex order: " + std::to_string(order.size()) + " entries for " +
+                         std::to_string(n) + " vertices");
+  std::vector<std::int32_t> rank(n, -1); // old number -> new
+  for (std::size_t j = 0; j < n; ++j) {
+    const std::int32_t o = order[j];
+    if (o < 0 || static_cast<std::size_t>(o) >= n || rank[static_cast<std::size_t>(o)] >= 0)
+      throw ParameterError("vertex order: not a permutation of the vertices (entry " +
+                           std::to_string(j) + " is " + std::to_string(o) + ")");
+    rank[static_cast<std::size_t>(o)] = static_cast<std::int32_t>(j);
+  }
+  const auto renumber = [&](std::int32_t v) {
+    if (v < 0 || static_cast<std::size_t>(v) >= n)
+      throw TopologyError("simplex mesh: vertex index " + std::to_string(v) + " out of range");
+    return rank[static_cast<std::size_t>(v)];
+  };
+  if (neighbors.size() != n || face_of.size() != n)
+    throw TopologyError("simplex mesh: neighbour or face tables do not match the vertex count");
+  SimplexMesh r;
+  r.points.resize(n);
+  r.neighbors.resize(n);
+  r.face_of.resize(n);
+  for (std::size_t j = 0; j < n; ++j) {
+    const auto o = static_cast<std::size_t>(order[j]);
+    r.points[j] = points[o];
+    for (std::size_t k = 0; k < 3; ++k)
+      r.neighbors[j][k] = renumber(neighbors[o][k]);
+    r.face_of[j] = face_of[o];
+  }
+  r.face_offsets = face_offsets;
+  r.face_vertices.resize(face_vertices.size());
+  for (std::size_t k = 0; k < face_vertices.size(); ++k)
+    r.face_vertices[k] = renumber(face_vertices[k]);
+  return r;
+}
+
+std::vector<std::int32_t> order_along(const SimplexMesh& mesh, const Vec3d& axis) {
+  const std::size_t n = mesh.vertex_count();
+  std::vector<double> key(n);
+  for (std::size_t i = 0; i < n; ++i)
+    key[i] = mesh.points[i].dot(axis);
+  std::vector<std::int32_t> order(n);
+  for (std::size_t i = 0; i < n; ++i)
+    order[i] = static_cast<std::int32_t>(i);
+  // NaN keys (a point with NaN coordinates) sort last, so that the order stays strict and weak
+  const auto less = [&](std::int32_t a, std::int32_t b) {
+    const double ka = key[static_cast<std::size_t>(a)], kb = key[static_cast<std::size_t>(b)];
+    const bool na = std::isnan(ka), nb = std::isnan(kb);
+    if (na || nb) return !na && nb;
+    return ka < kb;
+  };
+  std::stable_sort(order.begin(), order.end(), less);
+  return order;
+}
+
 TriMesh SimplexMesh::dual_triangles() const {
   TriMesh out;
   out.points.resize(face_count());

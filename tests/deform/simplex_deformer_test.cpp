@@ -13,9 +13,11 @@
 
 #include <Eigen/Geometry>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <stdexcept>
+#include <vector>
 
 using namespace anatomesh;
 using namespace anatomesh::deform_test;
@@ -302,6 +304,9 @@ public:
                std::vector<std::uint8_t>& found) const override {
     f_.compute(m, g, fe, found);
   }
+  // the same grid, so that both deformers number their vertices alike (the trace's sums are
+  // then added in the same order)
+  const ImageGeometry* grid() const override { return f_.grid(); }
 
 private:
   const ExternalForce& f_;
@@ -345,6 +350,111 @@ TEST(SimplexDeformer, FusedGeometryAndSearchPassEqualsTwoPasses) {
     EXPECT_GT(fused.trace().back().found_fraction, 0.2);
   }
   set_threads(before);
+}
+
+/// A random renumbering of the vertices of `m`: vertex j of m.permuted(order) is vertex order[j].
+std::vector<std::int32_t> shuffled_order(const SimplexMesh& m, unsigned seed) {
+  std::vector<std::int32_t> order(m.vertex_count());
+  for (std::size_t i = 0; i < order.size(); ++i)
+    order[i] = static_cast<std::int32_t>(i);
+  std::mt19937 rng(seed);
+  std::shuffle(order.begin(), order.end(), rng);
+  return order;
+}
+
+TEST(SimplexDeformer, ResultIsInTheCallersNumberingAndDoesNotDependOnIt) {
+  // The deformer renumbers the vertices internally (along the image's slowest axis). Whatever
+  // numbering the caller gives, mesh() answers in that numbering, and each vertex ends where it
+  // ends in any other numbering: a vertex's update reads only its ordered neighbours, so in a
+  // local stage the positions are bit-identical.
+  const auto pc = ellipsoid_phantom(true);
+  const VectorImage grad = gradient(pc.ph.image.cview(), {.sigma_mm = 1.5});
+  GradientSearch search(grad.c[0], grad.c[1], grad.c[2],
+                        {.range_mm = 4.0, .polarity = Polarity::bright, .balloon_mm = 0.3});
+  ASSERT_NE(search.grid(), nullptr);
+  const SimplexMesh m = sphere_mesh(fov_centre(pc.grid), 10.0, 4);
+  const auto order = shuffled_order(m, 11);
+  const SimplexMesh p = m.permuted(order);
+  SimplexDeformOptions opt;
+  opt.iterations = 25;
+  opt.tolerance_mm = 0; // no early stop: both run all 25 steps
+  const int before = thread_count();
+  for (int t : {1, 2}) {
+    set_threads(t);
+    SimplexDeformer a(m, &search, opt), b(p, &search, opt);
+    // before any step, mesh() is the input itself
+    for (std::size_t i = 0; i < m.vertex_count(); ++i)
+      ASSERT_EQ(a.mesh().points[i], m.points[i]);
+    for (std::size_t j = 0; j < p.vertex_count(); ++j)
+      ASSERT_EQ(b.mesh().points[j], p.points[j]);
+    a.run();
+    b.run();
+    ASSERT_EQ(a.iterations_done(), 25);
+    ASSERT_EQ(b.iterations_done(), 25);
+    double moved = 0;
+    for (std::size_t j = 0; j < p.vertex_count(); ++j) {
+      const auto o = static_cast<std::size_t>(order[j]);
+      ASSERT_EQ(b.mesh().points[j], a.mesh().points[o])
+          << "vertex " << j << ", " << t << " threads";
+      // each vertex is still near where it started (at most max_step per step): the numbering
+      // of the result is the input's, not the internal one
+      ASSERT_LE((a.mesh().points[o] - m.points[o]).norm(), 25 * opt.max_step_mm + 1e-9);
+      moved = std::max(moved, (a.mesh().points[o] - m.points[o]).norm());
+    }
+    EXPECT_GT(moved, 1.0) << "the model must have deformed";
+    // the trace's sums are added in another order: equal to rounding
+    for (std::size_t k = 0; k < a.trace().size(); ++k) {
+      EXPECT_EQ(a.trace()[k].found_fraction, b.trace()[k].found_fraction);
+      EXPECT_NEAR(a.trace()[k].mean_displacement_mm, b.trace()[k].mean_displacement_mm, 1e-12);
+      EXPECT_NEAR(a.trace()[k].external_energy, b.trace()[k].external_energy, 1e-12);
+    }
+    // the result is the same surface: the same enclosed volume
+    EXPECT_NEAR(mesh_volume(a.mesh().to_triangles()), mesh_volume(b.mesh().to_triangles()), 1e-6);
+  }
+  set_threads(before);
+}
+
+TEST(SimplexDeformer, ReferenceIsReadInTheCallersNumbering) {
+  // Shape prior of a torus, no image (the deformer numbers along the bounding box's longest
+  // side): the reference given in the caller's numbering must reach the same vertices whatever
+  // numbering the caller uses.
+  const SimplexMesh ref_mesh = SimplexMesh::dual_of(make_torus(6.0, 2.5, 30, 14));
+  const auto ref = SimplexReference::of(compute_geometry(ref_mesh));
+  SimplexMesh start = ref_mesh;
+  std::mt19937 rng(9);
+  std::normal_distribution<double> n(0.0, 0.2);
+  for (auto& q : start.points)
+    q += Vec3d(n(rng), n(rng), n(rng));
+  const auto order = shuffled_order(start, 5);
+  SimplexReference pref;
+  for (const auto o : order) {
+    pref.eps.push_back(ref.eps[static_cast<std::size_t>(o)]);
+    pref.phi.push_back(ref.phi[static_cast<std::size_t>(o)]);
+  }
+  SimplexDeformOptions opt;
+  opt.internal.regularity = Regularity::shape;
+  opt.alpha = 0.5;
+  opt.iterations = 60;
+  opt.tolerance_mm = 0;
+  SimplexDeformer a(start, nullptr, opt), b(start.permuted(order), nullptr, opt);
+  a.set_reference(ref);
+  b.set_reference(pref);
+  a.run();
+  b.run();
+  for (std::size_t j = 0; j < order.size(); ++j)
+    ASSERT_EQ(b.mesh().points[j], a.mesh().points[static_cast<std::size_t>(order[j])]) << j;
+  // and the prior works: the jitter is gone (residual to the reference up to a similarity)
+  const Mat4d T = fit_transform(TransformClass::similarity, a.mesh().points, ref_mesh.points);
+  double r = 0;
+  for (std::size_t i = 0; i < ref_mesh.points.size(); ++i)
+    r += (apply_transform(T, a.mesh().points[i]) - ref_mesh.points[i]).squaredNorm();
+  EXPECT_LT(std::sqrt(r / static_cast<double>(ref_mesh.points.size())), 0.1);
+  // a reference of the wrong size is refused at the first step, as before
+  SimplexDeformer c(start, nullptr, opt);
+  SimplexReference shortref = ref;
+  shortref.eps.pop_back();
+  c.set_reference(shortref);
+  EXPECT_THROW(c.step(), ParameterError);
 }
 
 TEST(SimplexDeformer, MeanToleranceRule) {

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdio>
@@ -16,6 +17,7 @@
 #include <limits>
 #include <random>
 #include <string>
+#include <vector>
 
 using namespace anatomesh;
 
@@ -79,6 +81,94 @@ SimplexMesh jittered_sphere(double R, const Vec3d& c, std::uint32_t seed) {
   return s;
 }
 } // namespace
+
+TEST(SimplexMesh, PermutedRenumbersVerticesOnly) {
+  const SimplexMesh s = SimplexMesh::dual_of(make_torus(4.0, 1.5, 16, 8));
+  std::vector<std::int32_t> order(s.vertex_count());
+  for (std::size_t i = 0; i < order.size(); ++i)
+    order[i] = static_cast<std::int32_t>(i);
+  std::mt19937 rng(3);
+  std::shuffle(order.begin(), order.end(), rng);
+  const SimplexMesh p = s.permuted(order);
+  EXPECT_NO_THROW(p.validate());
+  EXPECT_EQ(p.euler(), s.euler());
+  EXPECT_EQ(p.genus(), 1);
+  ASSERT_EQ(p.face_count(), s.face_count());
+  // the same neighbours, in the same order, and the same face cycles under the new numbers
+  for (std::size_t j = 0; j < order.size(); ++j) {
+    const auto o = static_cast<std::size_t>(order[j]);
+    EXPECT_EQ(p.points[j], s.points[o]);
+    for (std::size_t k = 0; k < 3; ++k) {
+      EXPECT_EQ(order[static_cast<std::size_t>(p.neighbors[j][k])], s.neighbors[o][k]);
+      EXPECT_EQ(p.face_of[j][k], s.face_of[o][k]);
+    }
+  }
+  for (std::size_t f = 0; f < s.face_count(); ++f) {
+    const auto a = s.face(f), b = p.face(f);
+    ASSERT_EQ(a.size(), b.size());
+    for (std::size_t k = 0; k < a.size(); ++k)
+      EXPECT_EQ(order[static_cast<std::size_t>(b[k])], a[k]);
+  }
+  // per-vertex geometry is a function of the vertex and its ordered neighbours: bit for bit
+  const SimplexGeometry gs = compute_geometry(s), gp = compute_geometry(p);
+  for (std::size_t j = 0; j < order.size(); ++j) {
+    const auto o = static_cast<std::size_t>(order[j]);
+    EXPECT_EQ(gp.normal[j], gs.normal[o]);
+    EXPECT_EQ(gp.eps[j], gs.eps[o]);
+    EXPECT_EQ(gp.phi[j], gs.phi[o]);
+  }
+  // the triangulations enclose the same volume
+  EXPECT_NEAR(mesh_volume(p.to_triangles()), mesh_volume(s.to_triangles()), 1e-9);
+
+  // not a permutation
+  auto bad = order;
+  bad.pop_back();
+  EXPECT_THROW((void)s.permuted(bad), ParameterError);
+  bad = order;
+  bad[1] = bad[0];
+  EXPECT_THROW((void)s.permuted(bad), ParameterError);
+  bad = order;
+  bad[2] = static_cast<std::int32_t>(order.size());
+  EXPECT_THROW((void)s.permuted(bad), ParameterError);
+  bad[2] = -1;
+  EXPECT_THROW((void)s.permuted(bad), ParameterError);
+  // a corrupt neighbour table is reported, not read out of range
+  SimplexMesh broken = s;
+  broken.neighbors[5][1] = 1 << 30;
+  EXPECT_THROW((void)broken.permuted(order), TopologyError);
+}
+
+TEST(SimplexMesh, OrderAlongSortsByTheAxisWithTiesInVertexOrder) {
+  SimplexMesh s = SimplexMesh::dual_of(make_icosphere(Vec3d::Zero(), 10.0, 2));
+  const Vec3d axis = Vec3d(0.3, -0.5, 0.8).normalized();
+  const auto order = order_along(s, axis);
+  ASSERT_EQ(order.size(), s.vertex_count());
+  std::vector<int> seen(order.size(), 0);
+  for (std::size_t j = 0; j < order.size(); ++j) {
+    ++seen[static_cast<std::size_t>(order[j])];
+    if (j > 0) {
+      const double a = s.points[static_cast<std::size_t>(order[j - 1])].dot(axis);
+      const double b = s.points[static_cast<std::size_t>(order[j])].dot(axis);
+      EXPECT_LE(a, b) << j;
+      if (a == b) {
+        EXPECT_LT(order[j - 1], order[j]) << "a tie keeps vertex order, " << j;
+      }
+    }
+  }
+  for (int c : seen)
+    EXPECT_EQ(c, 1);
+  // ties: along an axis that every point projects to zero on, the order is the identity
+  SimplexMesh flat = s;
+  for (auto& p : flat.points)
+    p[2] = 0;
+  const auto id = order_along(flat, Vec3d::UnitZ());
+  for (std::size_t j = 0; j < id.size(); ++j)
+    EXPECT_EQ(id[j], static_cast<std::int32_t>(j));
+  // a NaN point sorts last instead of breaking the sort
+  s.points[7][0] = std::numeric_limits<double>::quiet_NaN();
+  const auto withnan = order_along(s, Vec3d::UnitX());
+  EXPECT_EQ(withnan.back(), 7);
+}
 
 TEST(SimplexGeometry, MeanCurvatureExactOnSphere) {
   const double R = 7.5;

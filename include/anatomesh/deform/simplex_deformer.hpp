@@ -33,6 +33,18 @@
 /// quarter the geometry, an eighth the internal forces. Every pass runs in parallel over fixed
 /// chunks (parallel_for / parallel_reduce), all buffers are allocated once, and the sums of the
 /// trace are reduced in chunk order, so the result is bit-identical for any thread count.
+///
+/// Vertex numbering: the deformer works on a copy of the mesh whose vertices are sorted along
+/// the slowest memory axis of the force's image grid (ExternalForce::grid(); without one, the
+/// longest axis of the mesh's bounding box). Consecutive vertices then read nearby voxels, and
+/// the chunks a thread runs form a slab of the surface: its border with the other threads'
+/// slabs, where one core reads what another wrote, is a short ring instead of a scatter over the
+/// whole surface. bench/deform_bench BM_ThreadSpeedup measures the effect (2k vertices, two
+/// threads). mesh() gives the result in the caller's numbering. The order depends only on the
+/// initial mesh and the grid, never on the thread count. A vertex's update reads only its
+/// neighbours, so the positions do not depend on the numbering (explicit and implicit-damping:
+/// bit for bit; semi-implicit: to the solver's tolerance); the trace's sums are added in another
+/// order, so their last bits may differ.
 
 #include "anatomesh/core/parallel.hpp"
 #include "anatomesh/core/progress.hpp"
@@ -87,15 +99,17 @@ public:
   /// ParameterError for bad options.
   SimplexDeformer(SimplexMesh mesh, const ExternalForce* force, SimplexDeformOptions opt);
 
-  /// Sets the reference shape for shape memory / the shape prior (default: the initial mesh).
-  void set_reference(const SimplexReference& ref) { reference_ = ref; }
+  /// Sets the reference shape for shape memory / the shape prior (default: the initial mesh),
+  /// one entry per vertex in the numbering of the mesh given to the constructor.
+  void set_reference(const SimplexReference& ref);
 
   /// One iteration of the current stage. Returns its trace record.
   DeformIteration step();
   /// Runs the whole schedule; returns true when the final stage converged.
   bool run(Progress& progress = Progress::none());
 
-  const SimplexMesh& mesh() const { return mesh_; }
+  /// The current mesh, numbered as the mesh given to the constructor.
+  const SimplexMesh& mesh() const;
   const std::vector<DeformIteration>& trace() const { return trace_; }
   int iterations_done() const { return static_cast<int>(trace_.size()); }
   bool converged() const { return converged_; }
@@ -104,7 +118,12 @@ private:
   /// Solves [(1 + a)I − aW] x = rhs per coordinate, warm-started from and written to `out`.
   void solve_semi_implicit(const std::vector<Vec3d>& rhs, double alpha_eff, std::vector<Vec3d>& out);
 
+  /// The working copy, numbered for locality: its vertex j is vertex order_[j] of the input.
   SimplexMesh mesh_;
+  std::vector<std::int32_t> order_;
+  /// The input mesh, whose positions mesh() refreshes from mesh_ when a step has moved them.
+  mutable SimplexMesh out_;
+  mutable bool out_stale_ = false;
   const ExternalForce* search_;
   SimplexDeformOptions opt_;
   Neighborhoods nbh_;

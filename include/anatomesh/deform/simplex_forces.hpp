@@ -126,6 +126,10 @@ public:
   /// throws std::logic_error otherwise.
   virtual void compute_range(const SimplexMesh& mesh, const SimplexGeometry& g, std::int64_t b,
                              std::int64_t e, Vec3d* f_ext, std::uint8_t* found) const;
+  /// The grid of the image the force samples, or null. The deformer numbers its vertices along
+  /// the slowest memory axis of this grid, so that vertices close in number read voxels close
+  /// in memory (scheduling only: see SimplexDeformer).
+  virtual const ImageGeometry* grid() const { return nullptr; }
 };
 
 /// Precomputed gradient field of the (smoothed) image in world coordinates.
@@ -142,6 +146,7 @@ public:
   void compute_range(const SimplexMesh& mesh, const SimplexGeometry& g, std::int64_t b,
                      std::int64_t e, Vec3d* f_ext, std::uint8_t* found) const override;
   const GradientSearchOptions& options() const { return opt_; }
+  const ImageGeometry* grid() const override { return &grid_; }
 
 private:
   /// Trilinear gradient at continuous index `x`; false outside the grid.

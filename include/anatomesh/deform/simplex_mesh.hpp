@@ -64,12 +64,22 @@ public:
   /// every face cycle is consistent with the neighbour order, and 2E = 3V.
   void validate() const;
 
+  /// The same mesh with its vertices renumbered: vertex j of the result is vertex order[j] of
+  /// this one (neighbour order, faces and face numbers kept). Throws ParameterError unless
+  /// `order` is a permutation of 0..V−1.
+  SimplexMesh permuted(std::span<const std::int32_t> order) const;
+
   std::vector<Vec3d> points;
   std::vector<std::array<std::int32_t, 3>> neighbors;
   std::vector<std::array<std::int32_t, 3>> face_of;
   std::vector<std::int32_t> face_offsets;  ///< size F + 1
   std::vector<std::int32_t> face_vertices; ///< concatenated cycles
 };
+
+/// The vertices sorted by their position along `axis` (p · axis, ties in vertex order), for
+/// SimplexMesh::permuted(): vertices close in number are then close in space, and a range of
+/// them is a slab of the surface, whose border with the next range is short.
+std::vector<std::int32_t> order_along(const SimplexMesh& mesh, const Vec3d& axis);
 
 /// Per-vertex geometry of a simplex mesh, recomputed from positions (structure of arrays).
 struct SimplexGeometry {
