@@ -256,29 +256,17 @@ DeformIteration SimplexDeformer::step() {
   const bool semi = opt_.scheme == Scheme::semi_implicit;
   if (semi && iopt.regularity == Regularity::shape) iopt.shape_memory = true;
   detail::check_internal_options(mesh_, iopt, &reference_);
-  if (search_ != nullptr && search_->per_vertex()) {
-    // Geometry and external force in one pass, chunk by chunk: a vertex's search needs only its
-    // own normal, just computed and still in cache. Chunks of 128 balance the search's varying
-    // cost between threads.
-    geom_.resize(n);
-    f_ext_.resize(n);
-    found_.resize(n);
-    parallel_for(
-        0, ni, kSweep,
-        [&](std::int64_t b, std::int64_t e) {
-          detail::geometry_range(mesh_, geom_, b, e);
-          search_->compute_range(mesh_, geom_, b, e, f_ext_.data(), found_.data());
-        },
-        affinity_.get());
-  } else if (search_ != nullptr) {
-    compute_geometry(mesh_, geom_);
-    search_->compute(mesh_, geom_, f_ext_, found_);
-  } else {
-    compute_geometry(mesh_, geom_);
-    f_ext_.assign(n, Vec3d::Zero());
-    found_.assign(n, 0);
-  }
+  const double lambda = st.transform ? st.locality : 1.0;
+  const bool global = st.transform.has_value();
+  const bool per_vertex = search_ != nullptr && search_->per_vertex();
+  // Without a global fit between them, the two passes of an explicit or implicit-damping step
+  // run in one parallel region (parallel_phases): one fork and join per step instead of two.
+  const bool one_region = per_vertex && !semi && !global;
+  geom_.resize(n);
+  f_ext_.resize(n);
+  found_.resize(n);
   f_int_.resize(n);
+  next_.resize(n);
 
   DeformIteration rec;
   rec.iteration = static_cast<int>(trace_.size());
@@ -291,11 +279,99 @@ DeformIteration SimplexDeformer::step() {
         c.a += f_ext_[i].squaredNorm();
       }
   };
+  // Geometry and external force in one pass, chunk by chunk: a vertex's search needs only its
+  // own normal, just computed and still in cache. Chunks of 128 balance the search's varying
+  // cost between threads.
+  const auto geometry_and_search = [&](std::int64_t b, std::int64_t e) {
+    detail::geometry_range(mesh_, geom_, b, e);
+    search_->compute_range(mesh_, geom_, b, e, f_ext_.data(), found_.data());
+  };
+
+  Mat4d T = Mat4d::Identity(); // the global fit; with fewer than 4 found vertices T(p) − p = 0
+  auto force_of = [&](std::size_t i) -> Vec3d {
+    const Vec3d local = opt_.alpha * f_int_[i] + opt_.beta * f_ext_[i];
+    if (!global) return local;
+    const Vec3d glob = apply_transform(T, mesh_.points[i]) - mesh_.points[i];
+    return Vec3d(lambda * local + (1 - lambda) * glob);
+  };
+  const double c = opt_.damping;
+  const bool expl = opt_.scheme == Scheme::explicit_euler;
+  const double gamma = 1 - c;
+  const double inv_2mg = 1.0 / (2 - gamma); // multiplied per vertex: one division, not three
+  const double mstep = opt_.max_step_mm;
+  // Clamps the displacement of vertex i to the max step; returns its length.
+  const auto clamp_step = [&](std::size_t i, const Vec3d& nx, Vec3d& out) {
+    return detail::clamped_move(mesh_.points[i], nx, mstep, out);
+  };
+  struct Both {
+    ChunkSums found, moved;
+  };
+  // The sweep of one chunk (explicit and implicit damping): its internal forces, then its update
+  // into next_ (the internal force reads the neighbours' current positions, so nothing is
+  // overwritten before the sweep ends: synchronous, Jacobi).
+  const auto sweep = [&](std::int64_t b, std::int64_t e) {
+    Both s;
+    found_sums(b, e, s.found);
+    detail::internal_forces_range(mesh_, geom_, nbh_, iopt, &reference_, b, e, f_int_.data());
+    if (expl && !global) { // the common case, two vertices at a time
+      const detail::StepLengths u = detail::explicit_update_range(
+          mesh_.points.data(), prev_.data(), f_int_.data(), f_ext_.data(), c, opt_.alpha, opt_.beta,
+          mstep, b, e, next_.data());
+      s.moved.a = u.sum;
+      s.moved.b = u.max;
+      return s;
+    }
+    for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i) {
+      const Vec3d& p = mesh_.points[i];
+      const Vec3d nx = expl ? Vec3d(p + (1 - c) * (p - prev_[i]) + force_of(i))
+                            : Vec3d(((3 - gamma) * p - prev_[i] + force_of(i)) * inv_2mg);
+      const double l = clamp_step(i, nx, next_[i]);
+      s.moved.a += l;
+      s.moved.b = std::max(s.moved.b, l);
+    }
+    return s;
+  };
+  // The trace's sums of the chunks, merged in chunk order.
+  const auto merge = [](Both x, const Both& y) {
+    x.found.a += y.found.a;
+    x.found.count += y.found.count;
+    x.moved.a += y.moved.a;
+    x.moved.b = std::max(x.moved.b, y.moved.b);
+    return x;
+  };
+
+  ChunkSums found, moved;
+  if (one_region) {
+    const std::int64_t chunks = (ni + kSweep - 1) / kSweep;
+    std::vector<Both> parts(static_cast<std::size_t>(chunks));
+    parallel_phases(0, ni, kSweep, 2, [&](int phase, std::int64_t b, std::int64_t e) {
+      if (phase == 0)
+        geometry_and_search(b, e);
+      else
+        parts[static_cast<std::size_t>(b / kSweep)] = sweep(b, e);
+    });
+    Both both;
+    for (const Both& part : parts)
+      both = merge(both, part);
+    found = both.found;
+    moved = both.moved;
+    prev_.swap(mesh_.points); // prev_ = the positions of this iteration
+    mesh_.points.swap(next_); // points = the new ones; next_ is scratch again
+  } else {
+    if (per_vertex) {
+      parallel_for(0, ni, kSweep, geometry_and_search, affinity_.get());
+    } else if (search_ != nullptr) {
+      compute_geometry(mesh_, geom_);
+      search_->compute(mesh_, geom_, f_ext_, found_);
+    } else {
+      compute_geometry(mesh_, geom_);
+      f_ext_.assign(n, Vec3d::Zero());
+      found_.assign(n, 0);
+    }
+  }
 
   // Global fit on the vertices that found a boundary (targets c_i = p_i + f_ext,i).
   double residual = 0;
-  const double lambda = st.transform ? st.locality : 1.0;
-  const bool global = st.transform.has_value();
   if (global) {
     from_.clear();
     to_.clear();
@@ -314,65 +390,12 @@ DeformIteration SimplexDeformer::step() {
         residual += (apply_transform(rec.transform, from_[k]) - to_[k]).squaredNorm();
     }
   }
-  // With fewer than 4 found vertices the transform stays the identity: T(p) − p = 0.
-  const Mat4d T = rec.transform;
-  auto force_of = [&](std::size_t i) -> Vec3d {
-    const Vec3d local = opt_.alpha * f_int_[i] + opt_.beta * f_ext_[i];
-    if (!global) return local;
-    const Vec3d glob = apply_transform(T, mesh_.points[i]) - mesh_.points[i];
-    return Vec3d(lambda * local + (1 - lambda) * glob);
-  };
+  T = rec.transform;
 
-  const double c = opt_.damping;
-  const bool expl = opt_.scheme == Scheme::explicit_euler;
-  const double gamma = 1 - c;
-  const double inv_2mg = 1.0 / (2 - gamma); // multiplied per vertex: one division, not three
-  const double mstep = opt_.max_step_mm;
-  next_.resize(n);
-  // Clamps the displacement of vertex i to the max step; returns its length.
-  const auto clamp_step = [&](std::size_t i, const Vec3d& nx, Vec3d& out) {
-    return detail::clamped_move(mesh_.points[i], nx, mstep, out);
-  };
-  ChunkSums found, moved;
-  if (!semi) {
-    // One sweep: internal forces of a chunk, then its update into next_ (the internal force
-    // reads the neighbours' current positions, so nothing is overwritten before the sweep ends:
-    // synchronous, Jacobi). The sums of the trace are merged in chunk order.
-    struct Both {
-      ChunkSums found, moved;
-    };
-    const Both both = parallel_reduce(
-        0, ni, kSweep, Both{},
-        [&](std::int64_t b, std::int64_t e) {
-          Both s;
-          found_sums(b, e, s.found);
-          detail::internal_forces_range(mesh_, geom_, nbh_, iopt, &reference_, b, e, f_int_.data());
-          if (expl && !global) { // the common case, two vertices at a time
-            const detail::StepLengths u = detail::explicit_update_range(
-                mesh_.points.data(), prev_.data(), f_int_.data(), f_ext_.data(), c, opt_.alpha,
-                opt_.beta, mstep, b, e, next_.data());
-            s.moved.a = u.sum;
-            s.moved.b = u.max;
-            return s;
-          }
-          for (auto i = static_cast<std::size_t>(b); i < static_cast<std::size_t>(e); ++i) {
-            const Vec3d& p = mesh_.points[i];
-            const Vec3d nx = expl ? Vec3d(p + (1 - c) * (p - prev_[i]) + force_of(i))
-                                  : Vec3d(((3 - gamma) * p - prev_[i] + force_of(i)) * inv_2mg);
-            const double l = clamp_step(i, nx, next_[i]);
-            s.moved.a += l;
-            s.moved.b = std::max(s.moved.b, l);
-          }
-          return s;
-        },
-        [](Both x, const Both& y) {
-          x.found.a += y.found.a;
-          x.found.count += y.found.count;
-          x.moved.a += y.moved.a;
-          x.moved.b = std::max(x.moved.b, y.moved.b);
-          return x;
-        },
-        affinity_.get());
+  if (one_region) {
+    // stepped above
+  } else if (!semi) {
+    const Both both = parallel_reduce(0, ni, kSweep, Both{}, sweep, merge, affinity_.get());
     found = both.found;
     moved = both.moved;
     prev_.swap(mesh_.points); // prev_ = the positions of this iteration

@@ -9,13 +9,16 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
 #include <fstream>
 #include <numeric>
+#include <stdexcept>
 #include <string>
 #include <thread>
+#include <vector>
 
 using namespace anatomesh;
 namespace fs = std::filesystem;
@@ -118,6 +121,68 @@ TEST(Parallel, AffinityKeepsTheFixedChunks) {
     const double plain = chunked_sine_sum();
     EXPECT_EQ(plain, chunked_sine_sum(&affinity));
     EXPECT_EQ(plain, chunked_sine_sum(&affinity));
+  }
+  set_threads(0);
+}
+
+// parallel_phases: every fixed chunk once per pass, and no chunk of a pass starts before every
+// chunk of the previous pass has finished (the barrier), for any thread count, also with more
+// threads than chunks and than cores.
+TEST(Parallel, PhasesRunEveryChunkOncePerPassAfterThePreviousPass) {
+  constexpr int kPhases = 3;
+  for (const int threads : {1, 2, 3, 8}) {
+    set_threads(threads);
+    for (const std::int64_t n :
+         {std::int64_t{1000}, std::int64_t{77}, std::int64_t{128}, std::int64_t{5000}}) {
+      const std::int64_t chunks = (n + 127) / 128;
+      std::vector<std::atomic<int>> seen(static_cast<std::size_t>(kPhases * n));
+      std::array<std::atomic<std::int64_t>, kPhases> finished{};
+      std::atomic<int> bad_bounds{0}, early{0};
+      parallel_phases(0, n, 128, kPhases, [&](int phase, std::int64_t b, std::int64_t e) {
+        if (b % 128 != 0 || e != std::min(b + 128, n)) ++bad_bounds;
+        if (phase > 0 && finished[static_cast<std::size_t>(phase - 1)].load() != chunks) ++early;
+        // long enough that a missing barrier would let the other thread start the next pass
+        std::this_thread::sleep_for(std::chrono::microseconds(50));
+        for (auto i = b; i < e; ++i)
+          ++seen[static_cast<std::size_t>(phase * n + i)];
+        ++finished[static_cast<std::size_t>(phase)];
+      });
+      EXPECT_EQ(bad_bounds.load(), 0) << threads << " threads, n " << n;
+      EXPECT_EQ(early.load(), 0) << threads << " threads, n " << n;
+      for (std::int64_t k = 0; k < kPhases * n; ++k)
+        ASSERT_EQ(seen[static_cast<std::size_t>(k)].load(), 1)
+            << "pass " << k / n << ", item " << k % n << ", " << threads << " threads";
+    }
+  }
+  // nothing to do: no call at all
+  int calls = 0;
+  parallel_phases(5, 5, 128, 2, [&](int, std::int64_t, std::int64_t) { ++calls; });
+  parallel_phases(0, 10, 128, 0, [&](int, std::int64_t, std::int64_t) { ++calls; });
+  EXPECT_EQ(calls, 0);
+  set_threads(0);
+}
+
+// A pass never waits for a share that no running thread has claimed: called inside a
+// parallel_for whose threads are all busy, each call finishes on the thread that made it.
+// An exception from the body reaches the caller (after the region has ended), and no pass
+// waits forever for the chunk that threw.
+TEST(Parallel, PhasesFinishWhenNestedAndPassOnExceptions) {
+  set_threads(2);
+  std::atomic<std::int64_t> items{0};
+  parallel_for(0, 6, 1, [&](std::int64_t, std::int64_t) {
+    parallel_phases(0, 1000, 64, 2, [&](int, std::int64_t b, std::int64_t e) { items += e - b; });
+  });
+  EXPECT_EQ(items.load(), 6 * 2 * 1000);
+  for (const int threads : {1, 2}) {
+    set_threads(threads);
+    std::atomic<int> ran{0};
+    EXPECT_THROW(parallel_phases(0, 1000, 100, 2,
+                                 [&](int phase, std::int64_t b, std::int64_t) {
+                                   ++ran;
+                                   if (phase == 0 && b == 300) throw std::runtime_error("chunk 3");
+                                 }),
+                 std::runtime_error);
+    EXPECT_LE(ran.load(), 10) << "no chunk of pass 1 runs after pass 0 failed";
   }
   set_threads(0);
 }

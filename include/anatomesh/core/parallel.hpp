@@ -42,6 +42,17 @@ void parallel_for(std::int64_t begin, std::int64_t end, std::int64_t grain,
                   const std::function<void(std::int64_t, std::int64_t)>& body,
                   ParallelAffinity* affinity = nullptr);
 
+/// Runs `phases` passes over the same fixed chunks of `grain` items in one parallel region:
+/// `body(phase, chunk_begin, chunk_end)` for every chunk of pass 0, then (after a barrier: every
+/// chunk of a pass is finished before any chunk of the next starts) pass 1, and so on. Each
+/// thread owns a contiguous share of the chunks and runs it front to back in every pass, so
+/// the items a thread wrote in one pass are the ones it reads in the next; a thread that has
+/// finished its share takes chunks from the back of another's. One fork and one join for all
+/// passes instead of one per pass. Same determinism as parallel_for: the chunks do not depend
+/// on the thread count. `body` must be safe to run concurrently on disjoint chunks of a pass.
+void parallel_phases(std::int64_t begin, std::int64_t end, std::int64_t grain, int phases,
+                     const std::function<void(int, std::int64_t, std::int64_t)>& body);
+
 /// Maps each fixed chunk to a value with `map(chunk_begin, chunk_end)` and returns the values in
 /// chunk order, so that the caller can merge them deterministically.
 template <class T, class Map>

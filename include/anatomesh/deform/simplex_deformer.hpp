@@ -24,15 +24,18 @@
 ///
 /// Cost per iteration: O(V·(1 + |Q_s|)) for geometry and internal forces plus the external force
 /// (a line scan: O(V·range/step) trilinear samples at most, fewer where the gradient search's
-/// masks prune lines far from any edge). An explicit or implicit-damping step is three parallel
-/// sweeps over the vertices: geometry, external force, and one sweep that computes the internal
-/// force of a chunk and at once its update into a second position buffer (swapped in at the end,
-/// so every vertex still sees its neighbours' old positions: synchronous). bench/deform_bench
-/// BM_Phases gives the split on the 256³ ellipsoid; at 9.68k vertices, one thread, about half of
-/// a step is the search (memory-bound: its trilinear reads of the 200 MB gradient field), a
-/// quarter the geometry, an eighth the internal forces. Every pass runs in parallel over fixed
-/// chunks (parallel_for / parallel_reduce), all buffers are allocated once, and the sums of the
-/// trace are reduced in chunk order, so the result is bit-identical for any thread count.
+/// masks prune lines far from any edge). An explicit or implicit-damping step with a per-vertex
+/// force (the gradient search) is two passes over fixed chunks of 128 vertices: geometry and
+/// external force, chunk by chunk; then one pass that computes the internal force of a chunk and
+/// at once its update into a second position buffer (swapped in at the end, so every vertex
+/// still sees its neighbours' old positions: synchronous). Outside global stages both passes run
+/// in one parallel region (parallel_phases: one fork and join per step, a barrier between the
+/// passes, each thread on the same chunks in both); a global stage fits its transform between
+/// them, serially. bench/deform_bench BM_Phases gives the split on the 256³ ellipsoid; at 9.68k
+/// vertices, one thread, about half of a step is the search (memory-bound: its trilinear reads
+/// of the 200 MB gradient field), a quarter the geometry, an eighth the internal forces. The
+/// sums of the trace are reduced in chunk order, so the result is bit-identical for any thread
+/// count.
 ///
 /// Vertex numbering: the deformer works on a copy of the mesh whose vertices are sorted along
 /// the slowest memory axis of the force's image grid (ExternalForce::grid(); without one, the
