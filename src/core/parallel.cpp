@@ -13,6 +13,7 @@
 #include <exception>
 #include <memory>
 #include <mutex>
+#include <thread>
 #include <vector>
 
 namespace anatomesh {
@@ -169,12 +170,21 @@ void parallel_phases(std::int64_t begin, std::int64_t end, std::int64_t grain, i
           ++did;
         }
       }
+      // after the last pass no barrier: every chunk has been claimed, and the region's join
+      // waits for the threads that run them
+      if (ph + 1 == phases) break;
       Counter& d = done[static_cast<std::size_t>(ph)];
       d.v.fetch_add(did, std::memory_order_acq_rel);
-      while (d.v.load(std::memory_order_acquire) < chunks) {
+      // spin (a pass's wait is microseconds), then yield: with more threads than cores the
+      // thread being waited for may need this core
+      for (int spins = 0; d.v.load(std::memory_order_acquire) < chunks; ++spins) {
+        if (spins < 4096) {
 #if defined(__x86_64__) || defined(__i386__)
-        __builtin_ia32_pause();
+          __builtin_ia32_pause();
 #endif
+        } else {
+          std::this_thread::yield();
+        }
       }
     }
   };
