@@ -129,6 +129,11 @@ void parallel_phases(std::int64_t begin, std::int64_t end, std::int64_t grain, i
     body(phase, b, std::min(end, b + grain));
   };
   const int nt = thread_count();
+  if (chunks > std::int64_t{0xffffffff}) { // beyond a share's 32-bit ends: one region per pass
+    for (int ph = 0; ph < phases; ++ph)
+      parallel_for(begin, end, grain, [&](std::int64_t b, std::int64_t e) { body(ph, b, e); });
+    return;
+  }
   if (nt <= 1 || chunks == 1) {
     for (int ph = 0; ph < phases; ++ph)
       for (std::int64_t c = 0; c < chunks; ++c)
@@ -177,8 +182,9 @@ void parallel_phases(std::int64_t begin, std::int64_t end, std::int64_t grain, i
       d.v.fetch_add(did, std::memory_order_acq_rel);
       // spin (a pass's wait is microseconds), then yield: with more threads than cores the
       // thread being waited for may need this core
-      for (int spins = 0; d.v.load(std::memory_order_acquire) < chunks; ++spins) {
+      for (int spins = 0; d.v.load(std::memory_order_acquire) < chunks;) {
         if (spins < 4096) {
+          ++spins;
 #if defined(__x86_64__) || defined(__i386__)
           __builtin_ia32_pause();
 #endif

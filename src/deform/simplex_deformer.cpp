@@ -355,8 +355,6 @@ DeformIteration SimplexDeformer::step() {
       both = merge(both, part);
     found = both.found;
     moved = both.moved;
-    prev_.swap(mesh_.points); // prev_ = the positions of this iteration
-    mesh_.points.swap(next_); // points = the new ones; next_ is scratch again
   } else {
     if (per_vertex) {
       parallel_for(0, ni, kSweep, geometry_and_search, affinity_.get());
@@ -392,12 +390,12 @@ DeformIteration SimplexDeformer::step() {
   }
   T = rec.transform;
 
-  if (one_region) {
-    // stepped above
-  } else if (!semi) {
-    const Both both = parallel_reduce(0, ni, kSweep, Both{}, sweep, merge, affinity_.get());
-    found = both.found;
-    moved = both.moved;
+  if (!semi) {
+    if (!one_region) {
+      const Both both = parallel_reduce(0, ni, kSweep, Both{}, sweep, merge, affinity_.get());
+      found = both.found;
+      moved = both.moved;
+    }
     prev_.swap(mesh_.points); // prev_ = the positions of this iteration
     mesh_.points.swap(next_); // points = the new ones; next_ is scratch again
   } else {

@@ -111,7 +111,8 @@ public:
   /// Runs the whole schedule; returns true when the final stage converged.
   bool run(Progress& progress = Progress::none());
 
-  /// The current mesh, numbered as the mesh given to the constructor.
+  /// The current mesh, numbered as the mesh given to the constructor (its positions are copied
+  /// from the working copy on the first call after a step; not to be called while step() runs).
   const SimplexMesh& mesh() const;
   const std::vector<DeformIteration>& trace() const { return trace_; }
   int iterations_done() const { return static_cast<int>(trace_.size()); }
