@@ -431,9 +431,9 @@ nlohmann::json enclosed_volume(const TriMesh& mesh, const MeshTopology& topo) {
   return mesh_volume(mesh);
 }
 
-std::string volume_text(const nlohmann::json& volume_mm3) {
+std::string volume_text(const nlohmann::json& volume_mm3, std::string_view unit) {
   return volume_mm3.is_null() ? std::string("undefined")
-                              : fmt::format("{:.6g} mm3", volume_mm3.get<double>());
+                              : fmt::format("{:.6g} {}", volume_mm3.get<double>(), unit);
 }
 
 nlohmann::json slice_view_metrics(const report::SliceView& view, const ImageGeometry& g) {

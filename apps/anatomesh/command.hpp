@@ -76,6 +76,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace anatomesh::report {
@@ -264,8 +265,8 @@ Vec3d parse_world_point(const Context& ctx, const std::string& text, const Image
 /// where the mesh is closed and oriented (`topo` is its topology), null otherwise: over an open
 /// surface the sum depends on where the origin lies.
 nlohmann::json enclosed_volume(const TriMesh& mesh, const MeshTopology& topo);
-/// "V mm3", or "undefined" for a null enclosed_volume.
-std::string volume_text(const nlohmann::json& volume_mm3);
+/// "V mm3" (or another spelling of the unit), or "undefined" for a null enclosed_volume.
+std::string volume_text(const nlohmann::json& volume_mm3, std::string_view unit = "mm3");
 
 /// Runs the CLI (what main does): returns the process exit code.
 int run_main(int argc, char** argv);

@@ -124,27 +124,22 @@ void parallel_phases(std::int64_t begin, std::int64_t end, std::int64_t grain, i
   if (end <= begin || phases <= 0) return;
   if (grain < 1) grain = 1;
   const std::int64_t chunks = (end - begin + grain - 1) / grain;
-  const auto run_chunk = [&](int phase, std::int64_t c) {
-    const std::int64_t b = begin + c * grain;
-    body(phase, b, std::min(end, b + grain));
-  };
   const int nt = thread_count();
-  if (chunks > std::int64_t{0xffffffff}) { // beyond a share's 32-bit ends: one region per pass
+  // serial, a single chunk, or more chunks than a share's 32-bit ends hold: one loop per pass
+  if (nt <= 1 || chunks == 1 || chunks > std::int64_t{0xffffffff}) {
     for (int ph = 0; ph < phases; ++ph)
       parallel_for(begin, end, grain, [&](std::int64_t b, std::int64_t e) { body(ph, b, e); });
     return;
   }
-  if (nt <= 1 || chunks == 1) {
-    for (int ph = 0; ph < phases; ++ph)
-      for (std::int64_t c = 0; c < chunks; ++c)
-        run_chunk(ph, c);
-    return;
-  }
+  const auto run_chunk = [&](int phase, std::int64_t c) {
+    const std::int64_t b = begin + c * grain;
+    body(phase, b, std::min(end, b + grain));
+  };
   const int P = static_cast<int>(std::min<std::int64_t>(nt, chunks));
-  // per pass: the shares and the count of finished chunks (separate, so no pass resets what
-  // a late thread of the previous one still reads)
+  // per pass: the shares and (for the barriers, all passes but the last) the count of finished
+  // chunks; separate, so no pass resets what a late thread of the previous one still reads
   std::vector<Share> shares(static_cast<std::size_t>(phases) * static_cast<std::size_t>(P));
-  std::vector<Counter> done(static_cast<std::size_t>(phases));
+  std::vector<Counter> done(static_cast<std::size_t>(phases - 1));
   for (int ph = 0; ph < phases; ++ph)
     for (int t = 0; t < P; ++t)
       shares[static_cast<std::size_t>(ph * P + t)].reset(

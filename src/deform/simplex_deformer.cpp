@@ -2,6 +2,7 @@
 
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/parallel.hpp"
+#include "anatomesh/mesh/measures.hpp"
 #include "deform/detail/internal_forces.hpp"
 #include "deform/detail/simd2.hpp"
 
@@ -10,7 +11,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <string>
 
 namespace anatomesh {
@@ -54,16 +54,11 @@ Vec3d locality_axis(const SimplexMesh& mesh, const ImageGeometry* grid) {
   if (grid != nullptr)
     for (int a = 2; a >= 0; --a)
       if (grid->size[static_cast<std::size_t>(a)] > 1) return grid->direction.col(a);
-  Vec3d lo = Vec3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
-  for (const Vec3d& p : mesh.points)
-    if (p.allFinite()) {
-      lo = lo.cwiseMin(p);
-      hi = hi.cwiseMax(p);
-    }
+  const Bounds b = point_bounds(mesh.points);
+  if (b.empty) return Vec3d::UnitZ(); // no finite point
   Vec3d axis = Vec3d::Zero();
-  if (!(hi[0] >= lo[0])) return Vec3d::UnitZ(); // no finite point
   Eigen::Index longest = 0;
-  (hi - lo).maxCoeff(&longest);
+  (b.max - b.min).maxCoeff(&longest);
   axis[longest] = 1.0;
   return axis;
 }

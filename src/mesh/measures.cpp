@@ -271,8 +271,12 @@ double mesh_volume(const TriMesh& mesh) {
 }
 
 Bounds mesh_bounds(const TriMesh& mesh) {
+  return point_bounds(mesh.points);
+}
+
+Bounds point_bounds(std::span<const Vec3d> points) {
   Bounds b;
-  for (const auto& p : mesh.points) {
+  for (const auto& p : points) {
     if (!p.allFinite()) continue;
     if (b.empty) {
       b.min = b.max = p;

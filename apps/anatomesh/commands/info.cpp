@@ -213,10 +213,8 @@ private:
         std::cout << fmt::format("  bounds:      [{:.4g} {:.4g} {:.4g}] .. [{:.4g} {:.4g} {:.4g}] mm (LPS)\n",
                                  b.min[0], b.min[1], b.min[2], b.max[0], b.max[1], b.max[2]);
       std::cout << fmt::format("  area:        {:.6g} mm^2\n", area);
-      if (volume.is_null())
-        std::cout << "  volume:      undefined (the mesh is not closed and oriented)\n";
-      else
-        std::cout << fmt::format("  volume:      {:.6g} mm^3\n", volume.get<double>());
+      std::cout << "  volume:      " << volume_text(volume, "mm^3")
+                << (volume.is_null() ? " (the mesh is not closed and oriented)" : "") << "\n";
       std::cout << fmt::format("  components:  {}\n", topo.components);
       std::cout << fmt::format("  boundary:    {} edges, {} loops\n", topo.boundary_edges,
                                topo.boundary_loops);

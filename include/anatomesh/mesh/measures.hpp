@@ -34,6 +34,7 @@
 #include "anatomesh/mesh/trimesh.hpp"
 
 #include <cstdint>
+#include <span>
 
 namespace anatomesh {
 
@@ -67,6 +68,8 @@ struct Bounds {
   Vec3d min{0, 0, 0}, max{0, 0, 0};
   bool empty = true;
 };
+/// Axis-aligned bounds of the finite points, mm; `empty` when there is none.
+Bounds point_bounds(std::span<const Vec3d> points);
 /// Axis-aligned bounds of all finite points (referenced or not), mm; `empty` when there is none.
 Bounds mesh_bounds(const TriMesh& mesh);
 
