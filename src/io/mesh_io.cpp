@@ -1,5 +1,6 @@
-// Mesh I/O: dispatch by extension, the VTK-backed formats (.vtp, .vtk, .stl, .ply, .obj reading),
-// VTK error capture, TriMesh ↔ vtkPolyData, coordinate-system tags (3D Slicer's "SPACE=...").
+// Mesh I/O: dispatch by extension (and FreeSurfer names and magic), the VTK-backed formats (.vtp,
+// .vtk, .stl) after our checks, the memory parsers of the others, VTK error capture,
+// TriMesh ↔ vtkPolyData, coordinate-system tags (3D Slicer's "SPACE=...").
 #include "anatomesh/io/mesh_io.hpp"
 
 #include "anatomesh/core/error.hpp"
@@ -18,10 +19,8 @@
 #include <vtkIntArray.h>
 #include <vtkLogger.h>
 #include <vtkNew.h>
-#include <vtkOBJReader.h>
 #include <vtkObjectFactory.h>
 #include <vtkOutputWindow.h>
-#include <vtkPLYReader.h>
 #include <vtkPointData.h>
 #include <vtkPoints.h>
 #include <vtkPolyData.h>
@@ -321,7 +320,82 @@ std::string lower_extension(const fs::path& p) {
   return e;
 }
 
-constexpr const char* kKnown = ".vtp .vtk .stl .ply .obj .off";
+constexpr const char* kKnown = ".vtp .vtk .stl .ply .obj .off .gii, FreeSurfer surfaces";
+constexpr const char* kWritable = ".vtp .vtk .stl .ply .obj .off";
+
+bool is_writable_extension(const std::string& e) {
+  return e == ".vtp" || e == ".vtk" || e == ".stl" || e == ".ply" || e == ".obj" || e == ".off";
+}
+
+/// FreeSurfer surface names: lh.* / rh.* (with an extension no other format claims) or the
+/// surface suffixes.
+bool is_freesurfer_name(const fs::path& p, const std::string& ext) {
+  for (const char* e : {".white", ".pial", ".inflated", ".sphere", ".orig", ".smoothwm", ".fsb"})
+    if (ext == e) return true;
+  const std::string name = p.filename().string();
+  if (name.rfind("lh.", 0) != 0 && name.rfind("rh.", 0) != 0) return false;
+  for (const char* e : {".gz", ".nii", ".mgz", ".mgh", ".nrrd", ".nhdr", ".mha", ".mhd", ".png",
+                        ".tif", ".tiff", ".dcm", ".inr", ".json", ".txt", ".csv", ".label",
+                        ".annot", ".gii"})
+    if (ext == e) return false;
+  return !is_writable_extension(ext);
+}
+
+std::string read_all(const fs::path& path, std::uintmax_t size) {
+  std::ifstream in(path, std::ios::binary);
+  std::string s(static_cast<std::size_t>(size), '\0');
+  in.read(s.data(), static_cast<std::streamsize>(size));
+  if (static_cast<std::uintmax_t>(in.gcount()) != size)
+    throw IoError("cannot read " + quoted(path) + " (changed while reading?)");
+  return s;
+}
+
+/// The part of a .vtp file before its <AppendedData> (all of a file without one).
+std::string read_vtp_head(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::string head;
+  constexpr std::size_t chunk = 1 << 22;
+  while (in) {
+    const std::size_t old = head.size();
+    head.resize(old + chunk);
+    in.read(head.data() + old, static_cast<std::streamsize>(chunk));
+    head.resize(old + static_cast<std::size_t>(in.gcount()));
+    const auto at = head.find("<AppendedData", old > 16 ? old - 16 : 0);
+    if (at != std::string::npos) {
+      head.resize(at);
+      break;
+    }
+  }
+  return head;
+}
+
+/// ExternalFileBinary data of a GIFTI file: a relative name inside the header's folder.
+detail::ExternalReader gifti_external(const fs::path& header) {
+  return [header](const std::string& file, std::uint64_t offset, std::uint64_t bytes) {
+    const fs::path rel(file);
+    const std::string what = quoted(header) + ": ExternalFileName '" + file.substr(0, 200) + "'";
+    if (file.empty()) throw FormatError(what + " is empty");
+    if (rel.is_absolute() || rel.has_root_name() || rel.has_root_directory())
+      throw FormatError(what + " is an absolute path (only names relative to the header's "
+                        "folder are followed)");
+    for (const auto& part : rel)
+      if (part == "..") throw FormatError(what + " leaves the header's folder ('..')");
+    const fs::path data = header.parent_path() / rel;
+    std::error_code ec;
+    const auto size = fs::file_size(data, ec);
+    if (ec) throw IoError(what + ": cannot read " + quoted(data));
+    if (offset > size || size - offset < bytes)
+      throw FormatError(what + ": " + std::to_string(bytes) + " bytes at offset " +
+                        std::to_string(offset) + " needed, the file has " + std::to_string(size));
+    std::ifstream in(data, std::ios::binary);
+    in.seekg(static_cast<std::streamoff>(offset));
+    std::string out(static_cast<std::size_t>(bytes), '\0');
+    in.read(out.data(), static_cast<std::streamsize>(bytes));
+    if (static_cast<std::uint64_t>(in.gcount()) != bytes)
+      throw IoError(what + ": cannot read " + quoted(data));
+    return out;
+  };
+}
 
 std::string read_prefix(const fs::path& path, std::size_t n) {
   std::ifstream in(path, std::ios::binary);
@@ -351,7 +425,8 @@ template <class Reader> void run_reader(Reader* r, const fs::path& path, const c
 
 // ---- readers ----------------------------------------------------------------------------------
 
-detail::RawMesh read_vtp(const fs::path& path) {
+detail::RawMesh read_vtp(const fs::path& path, std::uintmax_t size) {
+  detail::check_vtp_counts(read_vtp_head(path), size, path.string());
   vtkNew<vtkXMLPolyDataReader> r;
   {
     VtkErrors quiet(r);
@@ -369,10 +444,10 @@ detail::RawMesh read_vtp(const fs::path& path) {
   return raw;
 }
 
-detail::RawMesh read_vtk_legacy(const fs::path& path) {
+detail::RawMesh read_vtk_legacy(const fs::path& path, std::uintmax_t size) {
   vtkNew<vtkPolyDataReader> r;
   r->SetFileName(path.c_str());
-  const std::string title = detail::check_vtk_legacy(path);
+  const std::string title = detail::check_vtk_legacy(read_all(path, size), path.string());
   r->ReadAllScalarsOn();
   r->ReadAllVectorsOn();
   r->ReadAllNormalsOn();
@@ -417,121 +492,6 @@ detail::RawMesh read_stl(const fs::path& path, std::uintmax_t size) {
   return raw;
 }
 
-/// PLY header as far as we need it to check the body's size before vtkPLYReader (which does
-/// not notice truncation) reads it.
-struct PlyHeader {
-  std::string format;
-  std::size_t header_bytes = 0;
-  std::int64_t vertices = 0, faces = 0, other_elements = 0;
-  std::int64_t vertex_bytes = 0; ///< size of one vertex (binary), −1 when it has a list
-  std::int64_t min_face_bytes = 0;
-  std::optional<CoordinateSystem> declared;
-};
-
-std::int64_t ply_type_size(const std::string& t) {
-  if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
-  if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
-  if (t == "int" || t == "uint" || t == "float" || t == "int32" || t == "uint32" ||
-      t == "float32")
-    return 4;
-  if (t == "double" || t == "float64") return 8;
-  return -1;
-}
-
-PlyHeader parse_ply_header(const fs::path& path) {
-  const std::string head = read_prefix(path, 1 << 16);
-  if (head.rfind("ply", 0) != 0 || head.size() < 4 || (head[3] != '\n' && head[3] != '\r'))
-    throw FormatError(quoted(path) + ": not a PLY file (wrong magic, expected 'ply')");
-  const auto end = head.find("end_header");
-  if (end == std::string::npos)
-    throw FormatError(quoted(path) + ": PLY header has no 'end_header'");
-  PlyHeader h;
-  h.header_bytes = head.find('\n', end);
-  h.header_bytes = h.header_bytes == std::string::npos ? head.size() : h.header_bytes + 1;
-  std::istringstream in(head.substr(0, end));
-  std::string line, current;
-  while (std::getline(in, line)) {
-    std::istringstream ls(line);
-    std::string key;
-    ls >> key;
-    if (key == "format") {
-      ls >> h.format;
-    } else if (key == "comment" || key == "obj_info") {
-      if (!h.declared) h.declared = detail::find_space_tag(line);
-    } else if (key == "element") {
-      std::int64_t n = -1;
-      ls >> current >> n;
-      if (n < 0) throw FormatError(quoted(path) + ": bad PLY element line '" + line + "'");
-      if (current == "vertex") h.vertices = n;
-      else if (current == "face") h.faces = n;
-      else h.other_elements += n;
-    } else if (key == "property") {
-      std::string type;
-      ls >> type;
-      if (type == "list") {
-        std::string count_type, item_type;
-        ls >> count_type >> item_type;
-        if (current == "vertex") h.vertex_bytes = -1;
-        if (current == "face")
-          h.min_face_bytes += ply_type_size(count_type) + 3 * ply_type_size(item_type);
-      } else {
-        const auto s = ply_type_size(type);
-        if (s < 0) throw FormatError(quoted(path) + ": unknown PLY property type '" + type + "'");
-        if (current == "vertex" && h.vertex_bytes >= 0) h.vertex_bytes += s;
-        if (current == "face") h.min_face_bytes += s;
-      }
-    }
-  }
-  if (h.format != "ascii" && h.format != "binary_little_endian" && h.format != "binary_big_endian")
-    throw FormatError(quoted(path) + ": unknown PLY format '" + h.format + "'");
-  return h;
-}
-
-detail::RawMesh read_ply(const fs::path& path, std::uintmax_t size) {
-  const PlyHeader h = parse_ply_header(path);
-  const auto body = static_cast<std::int64_t>(size) - static_cast<std::int64_t>(h.header_bytes);
-  if (h.format == "ascii") {
-    // At least one non-blank line per element.
-    std::ifstream in(path, std::ios::binary);
-    in.seekg(static_cast<std::streamoff>(h.header_bytes));
-    std::string line;
-    std::int64_t lines = 0;
-    while (std::getline(in, line))
-      if (line.find_first_not_of(" \t\r") != std::string::npos) ++lines;
-    if (lines < h.vertices + h.faces + h.other_elements)
-      throw FormatError(quoted(path) + ": truncated ASCII PLY file (" + std::to_string(lines) +
-                        " element lines for " +
-                        std::to_string(h.vertices + h.faces + h.other_elements) + " elements)");
-  } else if (h.vertex_bytes >= 0) {
-    const std::int64_t need = h.vertices * h.vertex_bytes + h.faces * h.min_face_bytes;
-    if (body < need)
-      throw FormatError(quoted(path) + ": truncated binary PLY file (" + std::to_string(body) +
-                        " bytes of data, at least " + std::to_string(need) + " needed)");
-  }
-  vtkNew<vtkPLYReader> r;
-  r->SetFileName(path.c_str());
-  run_reader(r.Get(), path, "PLY");
-  vtkPolyData* pd = r->GetOutput();
-  if (pd->GetNumberOfPoints() != h.vertices)
-    throw FormatError(quoted(path) + ": corrupt PLY file (" +
-                      std::to_string(pd->GetNumberOfPoints()) + " vertices read, header says " +
-                      std::to_string(h.vertices) + ")");
-  return {from_vtk(pd, path), h.declared};
-}
-
-detail::RawMesh read_obj(const fs::path& path) {
-  const detail::ObjScan scan = detail::scan_obj(path);
-  vtkNew<vtkOBJReader> r;
-  r->SetFileName(path.c_str());
-  run_reader(r.Get(), path, "OBJ");
-  vtkPolyData* pd = r->GetOutput();
-  if (pd->GetNumberOfPoints() < scan.vertices && scan.faces > 0)
-    throw FormatError(quoted(path) + ": corrupt OBJ file (" +
-                      std::to_string(pd->GetNumberOfPoints()) + " vertices read of " +
-                      std::to_string(scan.vertices) + ")");
-  return {from_vtk(pd, path), scan.declared};
-}
-
 // ---- writers ----------------------------------------------------------------------------------
 
 std::string header_text(CoordinateSystem c) {
@@ -548,18 +508,102 @@ template <class Writer> void run_writer(Writer* w, const fs::path& final_path) {
 
 } // namespace
 
-bool is_mesh_path(const fs::path& path) {
+std::optional<MeshFormat> mesh_read_format(const fs::path& path) {
   const std::string e = lower_extension(path);
-  return e == ".vtp" || e == ".vtk" || e == ".stl" || e == ".ply" || e == ".obj" || e == ".off";
+  if (e == ".vtp") return MeshFormat::vtp;
+  if (e == ".vtk") return MeshFormat::vtk;
+  if (e == ".stl") return MeshFormat::stl;
+  if (e == ".ply") return MeshFormat::ply;
+  if (e == ".obj") return MeshFormat::obj;
+  if (e == ".off") return MeshFormat::off;
+  if (e == ".gii") return MeshFormat::gifti;
+  if (is_freesurfer_name(path, e)) return MeshFormat::freesurfer;
+  // Any other name: FreeSurfer's magic decides (its files have no extension).
+  std::error_code ec;
+  if (fs::is_regular_file(path, ec) && detail::has_freesurfer_magic(read_prefix(path, 3)))
+    return MeshFormat::freesurfer;
+  return std::nullopt;
+}
+
+bool is_mesh_path(const fs::path& path) { return mesh_read_format(path).has_value(); }
+
+namespace {
+
+/// Validates the mesh in the file's coordinates and converts it to LPS.
+MeshReadResult finish_read(detail::RawMesh raw, const std::string& name,
+                           const MeshReadOptions& options) {
+  MeshReadResult result;
+  result.coordinates_declared = raw.declared.has_value();
+  result.file_coordinates = raw.declared.value_or(options.assume);
+  result.source_space = std::move(raw.source_space);
+  result.mesh = std::move(raw.mesh);
+  result.mesh.validate(quoted(name));
+  if (result.file_coordinates == CoordinateSystem::RAS) detail::flip_lps_ras(result.mesh);
+  return result;
+}
+
+/// `s` with control characters (from names or values quoted out of a bad file) as blanks.
+std::string one_line(std::string s) {
+  for (auto& c : s)
+    if (static_cast<unsigned char>(c) < 0x20) c = ' ';
+  return s;
+}
+
+bool has_control(const char* s) {
+  for (; *s; ++s)
+    if (static_cast<unsigned char>(*s) < 0x20) return true;
+  return false;
+}
+
+detail::RawMesh parse_dispatch(std::string_view bytes, MeshFormat format, const std::string& name,
+                               const detail::ExternalReader& external);
+
+/// Our parsers, with every message kept to one line whatever the file quoted into it.
+detail::RawMesh parse_own(std::string_view bytes, MeshFormat format, const std::string& name,
+                          const detail::ExternalReader& external) {
+  try {
+    return parse_dispatch(bytes, format, name, external);
+  } catch (const FormatError& e) {
+    if (!has_control(e.what())) throw;
+    throw FormatError(one_line(e.what()));
+  } catch (const TopologyError& e) {
+    if (!has_control(e.what())) throw;
+    throw TopologyError(one_line(e.what()));
+  } catch (const InputError& e) {
+    if (!has_control(e.what())) throw;
+    throw InputError(one_line(e.what()));
+  }
+}
+
+detail::RawMesh parse_dispatch(std::string_view bytes, MeshFormat format, const std::string& name,
+                               const detail::ExternalReader& external) {
+  switch (format) {
+  case MeshFormat::ply: return detail::parse_ply(bytes, name);
+  case MeshFormat::obj: return detail::parse_obj(bytes, name);
+  case MeshFormat::off: return detail::parse_off(bytes, name);
+  case MeshFormat::freesurfer: return detail::parse_freesurfer_surface(bytes, name);
+  case MeshFormat::gifti: return detail::parse_gifti(bytes, name, external);
+  default: break;
+  }
+  throw ParameterError("parse_mesh: " + quoted(name) + ": .vtp, .vtk and .stl are read from files");
+}
+
+} // namespace
+
+MeshReadResult parse_mesh(std::string_view bytes, MeshFormat format, const std::string& name,
+                          const MeshReadOptions& options) {
+  if (bytes.empty()) throw FormatError(quoted(name) + " is empty (0 bytes)");
+  return finish_read(parse_own(bytes, format, name, {}), name, options);
 }
 
 MeshReadResult read_mesh_ex(const fs::path& path, const MeshReadOptions& options) {
   const std::string ext = lower_extension(path);
-  if (!is_mesh_path(path))
-    throw FormatError(quoted(path) + ": unknown mesh extension '" + ext + "' (known: " + kKnown +
-                      ")");
   std::error_code ec;
   const auto status = fs::status(path, ec);
+  const auto format = mesh_read_format(path);
+  if (!format)
+    throw FormatError(quoted(path) + ": unknown mesh extension '" + ext + "' (known: " + kKnown +
+                      ")");
   if (!fs::exists(status)) throw IoError(quoted(path) + " does not exist");
   if (!fs::is_regular_file(status)) throw IoError(quoted(path) + " is not a regular file");
   const auto size = fs::file_size(path, ec);
@@ -572,20 +616,14 @@ MeshReadResult read_mesh_ex(const fs::path& path, const MeshReadOptions& options
   install_silent_output();
 
   detail::RawMesh raw;
-  if (ext == ".vtp") raw = read_vtp(path);
-  else if (ext == ".vtk") raw = read_vtk_legacy(path);
-  else if (ext == ".stl") raw = read_stl(path, size);
-  else if (ext == ".ply") raw = read_ply(path, size);
-  else if (ext == ".obj") raw = read_obj(path);
-  else raw = detail::read_off(path);
-
-  MeshReadResult result;
-  result.coordinates_declared = raw.declared.has_value();
-  result.file_coordinates = raw.declared.value_or(options.assume);
-  result.mesh = std::move(raw.mesh);
-  result.mesh.validate(quoted(path));
-  if (result.file_coordinates == CoordinateSystem::RAS) detail::flip_lps_ras(result.mesh);
-  return result;
+  switch (*format) {
+  case MeshFormat::vtp: raw = read_vtp(path, size); break;
+  case MeshFormat::vtk: raw = read_vtk_legacy(path, size); break;
+  case MeshFormat::stl: raw = read_stl(path, size); break;
+  default:
+    raw = parse_own(read_all(path, size), *format, path.string(), gifti_external(path));
+  }
+  return finish_read(std::move(raw), path.string(), options);
 }
 
 TriMesh read_mesh(const fs::path& path, const MeshReadOptions& options) {
@@ -593,9 +631,12 @@ TriMesh read_mesh(const fs::path& path, const MeshReadOptions& options) {
 }
 
 void check_mesh_output_format(const fs::path& path) {
-  if (!is_mesh_path(path))
-    throw FormatError(quoted(path) + ": unknown mesh extension '" + lower_extension(path) +
-                      "' (known: " + kKnown + ")");
+  const std::string e = lower_extension(path);
+  if (is_writable_extension(e)) return;
+  if (is_mesh_path(path))
+    throw FormatError(quoted(path) + ": FreeSurfer and GIFTI surfaces are read, not written "
+                      "(write: " + kWritable + ")");
+  throw FormatError(quoted(path) + ": unknown mesh extension '" + e + "' (write: " + kWritable + ")");
 }
 
 void write_mesh(const TriMesh& mesh, const fs::path& path, const MeshWriteOptions& options) {

@@ -1,14 +1,13 @@
-// Text mesh formats we read or write ourselves: .off (read and write) and .obj (write, and a
-// validating scan before vtkOBJReader reads it).
+// Text mesh formats we parse ourselves: .off (read and write) and Wavefront .obj (read and
+// write). The parsers work on bytes in memory (see detail/mesh_io_detail.hpp).
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/fs.hpp"
 
 #include "detail/mesh_io_detail.hpp"
+#include "detail/text_scan.hpp"
 
 #include <algorithm>
 #include <bit>
-#include <cctype>
-#include <charconv>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -18,48 +17,24 @@
 namespace anatomesh::detail {
 namespace fs = std::filesystem;
 
+std::size_t add_polygon(TriMesh& mesh, const std::vector<std::int32_t>& poly) {
+  std::size_t added = 0;
+  for (std::size_t k = 2; k < poly.size(); ++k) {
+    const std::int32_t a = poly[0], b = poly[k - 1], c = poly[k];
+    if (a == b || b == c || a == c) continue;
+    mesh.triangles.push_back({a, b, c});
+    ++added;
+  }
+  return added;
+}
+
 namespace {
 
-std::string_view trim(std::string_view s) {
-  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.front()))) s.remove_prefix(1);
-  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.back()))) s.remove_suffix(1);
-  return s;
+std::string at_line(const std::string& name, std::int64_t line_no) {
+  return quoted(name) + ": line " + std::to_string(line_no) + ": ";
 }
 
-/// Splits on blanks.
-std::vector<std::string_view> words(std::string_view s) {
-  std::vector<std::string_view> out;
-  std::size_t i = 0;
-  while (i < s.size()) {
-    while (i < s.size() && std::isspace(static_cast<unsigned char>(s[i]))) ++i;
-    std::size_t j = i;
-    while (j < s.size() && !std::isspace(static_cast<unsigned char>(s[j]))) ++j;
-    if (j > i) out.push_back(s.substr(i, j - i));
-    i = j;
-  }
-  return out;
-}
-
-template <class T> bool parse_number(std::string_view s, T& v) {
-  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
-  const auto r = std::from_chars(s.data(), s.data() + s.size(), v);
-  return r.ec == std::errc() && r.ptr == s.data() + s.size();
-}
-
-void check_text_line(const fs::path& path, std::string_view line, std::int64_t line_no) {
-  for (const char ch : line) {
-    const auto c = static_cast<unsigned char>(ch);
-    if (c < 0x20 && c != '\t' && c != '\r' && c != '\n' && c != '\f' && c != '\v')
-      throw FormatError(quoted(path) + ": binary data on line " + std::to_string(line_no) +
-                        " of a text mesh file");
-  }
-}
-
-std::ifstream open_text(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError("cannot open " + quoted(path));
-  return in;
-}
+std::string clip(std::string_view s) { return std::string(s.substr(0, 20)); }
 
 void append_number(std::string& out, double v) {
   char buf[64];
@@ -82,19 +57,32 @@ const std::vector<float>* vertex_normals(const TriMesh& mesh) {
   return v && v->size() == 3 * mesh.points.size() ? v : nullptr;
 }
 
+/// Three finite coordinates from words 1..3 (InputError for NaN/Inf, FormatError otherwise).
+Vec3d parse_point(const std::vector<std::string_view>& w, std::size_t first, const std::string& where,
+                  const char* expected) {
+  Vec3d p;
+  if (w.size() < first + 3) throw FormatError(where + "expected '" + expected + "'");
+  for (std::size_t k = 0; k < 3; ++k) {
+    if (!parse_number(w[first + k], p[static_cast<Eigen::Index>(k)]))
+      throw FormatError(where + "expected '" + expected + "', found '" + clip(w[first + k]) + "'");
+    if (!std::isfinite(p[static_cast<Eigen::Index>(k)]))
+      throw InputError(where + "coordinate '" + clip(w[first + k]) + "' is not a finite number");
+  }
+  return p;
+}
+
 } // namespace
 
-RawMesh read_off(const fs::path& path) {
-  auto in = open_text(path);
+RawMesh parse_off(std::string_view bytes, const std::string& name) {
+  LineReader lines(bytes);
   RawMesh raw;
-  std::string line;
-  std::int64_t line_no = 0;
   // Next non-blank line with '#' comments removed (comments are scanned for the SPACE tag).
   auto next = [&](std::string_view what) -> std::vector<std::string_view> {
-    while (std::getline(in, line)) {
-      ++line_no;
-      check_text_line(path, line, line_no);
-      std::string_view s = line;
+    std::string_view s;
+    while (lines.next(s)) {
+      if (has_binary(s))
+        throw FormatError(quoted(name) + ": binary data on line " +
+                          std::to_string(lines.line_no()) + " of a text mesh file");
       if (const auto hash = s.find('#'); hash != std::string_view::npos) {
         if (!raw.declared) raw.declared = find_space_tag(s.substr(hash));
         s = s.substr(0, hash);
@@ -102,36 +90,30 @@ RawMesh read_off(const fs::path& path) {
       auto w = words(s);
       if (!w.empty()) return w;
     }
-    throw FormatError(quoted(path) + ": truncated OFF file (end of file while reading " +
+    throw FormatError(quoted(name) + ": truncated OFF file (end of file while reading " +
                       std::string(what) + ")");
   };
   auto head = next("the OFF header");
   if (head[0] != "OFF")
-    throw FormatError(quoted(path) + ": not an OFF file (first word '" +
-                      std::string(head[0].substr(0, 20)) + "', expected 'OFF')");
+    throw FormatError(quoted(name) + ": not an OFF file (first word '" + clip(head[0]) +
+                      "', expected 'OFF')");
   head.erase(head.begin());
   if (head.empty()) head = next("the vertex and face counts");
   std::int64_t nv = -1, nf = -1;
   if (head.size() < 2 || !parse_number(head[0], nv) || !parse_number(head[1], nf) || nv < 0 ||
       nf < 0)
-    throw FormatError(quoted(path) + ": bad OFF counts line (expected 'vertices faces edges')");
+    throw FormatError(quoted(name) + ": line " + std::to_string(lines.line_no()) +
+                      ": bad OFF counts line (expected 'vertices faces edges')");
   // Each vertex needs at least 6 bytes ("0 0 0\n"), each face 8: refuse absurd counts early.
-  std::error_code ec;
-  const auto size = static_cast<std::int64_t>(fs::file_size(path, ec));
-  if (nv > std::numeric_limits<std::int32_t>::max() || nf > std::numeric_limits<std::int32_t>::max() ||
-      nv * 6 + nf * 8 > size + 16)
-    throw FormatError(quoted(path) + ": OFF header declares " + std::to_string(nv) +
+  const auto size = static_cast<std::int64_t>(bytes.size());
+  if (nv > kMaxMeshElements || nf > kMaxMeshElements || nv * 6 + nf * 8 > size + 16)
+    throw FormatError(quoted(name) + ": OFF header declares " + std::to_string(nv) +
                       " vertices and " + std::to_string(nf) + " faces, more than the " +
                       std::to_string(size) + "-byte file can hold (truncated?)");
   raw.mesh.points.reserve(static_cast<std::size_t>(nv));
   for (std::int64_t i = 0; i < nv; ++i) {
     const auto w = next("vertices");
-    Vec3d p;
-    if (w.size() < 3 || !parse_number(w[0], p.x()) || !parse_number(w[1], p.y()) ||
-        !parse_number(w[2], p.z()))
-      throw FormatError(quoted(path) + ": line " + std::to_string(line_no) +
-                        ": expected three vertex coordinates");
-    raw.mesh.points.push_back(p);
+    raw.mesh.points.push_back(parse_point(w, 0, at_line(name, lines.line_no()), "x y z"));
   }
   raw.mesh.triangles.reserve(static_cast<std::size_t>(nf));
   std::vector<std::int32_t> poly;
@@ -139,99 +121,167 @@ RawMesh read_off(const fs::path& path) {
     const auto w = next("faces");
     std::int64_t n = 0;
     if (!parse_number(w[0], n) || n < 1 || static_cast<std::int64_t>(w.size()) < 1 + n)
-      throw FormatError(quoted(path) + ": line " + std::to_string(line_no) +
-                        ": expected 'n i1 ... in' for a face");
+      throw FormatError(at_line(name, lines.line_no()) + "expected 'n i1 ... in' for a face");
     poly.clear();
     for (std::int64_t k = 1; k <= n; ++k) {
       std::int64_t id = -1;
       if (!parse_number(w[static_cast<std::size_t>(k)], id))
-        throw FormatError(quoted(path) + ": line " + std::to_string(line_no) +
-                          ": face index is not an integer");
+        throw FormatError(at_line(name, lines.line_no()) + "face index is not an integer");
       if (id < 0 || id >= nv)
-        throw TopologyError(quoted(path) + ": line " + std::to_string(line_no) +
-                            ": face index " + std::to_string(id) + " outside [0, " +
-                            std::to_string(nv - 1) + "]");
+        throw TopologyError(at_line(name, lines.line_no()) + "face index " + std::to_string(id) +
+                            " outside [0, " + std::to_string(nv - 1) + "]");
       poly.push_back(static_cast<std::int32_t>(id));
     }
-    for (std::size_t k = 2; k < poly.size(); ++k)
-      raw.mesh.triangles.push_back({poly[0], poly[k - 1], poly[k]});
+    add_polygon(raw.mesh, poly);
   }
   return raw;
 }
 
-ObjScan scan_obj(const fs::path& path) {
-  auto in = open_text(path);
-  ObjScan scan;
-  std::string line;
-  std::int64_t line_no = 0;
-  std::int64_t max_positive = 0; // largest 1-based positive index seen
-  std::int64_t max_positive_line = 0;
-  while (std::getline(in, line)) {
-    ++line_no;
-    check_text_line(path, line, line_no);
-    std::string_view s = trim(line);
+namespace {
+
+/// One corner of an OBJ face: 0-based vertex, texture and normal indices (−1: none).
+struct ObjCorner {
+  std::int64_t v = -1, t = -1, n = -1;
+};
+
+/// Parses "v", "v/t", "v//n" or "v/t/n"; negative indices are relative to the counts so far.
+ObjCorner parse_corner(std::string_view tok, std::int64_t nv, std::int64_t nt, std::int64_t nn,
+                       const std::string& where) {
+  std::string_view part[3];
+  int parts = 0;
+  for (std::size_t b = 0; parts < 3;) {
+    const auto e = tok.find('/', b);
+    part[parts++] = tok.substr(b, e == std::string_view::npos ? std::string_view::npos : e - b);
+    if (e == std::string_view::npos) break;
+    b = e + 1;
+    if (parts == 3) throw FormatError(where + "bad vertex reference '" + clip(tok) + "'");
+  }
+  auto index = [&](std::string_view s, std::int64_t count, const char* what) -> std::int64_t {
+    std::int64_t id = 0;
+    if (!parse_number(s, id) || id == 0)
+      throw FormatError(where + "bad " + what + " index '" + clip(tok) + "'");
+    if (id > 0) return id - 1; // checked against the final count at the end
+    if (-id > count) {
+      const std::string msg = where + "relative " + what + " index " + std::to_string(id) +
+                              " before " + std::to_string(count) + " " + what + "s";
+      if (std::string_view(what) == "vertex") throw TopologyError(msg);
+      throw FormatError(msg);
+    }
+    return count + id;
+  };
+  ObjCorner c;
+  c.v = index(part[0], nv, "vertex");
+  if (parts >= 2 && !part[1].empty()) c.t = index(part[1], nt, "texture");
+  if (parts == 3) c.n = index(part[2], nn, "normal");
+  if (parts == 2 && part[1].empty()) throw FormatError(where + "bad vertex reference '" + clip(tok) + "'");
+  return c;
+}
+
+/// Per-vertex normals when every corner names one and each vertex always the same one.
+void obj_normals(TriMesh& mesh, const std::vector<ObjCorner>& corners,
+                 const std::vector<float>& vn) {
+  if (vn.empty() || corners.empty()) return;
+  std::vector<std::int64_t> of(mesh.points.size(), -1);
+  for (const auto& c : corners) {
+    auto& slot = of[static_cast<std::size_t>(c.v)];
+    if (c.n < 0 || (slot >= 0 && slot != c.n)) return;
+    slot = c.n;
+  }
+  auto& out = mesh.vertex_attributes.add<float>("normals", 3, mesh.points.size());
+  for (std::size_t i = 0; i < of.size(); ++i)
+    if (of[i] >= 0)
+      for (std::size_t k = 0; k < 3; ++k)
+        out[3 * i + k] = vn[3 * static_cast<std::size_t>(of[i]) + k];
+}
+
+} // namespace
+
+RawMesh parse_obj(std::string_view bytes, const std::string& name) {
+  RawMesh raw;
+  LineReader lines(bytes);
+  std::vector<float> vn;
+  std::int64_t nt = 0;
+  std::vector<ObjCorner> corners;     // of all faces
+  std::vector<std::size_t> face_end;  // corner count after each face
+  std::vector<std::int64_t> face_line;
+  std::string_view line;
+  while (lines.next(line)) {
+    const std::string where = at_line(name, lines.line_no());
+    if (has_binary(line))
+      throw FormatError(quoted(name) + ": binary data on line " + std::to_string(lines.line_no()) +
+                        " of a text mesh file");
+    const std::string_view s = trim(line);
     if (s.empty()) continue;
     if (s.front() == '#') {
-      if (!scan.declared) scan.declared = find_space_tag(s);
+      if (!raw.declared) raw.declared = find_space_tag(s);
       continue;
     }
     const auto w = words(s);
     const std::string_view key = w[0];
+    const auto nv = static_cast<std::int64_t>(raw.mesh.points.size());
     if (key == "v") {
-      double x;
-      if (w.size() < 4 || !parse_number(w[1], x) || !parse_number(w[2], x) ||
-          !parse_number(w[3], x))
-        throw FormatError(quoted(path) + ": line " + std::to_string(line_no) +
-                          ": expected 'v x y z'");
-      // VTK's OBJ reader, which reads the file after this scan, would make "nan" or "inf" 0
-      for (std::size_t k = 1; k <= 3; ++k)
-        if (parse_number(w[k], x) && !std::isfinite(x))
-          throw InputError(quoted(path) + ": line " + std::to_string(line_no) +
-                           ": vertex coordinate '" + std::string(w[k].substr(0, 20)) +
-                           "' is not a finite number");
-      ++scan.vertices;
+      if (w.size() > 8) throw FormatError(where + "expected 'v x y z [w]' or 'v x y z r g b'");
+      raw.mesh.points.push_back(parse_point(w, 1, where, "v x y z"));
+      double extra = 0;
+      for (std::size_t k = 4; k < w.size(); ++k)
+        if (!parse_number(w[k], extra)) throw FormatError(where + "'" + clip(w[k]) + "' is not a number");
+      if (raw.mesh.points.size() > static_cast<std::size_t>(kMaxMeshElements))
+        throw FormatError(where + "more than 2^31 - 1 vertices");
     } else if (key == "vn") {
-      double x;
-      if (w.size() < 4 || !parse_number(w[1], x) || !parse_number(w[2], x) ||
-          !parse_number(w[3], x))
-        throw FormatError(quoted(path) + ": line " + std::to_string(line_no) +
-                          ": expected 'vn x y z'");
+      const Vec3d n = parse_point(w, 1, where, "vn x y z");
+      for (int k = 0; k < 3; ++k) vn.push_back(static_cast<float>(n[k]));
+    } else if (key == "vt") {
+      double x = 0;
+      if (w.size() < 2 || w.size() > 4) throw FormatError(where + "expected 'vt u [v [w]]'");
+      for (std::size_t k = 1; k < w.size(); ++k)
+        if (!parse_number(w[k], x)) throw FormatError(where + "'" + clip(w[k]) + "' is not a number");
+      ++nt;
     } else if (key == "f" || key == "l" || key == "p") {
-      if (key == "f") ++scan.faces;
-      if (key == "f" && w.size() < 4)
-        throw FormatError(quoted(path) + ": line " + std::to_string(line_no) +
-                          ": a face needs at least 3 vertices");
+      if (key == "f" && w.size() < 4) throw FormatError(where + "a face needs at least 3 vertices");
+      if (w.size() < 2) throw FormatError(where + "'" + std::string(key) + "' without vertices");
+      const auto nn = static_cast<std::int64_t>(vn.size() / 3);
       for (std::size_t k = 1; k < w.size(); ++k) {
-        const std::string_view tok = w[k].substr(0, w[k].find('/'));
-        std::int64_t id = 0;
-        if (!parse_number(tok, id) || id == 0)
-          throw FormatError(quoted(path) + ": line " + std::to_string(line_no) +
-                            ": bad vertex index '" + std::string(w[k].substr(0, 20)) + "'");
-        if (id < 0) {
-          if (-id > scan.vertices)
-            throw TopologyError(quoted(path) + ": line " + std::to_string(line_no) +
-                                ": relative vertex index " + std::to_string(id) + " before " +
-                                std::to_string(scan.vertices) + " vertices");
-        } else if (id > max_positive) {
-          max_positive = id;
-          max_positive_line = line_no;
-        }
+        const ObjCorner c = parse_corner(w[k], nv, nt, nn, where);
+        if (key != "f") continue; // lines and points: checked, dropped
+        corners.push_back(c);
       }
-    } else if (key == "vt" || key == "vp" || key == "g" || key == "o" ||
-               key == "s" || key == "usemtl" || key == "mtllib") {
+      if (key == "f") {
+        face_end.push_back(corners.size());
+        face_line.push_back(lines.line_no());
+      }
+    } else if (key == "vp" || key == "g" || key == "o" || key == "s" || key == "usemtl" ||
+               key == "mtllib") {
       continue;
     } else {
-      throw FormatError(quoted(path) + ": line " + std::to_string(line_no) +
-                        ": unknown OBJ statement '" + std::string(key.substr(0, 20)) + "'");
+      throw FormatError(where + "unknown OBJ statement '" + clip(key) + "'");
     }
   }
-  if (max_positive > scan.vertices)
-    throw TopologyError(quoted(path) + ": line " + std::to_string(max_positive_line) +
-                        ": vertex index " + std::to_string(max_positive) + " outside [1, " +
-                        std::to_string(scan.vertices) + "]");
-  if (scan.vertices == 0 && line_no > 0 && scan.faces > 0)
-    throw FormatError(quoted(path) + ": faces without vertices");
-  return scan;
+  const auto nv = static_cast<std::int64_t>(raw.mesh.points.size());
+  const auto nn = static_cast<std::int64_t>(vn.size() / 3);
+  if (nv == 0 && !face_end.empty()) throw FormatError(quoted(name) + ": faces without vertices");
+  std::vector<std::int32_t> poly;
+  std::size_t begin = 0;
+  for (std::size_t f = 0; f < face_end.size(); ++f) {
+    poly.clear();
+    const std::string where = at_line(name, face_line[f]);
+    for (std::size_t k = begin; k < face_end[f]; ++k) {
+      const ObjCorner& c = corners[k];
+      if (c.v >= nv)
+        throw TopologyError(where + "vertex index " + std::to_string(c.v + 1) + " outside [1, " +
+                            std::to_string(nv) + "]");
+      if (c.t >= nt)
+        throw FormatError(where + "texture index " + std::to_string(c.t + 1) + " but the file has " +
+                          std::to_string(nt) + " 'vt' lines");
+      if (c.n >= nn)
+        throw FormatError(where + "normal index " + std::to_string(c.n + 1) + " but the file has " +
+                          std::to_string(nn) + " 'vn' lines");
+      poly.push_back(static_cast<std::int32_t>(c.v));
+    }
+    begin = face_end[f];
+    add_polygon(raw.mesh, poly);
+  }
+  obj_normals(raw.mesh, corners, vn);
+  return raw;
 }
 
 void write_obj(const TriMesh& mesh, const fs::path& path, CoordinateSystem c) {

@@ -346,7 +346,9 @@ TEST(MeshIo, RealBrainObjAgainstVtkReader) {
   for (vtkIdType i = 0; i < ref->GetOutput()->GetNumberOfPoints(); i += 101) {
     double p[3];
     ref->GetOutput()->GetPoint(i, p);
-    EXPECT_EQ(Vec3d(p[0], p[1], p[2]), r.mesh.points[static_cast<std::size_t>(i)]);
+    // vtkOBJReader parses float32, we parse float64: equal to float precision.
+    const Vec3d ours = r.mesh.points[static_cast<std::size_t>(i)];
+    EXPECT_LE((Vec3d(p[0], p[1], p[2]) - ours).norm(), 1e-6 * std::max(1.0, ours.norm())) << i;
   }
   // And it survives our writers.
   const auto dir = test::scratch_dir("mesh_real");

@@ -1,9 +1,10 @@
 #pragma once
 /// \file
-/// Mesh reading and writing through VTK: .vtp, .vtk (legacy polydata), .stl (binary and ASCII),
-/// .ply, .obj; .off written by us. Points are world LPS millimetres in memory. Files are written in
-/// LPS unless `coordinates = RAS` (3D Slicer's model convention: x and y negated, triangle order
-/// kept since the map is a rotation). The coordinate system is written into the file where the
+/// Mesh reading and writing: .vtp, .vtk (legacy polydata), .stl (binary and ASCII) through VTK;
+/// .ply, .obj, .off read and written by us; FreeSurfer surfaces (lh.white, lh.pial, ...) and
+/// GIFTI (.surf.gii, .gii) read by us. Points are world LPS millimetres in memory. Files are
+/// written in LPS unless `coordinates = RAS` (3D Slicer's model convention: x and y negated,
+/// triangle order kept since the map is a rotation). The coordinate system is written into the file where the
 /// format has room (VTK legacy header, .vtp field data, .obj/.off/.ply comment, STL header) and read
 /// back from there (a file that says RAS is converted to LPS on reading).
 ///
@@ -18,22 +19,32 @@
 /// | .vtp   | float64           | all (f32, f64, i32; any comps) | all             | vtkXMLPolyDataReader/Writer |
 /// | .vtk   | float64           | all                            | all             | vtkPolyDataReader/Writer (file version 4.2) |
 /// | .stl   | float32, merged   | none                           | none            | vtkSTLReader/Writer |
-/// | .ply   | float64 written, float32 read | "normals"          | none            | our writer, vtkPLYReader |
-/// | .obj   | float64 written, float32 read | "normals" (vn)     | none            | our writer, vtkOBJReader |
+/// | .ply   | float64 written, any type read | "normals"         | none            | ours |
+/// | .obj   | float64           | "normals" (vn)                 | none            | ours |
 /// | .off   | float64           | none                           | none            | ours |
+/// | FreeSurfer | float32, read only | none                      | none            | ours |
+/// | .gii   | any numeric type, read only | none                 | none            | ours |
 /// A 3 × f32 attribute named "normals" is written as the VTK normals of the data set; on reading,
 /// the data set's normals (whatever their name) become "normals". Integer arrays become i32.
 ///
+/// FreeSurfer surfaces have no extension: a path is one when its name is lh.* / rh.* or ends in
+/// .white, .pial, .inflated, .sphere, .orig, .smoothwm or .fsb, or when a file with an unknown
+/// extension starts with FF FF FE. Their tkr-RAS points are mapped to scanner RAS with the
+/// footer's volume info when it is valid (`source_space` says which), then to LPS; GIFTI points
+/// are RAS after the array's CoordinateSystemTransformMatrix. See docs/formats.md.
+///
 /// Bad input never reaches VTK unchecked (its readers accept truncated files and the legacy
-/// reader crashes on them): binary STL sizes, PLY headers and body sizes, the structure of legacy
-/// VTK files, and OBJ statements and indices are verified first; VTK errors become FormatError;
+/// reader crashes on them): binary STL sizes, the structure and cell arrays of legacy VTK files
+/// and the element counts of .vtp files are verified first; VTK errors become FormatError;
 /// VTK's messages are never printed (a silent vtkOutputWindow is installed, vtkLogger's stderr
 /// output is switched off).
 
 #include "anatomesh/mesh/trimesh.hpp"
 
 #include <filesystem>
+#include <optional>
 #include <string>
+#include <string_view>
 
 namespace anatomesh {
 
@@ -49,7 +60,17 @@ struct MeshReadResult {
   TriMesh mesh;
   CoordinateSystem file_coordinates = CoordinateSystem::LPS; ///< as found in (or assumed for) the file
   bool coordinates_declared = false; ///< the file said which system it uses
+  /// For formats with their own convention, which space the points were taken from, e.g.
+  /// "FreeSurfer scanner RAS (tkr-RAS mapped by the file's volume info, c_ras 1.5,-20.25,12)" or
+  /// "FreeSurfer tkr-RAS (...)"; empty for the others.
+  std::string source_space;
 };
+
+enum class MeshFormat { vtp, vtk, stl, ply, obj, off, freesurfer, gifti };
+
+/// The format a mesh path is read as: by extension, by FreeSurfer's file names, or (an existing
+/// file with an unknown extension) by FreeSurfer's magic; nullopt when none applies.
+std::optional<MeshFormat> mesh_read_format(const std::filesystem::path& path);
 
 /// Reads a mesh; polygons with more than 3 vertices are fan-triangulated, triangle strips
 /// unrolled, lines and vertices dropped, and triangles that repeat a vertex dropped (STL files
@@ -58,6 +79,12 @@ struct MeshReadResult {
 /// (indices out of range). An empty mesh is returned as such (callers decide).
 MeshReadResult read_mesh_ex(const std::filesystem::path& path, const MeshReadOptions& = {});
 TriMesh read_mesh(const std::filesystem::path& path, const MeshReadOptions& = {});
+
+/// Memory-only entry point of the parsers written here (PLY, OBJ, OFF, FreeSurfer, GIFTI; fuzz
+/// targets and tests): `bytes` is the whole file, `name` names it in messages. GIFTI data in
+/// external files are refused. Throws as read_mesh_ex; ParameterError for the VTK-read formats.
+MeshReadResult parse_mesh(std::string_view bytes, MeshFormat format, const std::string& name,
+                          const MeshReadOptions& = {});
 
 struct MeshWriteOptions {
   bool force = false;
@@ -72,10 +99,12 @@ struct MeshWriteOptions {
 void write_mesh(const TriMesh& mesh, const std::filesystem::path& path,
                 const MeshWriteOptions& = {});
 
+/// True when `path` is read as a mesh (mesh_read_format: reads the first bytes of an existing
+/// file whose extension no format claims) or written as one.
 bool is_mesh_path(const std::filesystem::path& path);
 
-/// Throws write_mesh's FormatError when the extension of `path` is not a mesh format: for
-/// commands that check every output before the work.
+/// Throws write_mesh's FormatError when the extension of `path` is not a mesh format we write
+/// (FreeSurfer and GIFTI are read only): for commands that check every output before the work.
 void check_mesh_output_format(const std::filesystem::path& path);
 
 } // namespace anatomesh
