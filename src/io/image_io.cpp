@@ -11,8 +11,8 @@
 //   RGB / RGBA (u8 or u16)        → grey of the same type, luminance 0.2125 R + 0.7154 G + 0.0721 B
 //                                   (ITK's weights; alpha ignored)
 //   any other multi-component     → FormatError
-// Uncompressed NIfTI and MetaImage files are checked against the byte count their header promises
-// (ITK can read short files silently).
+// NIfTI (.nii, .nii.gz) is read by anatomesh's own reader (detail/nifti.cpp), never by ITK; the
+// other formats' headers are checked by our own code before ITK reads them.
 //
 // Writing: to a temporary file in the target folder whose name ends with the final name (ITK
 // chooses the format by extension), or, for formats with a detached data file (.mhd, .nhdr), to a
@@ -25,6 +25,11 @@
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/fs.hpp"
 #include "detail/image_io_detail.hpp"
+#include "detail/nifti.hpp" // NIfTI-1/2: own reader (writing stays with ITK)
+#include "detail/inr.hpp" // INRIMAGE: own decoder
+#include "detail/mgh.hpp" // MGH/MGZ: own decoder and encoder
+#include "detail/meta_nrrd_check.hpp" // MetaImage/NRRD pre-checks
+#include "detail/png_check.hpp"       // PNG pre-check
 
 #include <algorithm>
 #include <atomic>
@@ -42,7 +47,7 @@ namespace anatomesh {
 using namespace detail;
 namespace {
 
-enum class Format { nifti, nifti_gz, nrrd, nhdr, mha, mhd, png, tiff, dicom, unknown };
+enum class Format { nifti, nifti_gz, nrrd, nhdr, mha, mhd, png, tiff, dicom, mgh, mgz, inr, inr_gz, unknown };
 
 std::string lower(std::string s) {
   for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
@@ -64,6 +69,10 @@ Format format_of(const fs::path& p) {
   if (ends_with(n, ".png")) return Format::png;
   if (ends_with(n, ".tif") || ends_with(n, ".tiff")) return Format::tiff;
   if (ends_with(n, ".dcm") || ends_with(n, ".dicom") || ends_with(n, ".ima")) return Format::dicom;
+  if (ends_with(n, ".mgz") || ends_with(n, ".mgh.gz")) return Format::mgz;
+  if (ends_with(n, ".mgh")) return Format::mgh;
+  if (ends_with(n, ".inr.gz")) return Format::inr_gz;
+  if (ends_with(n, ".inr")) return Format::inr;
   return Format::unknown;
 }
 
@@ -78,6 +87,10 @@ const char* format_name(Format f) {
   case Format::png: return "PNG";
   case Format::tiff: return "TIFF";
   case Format::dicom: return "DICOM";
+  case Format::mgh:
+  case Format::mgz: return "MGH";
+  case Format::inr:
+  case Format::inr_gz: return "INRIMAGE";
   case Format::unknown: break;
   }
   return "unknown";
@@ -95,13 +108,18 @@ const char* io_class_of(Format f) {
   case Format::png: return "PNGImageIO";
   case Format::tiff: return "TIFFImageIO";
   case Format::dicom: return "GDCMImageIO";
+  case Format::mgh: // decoded by anatomesh (detail/mgh.cpp, detail/inr.cpp), not ITK
+  case Format::mgz:
+  case Format::inr:
+  case Format::inr_gz:
   case Format::unknown: break;
   }
   return "";
 }
 
 const char* known_extensions() {
-  return ".nii, .nii.gz, .nrrd, .nhdr, .mha, .mhd, .png, .tif, .tiff, .dcm or a DICOM folder";
+  return ".nii, .nii.gz, .hdr/.img, .nrrd, .nhdr, .mha, .mhd, .png, .tif, .tiff, .mgh, .mgz, .inr, "
+         ".inr.gz, .dcm or a DICOM folder";
 }
 
 std::string quoted(const fs::path& p) {
@@ -119,295 +137,8 @@ std::uint64_t file_size_or_zero(const fs::path& p) {
   return ec ? 0 : static_cast<std::uint64_t>(n);
 }
 
-/// The first 540 bytes (at most) of a NIfTI file, decompressed.
-std::string nifti_header_bytes(const fs::path& file, bool gz) {
-  if (gz) return gz_prefix(file.string(), 540);
-  std::ifstream in(file, std::ios::binary);
-  std::string s(540, '\0');
-  in.read(s.data(), 540);
-  s.resize(static_cast<std::size_t>(in.gcount()));
-  return s;
-}
-
-/// What niftilib would not say, or would say only on stderr: checked before ITK reads a NIfTI-1
-/// or NIfTI-2 header. dim[0] must be 1..7 and every dim[i] ≥ 1; the voxel spacing pixdim[i] of
-/// each spatial axis (i ≤ 3) with more than one sample must be finite and non-zero — ITK
-/// silently makes a zero or NaN spacing 1 mm, which would put every mesh and distance at the
-/// wrong scale. (A negative pixdim reaches ITK, and the geometry check refuses it.) Headers that
-/// are neither NIfTI-1 nor NIfTI-2 are left to ITK.
-void check_nifti_header(const fs::path& file, bool gz) {
-  const std::string h = nifti_header_bytes(file, gz);
-  if (h.size() < 348) return; // check_nifti_size or ITK reports it
-  std::uint32_t hs;
-  std::memcpy(&hs, h.data(), 4);
-  const bool swap = hs != 348 && hs != 540;
-  if (swap) hs = __builtin_bswap32(hs);
-  if (hs != 348 && (hs != 540 || h.size() < 540)) return;
-  const bool v2 = hs == 540;
-  auto field = [&](std::size_t off, std::size_t n) {
-    unsigned char b[8] = {};
-    std::memcpy(b, h.data() + off, n);
-    if (swap) std::reverse(b, b + n);
-    std::uint64_t u = 0;
-    std::memcpy(&u, b, n);
-    return u;
-  };
-  auto dim = [&](int i) -> std::int64_t {
-    if (v2) return static_cast<std::int64_t>(field(16 + 8 * static_cast<std::size_t>(i), 8));
-    return static_cast<std::int16_t>(field(40 + 2 * static_cast<std::size_t>(i), 2));
-  };
-  auto pixdim = [&](int i) -> double {
-    if (v2) {
-      const std::uint64_t u = field(104 + 8 * static_cast<std::size_t>(i), 8);
-      double d;
-      std::memcpy(&d, &u, 8);
-      return d;
-    }
-    const auto u = static_cast<std::uint32_t>(field(76 + 4 * static_cast<std::size_t>(i), 4));
-    float f;
-    std::memcpy(&f, &u, 4);
-    return f;
-  };
-  const std::int64_t nd = dim(0);
-  if (nd < 1 || nd > 7)
-    throw FormatError(quoted(file) + ": corrupt NIfTI header: dim[0] = " + std::to_string(nd) +
-                      " (the number of dimensions must be 1 to 7)");
-  for (int i = 1; i <= nd; ++i)
-    if (dim(i) < 1)
-      throw FormatError(quoted(file) + ": corrupt NIfTI header: dim[" + std::to_string(i) +
-                        "] = " + std::to_string(dim(i)) + " (axis sizes must be at least 1)");
-  for (int i = 1; i <= std::min<std::int64_t>(nd, 3); ++i) {
-    const double p = pixdim(i);
-    if (dim(i) > 1 && (!std::isfinite(p) || p == 0)) {
-      std::ostringstream v;
-      v << p;
-      throw FormatError(quoted(file) + ": the NIfTI header gives no voxel size: pixdim[" +
-                        std::to_string(i) + "] = " + v.str() + " (the spacing of axis " +
-                        std::to_string(i - 1) + " must be finite and non-zero)");
-    }
-  }
-}
-
-/// NIfTI (.nii or .nii.gz): vox_offset + data bytes must be in the (decompressed) file.
-void check_nifti_size(const fs::path& file, std::uint64_t data_bytes, bool gz) {
-  const std::string h = nifti_header_bytes(file, gz);
-  if (h.size() < 348) throw FormatError(quoted(file) + ": truncated NIfTI header");
-  std::uint32_t hs;
-  std::memcpy(&hs, h.data(), 4);
-  const bool swap = hs != 348 && hs != 540;
-  auto rd = [&](std::size_t off, std::size_t n) {
-    unsigned char b[8] = {};
-    std::memcpy(b, h.data() + off, n);
-    if (swap) std::reverse(b, b + n);
-    return std::vector<unsigned char>(b, b + n);
-  };
-  auto as_u32 = [](const std::vector<unsigned char>& b) {
-    std::uint32_t u;
-    std::memcpy(&u, b.data(), 4);
-    return u;
-  };
-  double vox_offset = 0;
-  const std::uint32_t size = as_u32(rd(0, 4));
-  if (size == 348) {
-    float f;
-    const auto b = rd(108, 4);
-    std::memcpy(&f, b.data(), 4);
-    vox_offset = f;
-  } else if (size == 540 && h.size() >= 176) {
-    std::int64_t v;
-    const auto b = rd(168, 8);
-    std::memcpy(&v, b.data(), 8);
-    vox_offset = static_cast<double>(v);
-  } else {
-    return; // a header pair (.hdr/.img) or something ITK understands and we do not: ITK decides
-  }
-  if (!(vox_offset >= 0) || vox_offset > 1e12) throw FormatError(quoted(file) + ": invalid vox_offset");
-  const std::uint64_t need = static_cast<std::uint64_t>(vox_offset) + data_bytes;
-  if (gz) {
-    if (!gz_holds(file.string(), need))
-      throw FormatError(quoted(file) + ": truncated or corrupt compressed NIfTI file (the header needs " +
-                        std::to_string(need) + " bytes of decompressed data)");
-    return;
-  }
-  const std::uint64_t have = file_size_or_zero(file);
-  if (have < need)
-    throw FormatError(quoted(file) + ": truncated NIfTI file (" + std::to_string(have) +
-                      " bytes, the header needs " + std::to_string(need) + ")");
-}
-
-/// Uncompressed MetaImage: the data (LOCAL after the header, or the ElementDataFile) must hold
-/// the pixel bytes.
-void check_meta_size(const fs::path& file, std::uint64_t data_bytes) {
-  std::ifstream in(file, std::ios::binary);
-  std::string line;
-  bool compressed = false;
-  std::int64_t header_size = 0;
-  while (std::getline(in, line)) {
-    const auto eq = line.find('=');
-    if (eq == std::string::npos) continue;
-    std::string key = line.substr(0, eq), val = line.substr(eq + 1);
-    auto trim = [](std::string& s) {
-      s.erase(0, s.find_first_not_of(" \t\r"));
-      s.erase(s.find_last_not_of(" \t\r") + 1);
-    };
-    trim(key);
-    trim(val);
-    if (key == "CompressedData") compressed = lower(val) == "true";
-    if (key == "HeaderSize") header_size = std::atoll(val.c_str());
-    if (key == "ElementDataFile") {
-      if (compressed || header_size < 0) return;
-      if (val == "LOCAL") {
-        const auto pos = static_cast<std::uint64_t>(in.tellg());
-        const std::uint64_t have = file_size_or_zero(file);
-        if (have < pos + data_bytes)
-          throw FormatError(quoted(file) + ": truncated MetaImage data (" +
-                            std::to_string(have - std::min(have, pos)) + " bytes of pixel data, the header needs " +
-                            std::to_string(data_bytes) + ")");
-        return;
-      }
-      if (val.find(' ') != std::string::npos || val == "LIST") return; // file lists: ITK checks
-      const fs::path data = file.parent_path() / val;
-      if (!fs::exists(data))
-        throw IoError(quoted(file) + ": its data file " + quoted(data) + " does not exist");
-      const std::uint64_t have = file_size_or_zero(data);
-      if (have < static_cast<std::uint64_t>(header_size) + data_bytes)
-        throw FormatError(quoted(data) + ": truncated MetaImage data file (" + std::to_string(have) +
-                          " bytes, the header " + quoted(file) + " needs " +
-                          std::to_string(static_cast<std::uint64_t>(header_size) + data_bytes) + ")");
-      return;
-    }
-  }
-}
-
-/// NRRD with raw or gzip encoding (attached, or one detached data file): the data must hold
-/// the pixel bytes after its byte skip. ITK's reader (teem) reports a short file as "trouble
-/// reading" only, and leaks what it allocated; this names the file, the sizes and the cause.
-void check_nrrd_size(const fs::path& file, std::uint64_t data_bytes) {
-  std::ifstream in(file, std::ios::binary);
-  std::string line;
-  if (!std::getline(in, line) || line.rfind("NRRD", 0) != 0) return; // ITK reports it
-  std::string encoding = "raw", data_file;
-  std::int64_t byte_skip = 0, line_skip = 0;
-  bool ended = false; // the blank line that ends an attached header
-  while (std::getline(in, line)) {
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    if (line.empty()) {
-      ended = true;
-      break;
-    }
-    if (line[0] == '#') continue;
-    const auto colon = line.find(':');
-    if (colon == std::string::npos) continue;
-    std::string key = lower(line.substr(0, colon));
-    std::string val = line.substr(colon + 1);
-    if (!val.empty() && val[0] == '=') continue; // key/value pairs ("key:=value")
-    val.erase(0, val.find_first_not_of(" \t"));
-    val.erase(val.find_last_not_of(" \t") + 1);
-    if (key == "encoding") encoding = lower(val);
-    if (key == "byte skip" || key == "byteskip") byte_skip = std::atoll(val.c_str());
-    if (key == "line skip" || key == "lineskip") line_skip = std::atoll(val.c_str());
-    if (key == "data file" || key == "datafile") data_file = val;
-  }
-  const bool gzip = encoding == "gzip" || encoding == "gz";
-  if ((encoding != "raw" && !gzip) || byte_skip < 0 || line_skip != 0) return; // ITK decides
-  fs::path data = file;
-  std::uint64_t start = 0;
-  if (!data_file.empty()) {
-    // a list of files, or a printf pattern of several: ITK checks those
-    if (data_file.find(' ') != std::string::npos || data_file == "LIST" ||
-        data_file.find('%') != std::string::npos)
-      return;
-    data = fs::path(data_file).is_absolute() ? fs::path(data_file) : file.parent_path() / data_file;
-    if (!fs::exists(data))
-      throw IoError(quoted(file) + ": its data file " + quoted(data) + " does not exist");
-  } else {
-    if (!ended) return; // no data in this file: ITK reports it
-    const auto pos = in.tellg();
-    if (pos < 0) return;
-    start = static_cast<std::uint64_t>(pos);
-  }
-  const std::uint64_t need = static_cast<std::uint64_t>(byte_skip) + data_bytes;
-  if (gzip) {
-    if (!gz_holds(data.string(), need, start))
-      throw FormatError(quoted(data) + ": truncated or corrupt gzip NRRD data (the header " +
-                        (data == file ? std::string() : quoted(file) + " ") + "needs " +
-                        std::to_string(need) + " bytes of decompressed data)");
-    return;
-  }
-  const std::uint64_t size = file_size_or_zero(data);
-  const std::uint64_t have = size > start ? size - start : 0;
-  if (have < need)
-    throw FormatError(quoted(data) + ": truncated NRRD data (" + std::to_string(have) +
-                      " bytes, the header " + (data == file ? std::string() : quoted(file) + " ") +
-                      "needs " + std::to_string(need) + ")");
-}
-
-/// niftilib (inside ITK) replaces NaN and ±Inf float samples by 0 on reading. When a float
-/// NIfTI image read through ITK holds zeros and the file is not rescaled, the raw samples are
-/// streamed again and the non-finite ones put back, so that NaN/Inf are reported, not hidden.
-template <class T> void restore_nifti_nonfinite(const fs::path& file, bool gz, Image<T>& im) {
-  if (std::find(im.buffer().begin(), im.buffer().end(), T(0)) == im.buffer().end()) return;
-  const std::string h = gz ? gz_prefix(file.string(), 540) : [&] {
-    std::ifstream in(file, std::ios::binary);
-    std::string s(540, '\0');
-    in.read(s.data(), 540);
-    s.resize(static_cast<std::size_t>(in.gcount()));
-    return s;
-  }();
-  if (h.size() < 348) return;
-  std::uint32_t hs;
-  std::memcpy(&hs, h.data(), 4);
-  const bool swap = hs != 348 && hs != 540;
-  if (swap) hs = __builtin_bswap32(hs);
-  if (hs != 348) return; // NIfTI-2: leave to ITK
-  auto rd_f32 = [&](std::size_t off) {
-    std::uint32_t u;
-    std::memcpy(&u, h.data() + off, 4);
-    if (swap) u = __builtin_bswap32(u);
-    float f;
-    std::memcpy(&f, &u, 4);
-    return f;
-  };
-  std::uint16_t dt;
-  std::memcpy(&dt, h.data() + 70, 2);
-  if (swap) dt = __builtin_bswap16(dt);
-  if (dt != (sizeof(T) == 4 ? 16 : 64)) return; // stored type is not T
-  const float slope = rd_f32(112), inter = rd_f32(116);
-  if (!(slope == 0 || slope == 1) || inter != 0) return;
-  const auto offset = static_cast<std::uint64_t>(rd_f32(108));
-  const std::uint64_t n = static_cast<std::uint64_t>(im.count()) * sizeof(T);
-  std::uint64_t done = 0; // bytes consumed
-  char partial[sizeof(T)];
-  std::size_t have = 0;
-  auto sink = [&](const char* p, std::size_t len) {
-    for (std::size_t i = 0; i < len; ++i) {
-      partial[have++] = p[i];
-      if (have == sizeof(T)) {
-        if (swap) std::reverse(partial, partial + sizeof(T));
-        T v;
-        std::memcpy(&v, partial, sizeof(T));
-        if (!std::isfinite(v)) im[static_cast<std::int64_t>(done / sizeof(T))] = v;
-        done += sizeof(T);
-        have = 0;
-      }
-    }
-  };
-  if (gz) {
-    gz_stream(file.string(), offset, n, sink);
-  } else {
-    std::ifstream in(file, std::ios::binary);
-    in.seekg(static_cast<std::streamoff>(offset));
-    std::vector<char> buf(1 << 20);
-    std::uint64_t left = n;
-    while (left > 0 && in) {
-      in.read(buf.data(), static_cast<std::streamsize>(std::min<std::uint64_t>(left, buf.size())));
-      const auto got = static_cast<std::size_t>(in.gcount());
-      if (got == 0) break;
-      sink(buf.data(), got);
-      left -= got;
-    }
-  }
-}
+// MetaImage, NRRD and PNG files are checked before ITK reads them by detail/meta_nrrd_check.cpp
+// and detail/png_check.cpp (hooked in read_image_ex).
 
 // ---------------------------------------------------------------- pixel conversion
 
@@ -668,12 +399,6 @@ AnyImage read_with_itk(const fs::path& file, const ImageReadOptions& opt, const 
                              (h.components > 1 ? "×" + std::to_string(h.components) : std::string()) + " image";
     check_memory(total > 1.8e19 ? std::numeric_limits<std::uint64_t>::max() : static_cast<std::uint64_t>(total),
                  opt, file, what);
-    // ITK reads short uncompressed files silently: check the size the header promises.
-    if (f == Format::nifti || f == Format::nifti_gz)
-      check_nifti_size(file, static_cast<std::uint64_t>(in_bytes), f == Format::nifti_gz);
-    if (f == Format::mha || f == Format::mhd) check_meta_size(file, static_cast<std::uint64_t>(in_bytes));
-    if (f == Format::nrrd || f == Format::nhdr)
-      check_nrrd_size(file, static_cast<std::uint64_t>(in_bytes));
     if (!converted) {
       is_direct = true;
       switch (h.component) {
@@ -713,7 +438,7 @@ AnyImage read_with_itk(const fs::path& file, const ImageReadOptions& opt, const 
 bool is_image_path(const fs::path& path) {
   std::error_code ec;
   if (fs::is_directory(path, ec)) return true;
-  return format_of(path) != Format::unknown;
+  return format_of(path) != Format::unknown || detail::is_nifti_pair_path(path); // + .hdr/.img
 }
 
 bool is_dicom_path(const fs::path& path) {
@@ -730,6 +455,13 @@ ImageReadResult read_image_ex(const fs::path& path, const ImageReadOptions& opt)
     if (!probe) throw IoError("cannot read " + quoted(path) + ": permission denied or unreadable");
   }
   Format f = format_of(path);
+  if (f == Format::unknown && detail::is_nifti_pair_path(path)) { // NIfTI .hdr/.img (detail/nifti.cpp)
+    try {
+      return detail::read_nifti_pair(path, opt);
+    } catch (const std::bad_alloc&) {
+      throw InputError("cannot read " + quoted(path) + ": out of memory");
+    }
+  }
   if (f == Format::unknown && detail::has_dicom_magic(path)) f = Format::dicom;
   if (f == Format::unknown)
     throw FormatError(quoted(path) + ": unknown image format (known: " + known_extensions() + ")");
@@ -737,13 +469,26 @@ ImageReadResult read_image_ex(const fs::path& path, const ImageReadOptions& opt)
   if (file_size_or_zero(path) == 0) throw FormatError(quoted(path) + ": empty file");
   try {
     ImageReadResult r;
-    if (f == Format::nifti || f == Format::nifti_gz)
-      check_nifti_header(path, f == Format::nifti_gz);
-    r.image = detail::read_with_itk(path, opt, io_class_of(f));
-    if (f == Format::nifti || f == Format::nifti_gz) {
-      if (auto* fl = std::get_if<Image<float>>(&r.image)) restore_nifti_nonfinite(path, f == Format::nifti_gz, *fl);
-      if (auto* db = std::get_if<Image<double>>(&r.image)) restore_nifti_nonfinite(path, f == Format::nifti_gz, *db);
+    if (f == Format::mgh || f == Format::mgz || f == Format::inr || f == Format::inr_gz) {
+      // decoded by anatomesh itself (detail/mgh.cpp, detail/inr.cpp), never by ITK
+      if (f == Format::mgh || f == Format::mgz) {
+        detail::MghFile m = detail::read_mgh_file(path, opt);
+        r.image = std::move(m.image);
+        r.warnings = std::move(m.warnings);
+      } else {
+        detail::InrFile m = detail::read_inr_file(path, opt);
+        r.image = std::move(m.image);
+        r.warnings = std::move(m.warnings);
+      }
+      return r;
     }
+    if (f == Format::nifti || f == Format::nifti_gz) // our own reader (detail/nifti.cpp), not ITK
+      return detail::read_nifti_file(path, f == Format::nifti_gz, opt);
+    // Our own header checks before ITK sees the file (detail/meta_nrrd_check.hpp, png_check.hpp).
+    if (f == Format::mha || f == Format::mhd) detail::check_metaimage_file(path, opt);
+    if (f == Format::nrrd || f == Format::nhdr) detail::check_nrrd_file(path, opt);
+    if (f == Format::png) detail::check_png_file(path, opt);
+    r.image = detail::read_with_itk(path, opt, io_class_of(f));
     return r;
   } catch (const std::bad_alloc&) {
     throw InputError("cannot read " + quoted(path) + ": out of memory");
@@ -756,10 +501,12 @@ AnyImage read_image(const fs::path& path, const ImageReadOptions& opt) {
 
 void check_image_output_format(const fs::path& path) {
   const Format f = format_of(path);
+  if (f == Format::inr || f == Format::inr_gz)
+    throw FormatError("cannot write " + quoted(path) + ": INRIMAGE is read only (write .nii.gz, .mgz, .nrrd, ...)");
   if (f == Format::unknown || f == Format::dicom)
     throw FormatError("cannot write " + quoted(path) +
                       ": unknown or unsupported output format (known: .nii, .nii.gz, .nrrd, .nhdr, "
-                      ".mha, .mhd, .png, .tif, .tiff)");
+                      ".mha, .mhd, .png, .tif, .tiff, .mgh, .mgz)");
 }
 
 void check_image_writable(const AnyImage& image, const fs::path& path,
@@ -786,6 +533,7 @@ void check_image_writable(const ImageGeometry& g, PixelType pt, const fs::path& 
        g.direction.col(2).head<2>().norm() > 1e-12) && !opt.allow_geometry_loss)
     throw ParameterError("cannot write " + quoted(path) +
                          ": a 2D image whose direction leaves the x–y plane cannot be stored in a 2D file");
+  if (f == Format::mgh || f == Format::mgz) detail::check_mgh_writable(g, pt, path, opt);
   check_output_path(path, opt.force);
 }
 
@@ -794,6 +542,10 @@ void write_image(const AnyImage& image, const fs::path& path, const ImageWriteOp
   const Format f = format_of(path);
   const bool compress = opt.compress || f == Format::nifti_gz;
   try {
+    if (f == Format::mgh || f == Format::mgz) { // anatomesh's own encoder (detail/mgh.cpp)
+      detail::write_mgh_file(image, path, f == Format::mgz, opt);
+      return;
+    }
     if (f == Format::mhd || f == Format::nhdr) {
       // Detached header + data file: write both under their final names into a temporary
       // sub-folder (so the header's data-file reference is right), then move the data file(s)

@@ -3,17 +3,31 @@
 /// Image reading and writing through ITK (the only place ITK is used for images).
 ///
 /// Formats, chosen by extension: NIfTI (.nii, .nii.gz; 3D and 4D), NRRD (.nrrd, .nhdr),
-/// MetaImage (.mha, .mhd), PNG and TIFF (2D; TIFF also 3D), and DICOM series read from a folder.
+/// MetaImage (.mha, .mhd), PNG and TIFF (2D; TIFF also 3D), and DICOM series read from a folder;
+/// FreeSurfer MGH (.mgh, .mgz; 3D/4D, read and write; u16 is written as i32, f64 is refused) and
+/// INRIMAGE (.inr, .inr.gz; read only) are decoded by anatomesh itself, not ITK (docs/formats.md).
 /// Geometry is exact in LPS millimetres: spacing, origin, the full direction matrix (oblique and
-/// left-handed too) and the pixel type survive every round trip. NIfTI's RAS is converted by ITK.
+/// left-handed too) and the pixel type survive every round trip. NIfTI-1 and NIfTI-2 (.nii,
+/// .nii.gz, and .hdr/.img pairs, read only) are read by anatomesh itself (RAS → LPS, the sform or qform chosen as ITK 5.2 chooses; docs/formats.md) and
+/// written through ITK (NIfTI-1).
 /// Every failure is a FormatError/IoError naming the file; no reader allocates before checking that
 /// the header's pixel data fits in memory.
 ///
 /// Pixel types read: u8, i16, u16, i32, f32, f64 as stored; i8 → i16; u32, i64, u64 → i32 when
 /// every value fits, else f64; RGB/RGBA (u8/u16, e.g. PNG) → grey of the same type with ITK's
 /// luminance weights (0.2125, 0.7154, 0.0721; alpha ignored); other multi-component pixels
-/// (vectors, tensors) → FormatError. NaN/±Inf float samples survive (niftilib's zeroing of them
-/// is undone). Truncated uncompressed NIfTI/MetaImage files and truncated .nii.gz are detected.
+/// (vectors, tensors) → FormatError. NaN/±Inf float samples survive. Truncated uncompressed
+/// NIfTI/MetaImage files and truncated .nii.gz are detected.
+///
+/// NIfTI intensity scaling (scl_slope, scl_inter; `ImageReadResult::scaling`): the image holds
+/// slope · stored + intercept whenever the slope is finite and non-zero and (slope, intercept) ≠
+/// (1, 0) (a zero or non-finite slope means unscaled, with a warning when an intercept is thereby
+/// ignored; a non-finite intercept with a valid slope is a FormatError; RGB is never scaled). Pixel
+/// type of scaled data: integer samples with integral slope and intercept keep an integer type when
+/// every scaled value fits it exactly — the first of {the unscaled mapping above (u8, i8 → i16,
+/// i16, u16, i32; u32, i64, u64 → i32), i16, i32} that holds them all; otherwise f32 for 8- and
+/// 16-bit samples and f64 for 32- and 64-bit ones; float samples keep f32 / f64. So a CT stored
+/// as int16 with scl_inter −1024 is read as i16 Hounsfield units.
 ///
 /// DICOM: a folder's largest series (most files; a warning names the skipped ones), slices sorted
 /// by position along row × column; the output is i16 when every rescale slope/intercept is
@@ -42,6 +56,10 @@ struct ImageReadOptions {
   /// DICOM: accept series with gaps or unequal slice spacing (stacked at their mean step, the
   /// irregularity reported in `DicomSeriesInfo`). When false such series are refused.
   bool allow_irregular_slices = false;
+  /// MetaImage/NRRD: read data files that the header names by an absolute path or through `..`
+  /// (or a link leading out of the header's folder). When false (the default) such headers are
+  /// refused: a header could otherwise make the reader load any file on the machine.
+  bool allow_external_data = false;
 };
 
 /// What was found about the slices of a DICOM series (empty for other formats).
@@ -57,9 +75,20 @@ struct DicomSeriesInfo {
   std::vector<std::string> warnings; ///< one line per irregularity, in words
 };
 
+/// Intensity scaling a reader applied: image value = slope · stored value + intercept.
+struct IntensityScaling {
+  bool applied = false;      ///< false: the values are as stored
+  double slope = 1, intercept = 0;
+  std::string stored_type;   ///< the file's sample type ("i16", "u8", ...), when applied
+};
+
 struct ImageReadResult {
   AnyImage image;
   DicomSeriesInfo dicom; ///< filled when the input was a DICOM folder or file
+  /// Things about the file the reader accepted but the user should know (one line each, in
+  /// words, without the file name): e.g. a NIfTI whose sform and qform disagree.
+  std::vector<std::string> warnings;
+  IntensityScaling scaling; ///< NIfTI scl_slope/scl_inter (DICOM's rescale is in `dicom`)
 };
 
 /// Reads an image file, or a DICOM series when `path` is a folder (the first series found, sorted

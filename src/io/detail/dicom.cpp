@@ -19,7 +19,10 @@
 #include <Eigen/Geometry>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
+#include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -68,6 +71,260 @@ std::string trimmed(const std::string& s) {
 
 bool is_integral(double v) { return std::isfinite(v) && v == std::nearbyint(v); }
 
+// ---------------------------------------------------------------- our own pass over a file
+
+/// What check_dicom_file found at the top level of a file's data set.
+struct DicomFacts {
+  std::string transfer_syntax;
+  std::int64_t rows = -1, columns = -1, bits_allocated = -1, samples = 1, frames = 1;
+  std::string photometric;
+  bool frames_given = false, frame_increment = false; ///< (0028,0008), (0028,0009) present
+  std::vector<double> pixel_spacing, orientation, position;
+  bool has_pixel_data = false;
+};
+
+/// A minimal reader of the DICOM element structure (PS3.5 §7): tags, VRs, lengths, sequences
+/// and items of defined or undefined length, encapsulated pixel data. It proves that every
+/// element lies inside the file and that uncompressed pixel data hold what Rows, Columns,
+/// BitsAllocated, SamplesPerPixel and NumberOfFrames promise, before GDCM (which asserts on a
+/// short file) decodes anything.
+class DicomScanner {
+public:
+  DicomScanner(const fs::path& file, std::uint64_t size) : in_(file, std::ios::binary), file_(file), size_(size) {}
+
+  DicomFacts scan() {
+    char pre[132] = {};
+    in_.read(pre, sizeof pre);
+    // Files without the Part 10 preamble (old ACR-NEMA style) are left to GDCM: their encoding
+    // can only be guessed.
+    if (in_.gcount() != 132 || std::memcmp(pre + 128, "DICM", 4) != 0) return facts_;
+    in_.clear();
+    std::uint64_t pos = 132;
+    // File meta group (0002): explicit VR little endian.
+    while (pos + 8 <= size_) {
+      if (u16_at(pos, false) != 0x0002) break;
+      pos = element(pos, 0, true);
+    }
+    const std::string& ts = facts_.transfer_syntax;
+    if (ts == "1.2.840.10008.1.2.1.99") return facts_; // deflated data set: GDCM's to read
+    big_ = ts == "1.2.840.10008.1.2.2";
+    if (ts.empty() && pos + 2 <= size_ && u16_at(pos, false) > 0xff && u16_at(pos, true) <= 0xff) big_ = true;
+    explicit_ = looks_explicit(pos); // as GDCM does: some files contradict their transfer syntax
+    encapsulated_ = !ts.empty() && ts != "1.2.840.10008.1.2" && ts != "1.2.840.10008.1.2.1" &&
+                    ts != "1.2.840.10008.1.2.2";
+    while (pos < size_ && !facts_.has_pixel_data) {
+      if (size_ - pos < 8) fail("truncated: " + std::to_string(size_ - pos) + " stray bytes at the end");
+      pos = element(pos, 0, false);
+    }
+    return facts_;
+  }
+
+private:
+  [[noreturn]] void fail(const std::string& why) const {
+    throw FormatError(quoted(file_) + ": corrupt DICOM file: " + why);
+  }
+  std::string bytes_at(std::uint64_t pos, std::uint64_t n) {
+    if (pos + n > size_) fail("truncated at byte " + std::to_string(pos));
+    std::string b(static_cast<std::size_t>(n), '\0');
+    in_.seekg(static_cast<std::streamoff>(pos));
+    in_.read(b.data(), static_cast<std::streamsize>(n));
+    if (static_cast<std::uint64_t>(in_.gcount()) != n) fail("unreadable at byte " + std::to_string(pos));
+    return b;
+  }
+  std::uint32_t u16_at(std::uint64_t pos, bool big) {
+    const std::string b = bytes_at(pos, 2);
+    const auto x = static_cast<unsigned char>(b[0]), y = static_cast<unsigned char>(b[1]);
+    return big ? (x << 8 | y) : (y << 8 | x);
+  }
+  std::uint32_t u32_at(std::uint64_t pos, bool big) {
+    const std::string b = bytes_at(pos, 4);
+    std::uint32_t v = 0;
+    for (int k = 0; k < 4; ++k)
+      v |= std::uint32_t{static_cast<unsigned char>(b[static_cast<std::size_t>(big ? 3 - k : k)])} << (8 * k);
+    return v;
+  }
+  bool looks_explicit(std::uint64_t pos) {
+    if (pos + 6 > size_) return true;
+    const std::string vr = bytes_at(pos + 4, 2);
+    return std::isupper(static_cast<unsigned char>(vr[0])) && std::isupper(static_cast<unsigned char>(vr[1]));
+  }
+  static std::string tag_name(std::uint32_t g, std::uint32_t e) {
+    char b[16];
+    std::snprintf(b, sizeof b, "(%04X,%04X)", g, e);
+    return b;
+  }
+
+  /// One element at `pos` (meta: explicit little endian); returns the position after it.
+  std::uint64_t element(std::uint64_t pos, int depth, bool meta) {
+    if (depth > 32) fail("sequences nested more than 32 deep");
+    const bool big = meta ? false : big_, expl = meta ? true : explicit_;
+    const std::uint32_t g = u16_at(pos, big), e = u16_at(pos + 2, big);
+    std::uint64_t len = 0, value = 0;
+    std::string vr;
+    if (g == 0xFFFE) { // item tags are always tag + 4-byte length
+      len = u32_at(pos + 4, big);
+      value = pos + 8;
+    } else if (expl) {
+      vr = bytes_at(pos + 4, 2);
+      static const char* long_vrs[] = {"OB", "OD", "OF", "OL", "OV", "OW", "SQ", "SV", "UC", "UN", "UR", "UT", "UV"};
+      bool long_form = false;
+      for (const char* l : long_vrs) long_form = long_form || vr == l;
+      if (long_form) {
+        len = u32_at(pos + 8, big);
+        value = pos + 12;
+      } else {
+        len = u16_at(pos + 6, big);
+        value = pos + 8;
+      }
+    } else {
+      len = u32_at(pos + 4, big);
+      value = pos + 8;
+    }
+    const bool pixel = depth == 0 && g == 0x7FE0 && e == 0x0010;
+    if (len == 0xFFFFFFFFu) {
+      if (pixel && !encapsulated_) fail("uncompressed pixel data of undefined length");
+      const std::uint64_t end = undefined_length(value, depth, vr == "UN" || (!expl && !pixel));
+      if (pixel) pixel_checks(0, true);
+      return end;
+    }
+    if (value + len > size_)
+      fail("truncated: element " + tag_name(g, e) + " at byte " + std::to_string(pos) + " claims " +
+           std::to_string(len) + " bytes, " + std::to_string(size_ - std::min(size_, value)) + " remain");
+    if (depth == 0 || meta) record(g, e, value, len, big);
+    if (pixel) pixel_checks(len, false);
+    return value + len;
+  }
+
+  /// A sequence or encapsulated pixel data of undefined length: items up to the delimiter.
+  std::uint64_t undefined_length(std::uint64_t pos, int depth, bool implicit_inside) {
+    const bool keep = explicit_;
+    if (implicit_inside) explicit_ = false; // UN of undefined length holds implicit VR items
+    while (true) {
+      if (pos + 8 > size_) fail("truncated: a sequence or pixel data item list has no end");
+      const std::uint32_t g = u16_at(pos, big_), e = u16_at(pos + 2, big_);
+      const std::uint32_t len = u32_at(pos + 4, big_);
+      if (g != 0xFFFE) fail("expected an item at byte " + std::to_string(pos) + ", found " + tag_name(g, e));
+      pos += 8;
+      if (e == 0xE0DD) break; // sequence delimiter
+      if (e != 0xE000) fail("unexpected " + tag_name(g, e) + " at byte " + std::to_string(pos - 8));
+      if (len != 0xFFFFFFFFu) {
+        if (pos + len > size_)
+          fail("truncated: an item at byte " + std::to_string(pos - 8) + " claims " + std::to_string(len) +
+               " bytes, " + std::to_string(size_ - pos) + " remain");
+        pos += len;
+        continue;
+      }
+      while (true) { // item of undefined length: elements up to the item delimiter
+        if (pos + 8 > size_) fail("truncated: an item has no end");
+        if (u16_at(pos, big_) == 0xFFFE && u16_at(pos + 2, big_) == 0xE00D) {
+          pos += 8;
+          break;
+        }
+        pos = element(pos, depth + 1, false);
+      }
+    }
+    explicit_ = keep;
+    return pos;
+  }
+
+  void record(std::uint32_t g, std::uint32_t e, std::uint64_t value, std::uint64_t len, bool big) {
+    const auto text = [&] { return len <= 1024 ? trimmed(bytes_at(value, len)) : std::string(); };
+    const auto us = [&]() -> std::int64_t { return len == 2 ? u16_at(value, big) : -1; };
+    const std::uint32_t tag = g << 16 | e;
+    switch (tag) {
+    case 0x00020010: facts_.transfer_syntax = text(); break;
+    case 0x00280010: facts_.rows = us(); break;
+    case 0x00280011: facts_.columns = us(); break;
+    case 0x00280100: facts_.bits_allocated = us(); break;
+    case 0x00280002: facts_.samples = us(); break;
+    case 0x00280004: facts_.photometric = text(); break;
+    case 0x00280009: facts_.frame_increment = true; break;
+    case 0x00280008: {
+      facts_.frames_given = true;
+      const auto v = parse_numbers(text());
+      facts_.frames = v.size() == 1 && v[0] >= 1 && v[0] < 1e9 ? static_cast<std::int64_t>(v[0]) : -1;
+      if (facts_.frames < 0) fail("NumberOfFrames (0028,0008) = '" + text() + "'");
+      break;
+    }
+    case 0x00280030: facts_.pixel_spacing = parse_numbers(text()); if (facts_.pixel_spacing.empty()) facts_.pixel_spacing = {std::nan("")}; break;
+    case 0x00200037: facts_.orientation = parse_numbers(text()); if (facts_.orientation.empty()) facts_.orientation = {std::nan("")}; break;
+    case 0x00200032: facts_.position = parse_numbers(text()); if (facts_.position.empty()) facts_.position = {std::nan("")}; break;
+    default: break;
+    }
+  }
+
+  void pixel_checks(std::uint64_t len, bool encapsulated) {
+    facts_.has_pixel_data = true;
+    if (encapsulated || encapsulated_) return; // fragments were checked to lie in the file
+    const DicomFacts& f = facts_;
+    if (f.rows < 1 || f.columns < 1 || f.bits_allocated < 1 || f.bits_allocated > 64 || f.samples < 1 ||
+        f.samples > 4)
+      fail("Rows, Columns, BitsAllocated or SamplesPerPixel missing or out of range (" + std::to_string(f.rows) +
+           ", " + std::to_string(f.columns) + ", " + std::to_string(f.bits_allocated) + ", " +
+           std::to_string(f.samples) + ")");
+    // YBR_FULL_422 / YBR_PARTIAL_422 store two samples per pixel (chroma shared by pixel pairs).
+    const bool pairs = f.samples == 3 && f.photometric.size() > 4 &&
+                       f.photometric.compare(f.photometric.size() - 4, 4, "_422") == 0;
+    const std::uint64_t bits = static_cast<std::uint64_t>(f.rows) * static_cast<std::uint64_t>(f.columns) *
+                               static_cast<std::uint64_t>(pairs ? 2 : f.samples) * static_cast<std::uint64_t>(f.frames) *
+                               static_cast<std::uint64_t>(f.bits_allocated);
+    const std::uint64_t need = (bits + 7) / 8;
+    if (len < need)
+      fail("truncated pixel data: " + std::to_string(len) + " bytes, Rows × Columns × BitsAllocated/8 × "
+           "SamplesPerPixel × NumberOfFrames = " + std::to_string(f.rows) + " × " + std::to_string(f.columns) +
+           " × " + std::to_string(f.bits_allocated) + "/8 × " + std::to_string(f.samples) + " × " +
+           std::to_string(f.frames) + " = " + std::to_string(need));
+  }
+
+  std::ifstream in_;
+  fs::path file_;
+  std::uint64_t size_;
+  bool explicit_ = true, big_ = false, encapsulated_ = false;
+  DicomFacts facts_;
+};
+
+/// Checks one DICOM file's structure and geometry tags before GDCM reads it: FormatError naming
+/// the file for truncated elements or pixel data, and for a PixelSpacing, ImageOrientationPatient
+/// or ImagePositionPatient that is present but not usable (GDCM replaces a zero spacing by 1 mm).
+void check_dicom_file(const fs::path& file) {
+  std::error_code ec;
+  const auto size = fs::file_size(file, ec);
+  if (ec) throw IoError("cannot read " + quoted(file) + ": " + ec.message());
+  const DicomFacts f = DicomScanner(file, static_cast<std::uint64_t>(size)).scan();
+  if (!f.transfer_syntax.empty() && f.transfer_syntax == "1.2.840.10008.1.2.1.99") return;
+  if (!f.has_pixel_data && f.rows > 0)
+    throw FormatError(quoted(file) + ": corrupt DICOM file: no pixel data (7FE0,0010) (truncated?)");
+  if (f.frame_increment && !f.frames_given) // GDCM asserts on this combination
+    throw FormatError(quoted(file) + ": FrameIncrementPointer (0028,0009) without NumberOfFrames (0028,0008)");
+  const auto list = [](const std::vector<double>& v) {
+    std::string s;
+    for (std::size_t k = 0; k < v.size(); ++k) s += (k ? "\\" : "") + error_number(v[k]);
+    return s;
+  };
+  if (!f.pixel_spacing.empty()) {
+    const auto& s = f.pixel_spacing;
+    if (s.size() != 2 || !(std::isfinite(s[0]) && s[0] > 0 && std::isfinite(s[1]) && s[1] > 0))
+      throw FormatError(quoted(file) + ": PixelSpacing (0028,0030) = " + list(s) +
+                        " (two positive, finite row and column spacings in mm)");
+  }
+  if (!f.orientation.empty()) {
+    const auto& o = f.orientation;
+    bool ok = o.size() == 6 && std::all_of(o.begin(), o.end(), [](double v) { return std::isfinite(v); });
+    if (ok) {
+      const Vec3d r(o[0], o[1], o[2]), c(o[3], o[4], o[5]);
+      ok = r.norm() > 1e-6 && c.norm() > 1e-6 && std::abs(r.normalized().dot(c.normalized())) < 1e-3;
+    }
+    if (!ok)
+      throw FormatError(quoted(file) + ": ImageOrientationPatient (0020,0037) = " + list(o) +
+                        " (two finite, non-zero, orthogonal direction cosines)");
+  }
+  if (!f.position.empty()) {
+    const auto& p = f.position;
+    if (p.size() != 3 || !std::all_of(p.begin(), p.end(), [](double v) { return std::isfinite(v); }))
+      throw FormatError(quoted(file) + ": ImagePositionPatient (0020,0032) = " + list(p) + " (three finite numbers)");
+  }
+}
+
 /// Reads one DICOM file; a decoding failure of a compressed file says how to decompress it.
 AnyImage read_dicom_file(const fs::path& file, const ImageReadOptions& opt, RawHeader& hdr) {
   try {
@@ -101,6 +358,7 @@ AnyImage choose_output(Image<float>&& f, bool integral_rescale) {
 }
 
 ImageReadResult read_single(const fs::path& file, const ImageReadOptions& opt) {
+  check_dicom_file(file);
   RawHeader h;
   AnyImage img = read_dicom_file(file, opt, h);
   ImageReadResult r;
@@ -114,9 +372,7 @@ ImageReadResult read_single(const fs::path& file, const ImageReadOptions& opt) {
   return r;
 }
 
-} // namespace
-
-ImageReadResult read_dicom(const fs::path& path, const ImageReadOptions& opt) {
+ImageReadResult read_dicom_impl(const fs::path& path, const ImageReadOptions& opt) {
   std::error_code ec;
   if (!fs::is_directory(path, ec)) return read_single(path, opt);
 
@@ -150,6 +406,7 @@ ImageReadResult read_dicom(const fs::path& path, const ImageReadOptions& opt) {
   bool integral_rescale = true;
   for (std::size_t k = 0; k < files.size(); ++k) {
     const fs::path f = files[k];
+    check_dicom_file(f); // before GDCM parses it (it asserts on truncated pixel data)
     RawHeader h;
     itk_read(f.string(), [&](const RawHeader& hh) -> void* {
       h = hh;
@@ -259,6 +516,8 @@ ImageReadResult read_dicom(const fs::path& path, const ImageReadOptions& opt) {
   g.direction.col(0) = row;
   g.direction.col(1) = col;
   g.direction.col(2) = normal;
+  std::string why;
+  if (!g.valid(&why)) throw FormatError(quoted(path) + ": invalid DICOM series geometry: " + why);
   // Pass 2: the pixels, slice by slice in sorted order.
   Image<float> out(g);
   const std::int64_t per = g.size[0] * g.size[1];
@@ -272,6 +531,16 @@ ImageReadResult read_dicom(const fs::path& path, const ImageReadOptions& opt) {
   slices.clear();
   r.image = choose_output(std::move(out), integral_rescale);
   return r;
+}
+
+} // namespace
+
+ImageReadResult read_dicom(const fs::path& path, const ImageReadOptions& opt) {
+  try {
+    return read_dicom_impl(path, opt);
+  } catch (const std::bad_alloc&) {
+    throw InputError("cannot read " + quoted(path) + ": out of memory");
+  }
 }
 
 } // namespace anatomesh::detail

@@ -5,7 +5,6 @@
 
 #include "anatomesh/core/error.hpp"
 
-#include <fcntl.h>
 #include <itkGDCMImageIO.h>
 #include <itkGDCMImageIOFactory.h>
 #include <itkGDCMSeriesFileNames.h>
@@ -16,15 +15,16 @@
 #include <itkMetaImageIOFactory.h>
 #include <itkNiftiImageIOFactory.h>
 #include <itkNrrdImageIOFactory.h>
+#include <itkOutputWindow.h>
 #include <itkPNGImageIOFactory.h>
 #include <itkTIFFImageIOFactory.h>
-#include <itk_zlib.h>
 #include <nifti1_io.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cctype>
-#include <fstream>
+#include <cstdio>
+#include <cstring>
 #include <iostream>
 #include <mutex>
 #include <sstream>
@@ -77,35 +77,127 @@ std::string first_line(const std::string& description) {
   return out;
 }
 
-/// Holds back what the format libraries inside ITK print on std::cerr (MetaIO's parse errors,
-/// for one) while a file is read or written: the library never prints. `first()` is the first
-/// line printed, for an error message. One at a time (std::cerr is process-wide).
-class CerrCapture {
+/// ITK's output window (warnings and debug text of itk::Object and the IO classes), replaced so
+/// that nothing reaches the terminal: the text is kept for StderrCapture, which reports it.
+class QuietOutputWindow final : public itk::OutputWindow {
 public:
-  CerrCapture() : lock_(mutex()), old_(std::cerr.rdbuf(buf_.rdbuf())) {}
-  ~CerrCapture() { std::cerr.rdbuf(old_); }
-  CerrCapture(const CerrCapture&) = delete;
-  CerrCapture& operator=(const CerrCapture&) = delete;
-  /// The first line printed, or "".
-  std::string first() const {
-    const auto ls = lines_of(buf_.str());
-    return ls.empty() ? std::string() : ls[0];
+  using Self = QuietOutputWindow;
+  using Superclass = itk::OutputWindow;
+  using Pointer = itk::SmartPointer<Self>;
+  itkTypeMacro(QuietOutputWindow, OutputWindow);
+  static Pointer New() {
+    Pointer p = new Self;
+    p->UnRegister();
+    return p;
+  }
+  void DisplayText(const char* text) override {
+    std::lock_guard<std::mutex> lock(text_mutex());
+    if (text && held().size() < 65536) held() += text, held() += '\n';
+  }
+  /// The text shown since the last call, and cleared.
+  static std::string take() {
+    std::lock_guard<std::mutex> lock(text_mutex());
+    std::string out;
+    out.swap(held());
+    return out;
   }
 
 private:
-  static std::mutex& mutex() {
+  static std::mutex& text_mutex() {
     static std::mutex m;
     return m;
   }
-  std::lock_guard<std::mutex> lock_;
+  static std::string& held() {
+    static std::string s;
+    return s;
+  }
+};
+
+/// Holds back everything the format libraries inside ITK print while a file is read or written
+/// (MetaIO's parse errors on std::cerr, GDCM's multi-line dumps, niftilib's and libtiff's
+/// fprintf(stderr) lines, ITK's output window): std::cerr's buffer is swapped for a string and
+/// file descriptor 2 is pointed at an unnamed temporary file, both restored on destruction. One
+/// at a time (both are process-wide): a recursive mutex serialises the captures of all threads.
+/// `first()` is the most useful line printed, for an error message.
+class StderrCapture {
+public:
+  StderrCapture() : lock_(mutex()) {
+    std::cerr.flush();
+    std::fflush(stderr);
+    QuietOutputWindow::take();
+    old_buf_ = std::cerr.rdbuf(buf_.rdbuf());
+    tmp_ = std::tmpfile();
+    saved_fd_ = tmp_ ? ::dup(2) : -1;
+    if (saved_fd_ >= 0 && ::dup2(::fileno(tmp_), 2) < 0) {
+      ::close(saved_fd_);
+      saved_fd_ = -1;
+    }
+  }
+  ~StderrCapture() {
+    std::fflush(stderr);
+    std::cerr.rdbuf(old_buf_);
+    if (saved_fd_ >= 0) {
+      ::dup2(saved_fd_, 2);
+      ::close(saved_fd_);
+    }
+    if (tmp_) std::fclose(tmp_);
+  }
+  StderrCapture(const StderrCapture&) = delete;
+  StderrCapture& operator=(const StderrCapture&) = delete;
+
+  /// Everything printed so far (at most 64 KiB of each source).
+  std::string text() {
+    std::fflush(stderr);
+    std::string all = buf_.str().substr(0, 65536);
+    all += '\n';
+    all += window_ += QuietOutputWindow::take();
+    if (tmp_) {
+      std::string fd_text(65536, '\0');
+      const ssize_t n = ::pread(::fileno(tmp_), fd_text.data(), fd_text.size(), 0);
+      fd_text.resize(n > 0 ? static_cast<std::size_t>(n) : 0);
+      all += '\n' + fd_text;
+    }
+    return all;
+  }
+  /// The first line that says something: source locations and function signatures of GDCM's
+  /// and ITK's dumps ("In /build/.../gdcmReader.cxx, line 123, function ...") and "Error:" /
+  /// "Warning:" prefixes are skipped; at most 200 characters; "" when nothing was printed.
+  std::string first() {
+    for (std::string l : lines_of(text())) {
+      bool location = l.rfind("function ", 0) == 0;
+      for (const char* ext : {".cxx", ".cpp", ".txx", ".hxx", ".h:", ".h,", ".c:", ".c,"})
+        location = location || l.find(ext) != std::string::npos;
+      if (location) continue;
+      for (const char* p : {"Error:", "ERROR:", "Warning:", "WARNING:", "** ERROR", "**"})
+        if (l.rfind(p, 0) == 0) l = l.substr(std::strlen(p));
+      l.erase(0, l.find_first_not_of(" \t:"));
+      if (l.empty()) continue;
+      for (auto& c : l)
+        if (static_cast<unsigned char>(c) < 32) c = ' ';
+      if (l.size() > 200) l = l.substr(0, 200) + "...";
+      return l;
+    }
+    return {};
+  }
+
+private:
+  static std::recursive_mutex& mutex() {
+    static std::recursive_mutex m;
+    return m;
+  }
+  std::lock_guard<std::recursive_mutex> lock_;
   std::ostringstream buf_;
-  std::streambuf* old_;
+  std::streambuf* old_buf_ = nullptr;
+  std::FILE* tmp_ = nullptr;
+  int saved_fd_ = -1;
+  std::string window_;
 };
 
 /// The message of a failed read or write: ITK's line, and what the format library printed
-/// where it adds to it.
-std::string itk_message(const itk::ExceptionObject& e, const CerrCapture& printed) {
+/// where it adds to it (one line in all).
+std::string itk_message(const itk::ExceptionObject& e, StderrCapture& printed) {
   std::string m = first_line(e.GetDescription());
+  if (m.size() > 300) m = m.substr(0, 300) + "...";
   const std::string extra = printed.first();
   if (!extra.empty() && m.find(extra) == std::string::npos) m += " (" + extra + ")";
   return m;
@@ -186,6 +278,7 @@ void register_image_io_factories() {
     itk::TIFFImageIOFactory::RegisterOneFactory();
     itk::GDCMImageIOFactory::RegisterOneFactory();
     itk::Object::GlobalWarningDisplayOff(); // the library never prints
+    itk::OutputWindow::SetInstance(QuietOutputWindow::New());
     nifti_set_debug_level(0);               // nor does niftilib ("** ERROR: ..." on stderr)
   });
 }
@@ -193,7 +286,7 @@ void register_image_io_factories() {
 void itk_read(const std::string& file, const std::function<void*(const RawHeader&)>& buffer_for,
               bool direct_gdcm) {
   register_image_io_factories();
-  CerrCapture printed;
+  StderrCapture printed;
   try {
     itk::ImageIOBase::Pointer io;
     if (direct_gdcm)
@@ -255,7 +348,7 @@ void itk_read(const std::string& file, const std::function<void*(const RawHeader
 void itk_write(const std::string& file, const std::string& shown_name, const RawGeometry& g,
                RawComponent component, const void* data, bool compress) {
   register_image_io_factories();
-  CerrCapture printed;
+  StderrCapture printed;
   try {
     switch (component) {
     case RawComponent::u8: write_dim<std::uint8_t>(file, g, data, compress); return;
@@ -274,78 +367,16 @@ void itk_write(const std::string& file, const std::string& shown_name, const Raw
 std::vector<std::pair<std::string, std::vector<std::string>>> itk_dicom_series(const std::string& dir) {
   register_image_io_factories();
   std::vector<std::pair<std::string, std::vector<std::string>>> out;
+  StderrCapture printed; // GDCM warns about every file it cannot parse
   try {
     auto names = itk::GDCMSeriesFileNames::New();
     names->SetUseSeriesDetails(false);
     names->SetDirectory(dir);
     for (const auto& uid : names->GetSeriesUIDs()) out.emplace_back(uid, names->GetFileNames(uid));
   } catch (const itk::ExceptionObject& e) {
-    throw FormatError("cannot read the DICOM folder '" + dir + "': " + first_line(e.GetDescription()));
+    throw FormatError("cannot read the DICOM folder '" + dir + "': " + itk_message(e, printed));
   }
   return out;
-}
-
-std::string gz_prefix(const std::string& file, std::size_t n) {
-  gzFile f = gzopen(file.c_str(), "rb");
-  if (!f) return {};
-  std::string out(n, '\0');
-  const int got = gzread(f, out.data(), static_cast<unsigned>(n));
-  gzclose(f);
-  out.resize(got > 0 ? static_cast<std::size_t>(got) : 0);
-  return out;
-}
-
-bool gz_holds(const std::string& file, std::uint64_t need, std::uint64_t offset) {
-  {
-    std::ifstream in(file, std::ios::binary | std::ios::ate);
-    const auto size = static_cast<std::int64_t>(in.tellg());
-    if (size >= 18) {
-      in.seekg(size - 4);
-      unsigned char b[4] = {};
-      in.read(reinterpret_cast<char*>(b), 4);
-      const std::uint32_t isize = b[0] | (b[1] << 8) | (b[2] << 16) | (static_cast<std::uint32_t>(b[3]) << 24);
-      if (isize == static_cast<std::uint32_t>(need & 0xffffffffu)) return true;
-    }
-  }
-  gzFile f = nullptr;
-  if (offset == 0) {
-    f = gzopen(file.c_str(), "rb");
-  } else { // zlib reads from the descriptor's position (and closes it with gzclose)
-    const int fd = ::open(file.c_str(), O_RDONLY);
-    if (fd < 0) return false;
-    if (::lseek(fd, static_cast<off_t>(offset), SEEK_SET) < 0 || !(f = gzdopen(fd, "rb"))) {
-      ::close(fd);
-      return false;
-    }
-  }
-  if (!f) return false;
-  std::vector<char> buf(1 << 20);
-  std::uint64_t total = 0;
-  int got = 0;
-  while ((got = gzread(f, buf.data(), static_cast<unsigned>(buf.size()))) > 0) total += static_cast<std::uint64_t>(got);
-  int err = Z_OK;
-  gzerror(f, &err);
-  gzclose(f);
-  return got == 0 && (err == Z_OK || err == Z_STREAM_END) && total >= need;
-}
-
-bool gz_stream(const std::string& file, std::uint64_t offset, std::uint64_t n,
-               const std::function<void(const char*, std::size_t)>& sink) {
-  gzFile f = gzopen(file.c_str(), "rb");
-  if (!f) return false;
-  std::vector<char> buf(1 << 20);
-  std::uint64_t pos = 0;
-  const std::uint64_t end = offset + n;
-  while (pos < end) {
-    const int got = gzread(f, buf.data(), static_cast<unsigned>(buf.size()));
-    if (got <= 0) break;
-    const std::uint64_t b = pos, e = pos + static_cast<std::uint64_t>(got);
-    const std::uint64_t lo = std::max(b, offset), hi = std::min(e, end);
-    if (lo < hi) sink(buf.data() + (lo - b), static_cast<std::size_t>(hi - lo));
-    pos = e;
-  }
-  gzclose(f);
-  return pos >= end;
 }
 
 } // namespace anatomesh::detail

@@ -62,15 +62,4 @@ void itk_write(const std::string& file, const std::string& shown_name, const Raw
 /// A DICOM folder's series: UID → file names (ITK's GDCMSeriesFileNames order).
 std::vector<std::pair<std::string, std::vector<std::string>>> itk_dicom_series(const std::string& dir);
 
-/// gzip helpers (zlib, as ITK uses): the first `n` decompressed bytes of `file` (fewer when it
-/// is shorter or corrupt), and whether it decompresses cleanly to at least `need` bytes. The
-/// latter trusts the gzip trailer (ISIZE) when it matches, and decompresses fully otherwise.
-std::string gz_prefix(const std::string& file, std::size_t n);
-/// (`offset`: where the gzip stream starts in the file, after an attached NRRD header.)
-bool gz_holds(const std::string& file, std::uint64_t need, std::uint64_t offset = 0);
-/// Streams decompressed bytes [offset, offset + n) of a gzip file to `sink` in chunks; false
-/// when the file ends early.
-bool gz_stream(const std::string& file, std::uint64_t offset, std::uint64_t n,
-               const std::function<void(const char*, std::size_t)>& sink);
-
 } // namespace anatomesh::detail
