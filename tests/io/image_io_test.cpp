@@ -546,7 +546,7 @@ TEST(ImageIoBadInput, NrrdSizeCheckReadsEveryHeaderForm) {
 
 TEST(ImageIoBadInput, NiftiHeaderWithoutVoxelSizeOrWithEmptyAxisIsRefused) {
   // ITK makes a zero or NaN pixdim 1 mm without a word, and niftilib prints "** ERROR" lines on
-  // stderr before ITK's own message: both are caught before ITK reads the header.
+  // stderr: our reader refuses both in one line and prints nothing.
   const auto dir = test::scratch_dir("bad_nifti_header");
   ImageGeometry g = test_geometry(3, false);
   g.size = {5, 4, 3, 1};
@@ -583,7 +583,7 @@ TEST(ImageIoBadInput, NiftiHeaderWithoutVoxelSizeOrWithEmptyAxisIsRefused) {
     EXPECT_EQ(msg.find('\n'), std::string::npos) << msg;
     EXPECT_EQ(printed, "") << c.name;
   }
-  // A negative pixdim reaches ITK and is refused by the geometry check, naming the file.
+  // A negative pixdim is refused too, naming the file and the spacing.
   const float minus_two = -2.0f;
   const auto neg = expect_error<FormatError>(
       [&] { read_image(patched("pixdim1_negative.nii", 80, &minus_two, 4)); });
