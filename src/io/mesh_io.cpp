@@ -6,6 +6,7 @@
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/fs.hpp"
 #include "detail/mesh_io_detail.hpp"
+#include "detail/vtp_blocks.hpp"
 
 #include <vtkCallbackCommand.h>
 #include <vtkCellArray.h>
@@ -39,6 +40,7 @@
 #include <fstream>
 #include <limits>
 #include <mutex>
+#include <new>
 #include <sstream>
 #include <vector>
 
@@ -426,7 +428,11 @@ template <class Reader> void run_reader(Reader* r, const fs::path& path, const c
 // ---- readers ----------------------------------------------------------------------------------
 
 detail::RawMesh read_vtp(const fs::path& path, std::uintmax_t size) {
-  detail::check_vtp_counts(read_vtp_head(path), size, path.string());
+  {
+    const std::string head = read_vtp_head(path);
+    detail::check_vtp_counts(head, size, path.string());
+    detail::check_vtp_blocks(head, path, size);
+  }
   vtkNew<vtkXMLPolyDataReader> r;
   {
     VtkErrors quiet(r);
@@ -616,14 +622,19 @@ MeshReadResult read_mesh_ex(const fs::path& path, const MeshReadOptions& options
   install_silent_output();
 
   detail::RawMesh raw;
-  switch (*format) {
-  case MeshFormat::vtp: raw = read_vtp(path, size); break;
-  case MeshFormat::vtk: raw = read_vtk_legacy(path, size); break;
-  case MeshFormat::stl: raw = read_stl(path, size); break;
-  default:
-    raw = parse_own(read_all(path, size), *format, path.string(), gifti_external(path));
+  try {
+    switch (*format) {
+    case MeshFormat::vtp: raw = read_vtp(path, size); break;
+    case MeshFormat::vtk: raw = read_vtk_legacy(path, size); break;
+    case MeshFormat::stl: raw = read_stl(path, size); break;
+    default:
+      raw = parse_own(read_all(path, size), *format, path.string(), gifti_external(path));
+    }
+    return finish_read(std::move(raw), path.string(), options);
+  } catch (const std::bad_alloc&) {
+    throw InputError(quoted(path) + ": out of memory reading the mesh (" + std::to_string(size) +
+                     "-byte file; a count or size in it is probably corrupt)");
   }
-  return finish_read(std::move(raw), path.string(), options);
 }
 
 TriMesh read_mesh(const fs::path& path, const MeshReadOptions& options) {

@@ -14,6 +14,7 @@
 #include <vtkPoints.h>
 #include <vtkPolyData.h>
 #include <vtkPolyDataWriter.h>
+#include <vtkXMLPolyDataReader.h>
 #include <vtkXMLPolyDataWriter.h>
 
 #include <bit>
@@ -335,4 +336,118 @@ TEST(MeshReaderSafety, MemoryParsersSurviveMutations) {
   }
   EXPECT_GT(refused, 1000);
   EXPECT_GT(parsed, 10);
+}
+
+// ---- VTK XML data blocks: headers, appended offsets, cell offsets --------------------------
+
+namespace {
+
+std::string base64(const std::string& bytes) {
+  static const char* k = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  for (std::size_t i = 0; i < bytes.size(); i += 3) {
+    std::uint32_t v = static_cast<unsigned char>(bytes[i]) << 16;
+    if (i + 1 < bytes.size()) v |= static_cast<unsigned char>(bytes[i + 1]) << 8;
+    if (i + 2 < bytes.size()) v |= static_cast<unsigned char>(bytes[i + 2]);
+    out += k[(v >> 18) & 63];
+    out += k[(v >> 12) & 63];
+    out += i + 1 < bytes.size() ? k[(v >> 6) & 63] : '=';
+    out += i + 2 < bytes.size() ? k[v & 63] : '=';
+  }
+  return out;
+}
+
+template <class T> std::string le_bytes(std::initializer_list<T> values) {
+  std::string s;
+  for (T v : values) {
+    char b[sizeof(T)];
+    std::memcpy(b, &v, sizeof(T));
+    s.append(b, sizeof(T));
+  }
+  return s;
+}
+
+/// A tetrahedron as a binary inline .vtp: UInt32 header words, `points_header` / `offsets`
+/// override the Points block's byte count and the Polys offsets.
+std::string tetra_vtp(std::uint32_t points_header = 48, std::initializer_list<std::int32_t> offsets = {3, 6, 9, 12}) {
+  const std::string pts = le_bytes<float>({0, 0, 0, 10, 0, 0, 0, 10, 0, 0, 0, 10});
+  const std::string conn = le_bytes<std::int32_t>({0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3});
+  const std::string offs = le_bytes<std::int32_t>(offsets);
+  const auto block = [](std::uint32_t n, const std::string& data) { return base64(le_bytes<std::uint32_t>({n}) + data); };
+  return "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"0.1\" byte_order=\"LittleEndian\" "
+         "header_type=\"UInt32\">\n<PolyData>\n<Piece NumberOfPoints=\"4\" NumberOfVerts=\"0\" NumberOfLines=\"0\" "
+         "NumberOfStrips=\"0\" NumberOfPolys=\"4\">\n<Points>\n<DataArray type=\"Float32\" NumberOfComponents=\"3\" "
+         "format=\"binary\">" + block(points_header, pts) + "</DataArray>\n</Points>\n<Polys>\n"
+         "<DataArray type=\"Int32\" Name=\"connectivity\" format=\"binary\">" + block(48, conn) + "</DataArray>\n"
+         "<DataArray type=\"Int32\" Name=\"offsets\" format=\"binary\">" +
+         block(static_cast<std::uint32_t>(offs.size()), offs) + "</DataArray>\n</Polys>\n</Piece>\n</PolyData>\n</VTKFile>\n";
+}
+
+} // namespace
+
+TEST(MeshReaderSafety, VtpEveryWriterModeReadsBack) {
+  const auto dir = test::scratch_dir("safety_vtp_modes");
+  const TriMesh sphere = make_icosphere(Vec3d(1, 2, 3), 5, 2);
+  write_mesh(sphere, dir / "src.vtp");
+  vtkNew<vtkXMLPolyDataReader> reader;
+  reader->SetFileName((dir / "src.vtp").c_str());
+  reader->Update();
+  struct Mode { const char* name; int data_mode; bool encode; bool compress; bool wide; };
+  for (const Mode m : {Mode{"ascii", vtkXMLWriter::Ascii, false, false, false},
+                       Mode{"inline", vtkXMLWriter::Binary, true, false, false},
+                       Mode{"inline_z", vtkXMLWriter::Binary, true, true, false},
+                       Mode{"inline_z64", vtkXMLWriter::Binary, true, true, true},
+                       Mode{"raw", vtkXMLWriter::Appended, false, false, false},
+                       Mode{"raw_z64", vtkXMLWriter::Appended, false, true, true},
+                       Mode{"b64", vtkXMLWriter::Appended, true, false, true},
+                       Mode{"b64_z", vtkXMLWriter::Appended, true, true, false}}) {
+    vtkNew<vtkXMLPolyDataWriter> w;
+    w->SetInputData(reader->GetOutput());
+    const fs::path p = dir / (std::string(m.name) + ".vtp");
+    w->SetFileName(p.c_str());
+    w->SetDataMode(m.data_mode);
+    w->SetEncodeAppendedData(m.encode);
+    if (m.compress) w->SetCompressorTypeToZLib();
+    else w->SetCompressorTypeToNone();
+    if (m.wide) w->SetHeaderTypeToUInt64();
+    ASSERT_EQ(w->Write(), 1) << m.name;
+    const TriMesh back = read_mesh(p);
+    EXPECT_EQ(back.vertex_count(), sphere.vertex_count()) << m.name;
+    EXPECT_EQ(back.triangle_count(), sphere.triangle_count()) << m.name;
+    EXPECT_NEAR(mesh_area(back), mesh_area(sphere), 1e-3) << m.name;
+  }
+}
+
+TEST(MeshReaderSafety, VtpBlockHeadersAndOffsetsAreChecked) {
+  const auto dir = test::scratch_dir("safety_vtp_blocks");
+  write_bytes(dir / "ok.vtp", tetra_vtp());
+  EXPECT_EQ(read_mesh(dir / "ok.vtp").triangle_count(), 4u);
+  write_bytes(dir / "header_huge.vtp", tetra_vtp(0xFFFFFFF0u));
+  expect_error<FormatError>(dir / "header_huge.vtp", {"4294967280 bytes", "48 present"});
+  write_bytes(dir / "header_short.vtp", tetra_vtp(36));
+  expect_error<FormatError>(dir / "header_short.vtp", {"9 values", "declares 12"});
+  write_bytes(dir / "offsets_huge.vtp", tetra_vtp(48, {3, 6, 9, 0x7FFFFFFF}));
+  expect_error<FormatError>(dir / "offsets_huge.vtp", {"offsets value 2147483647", "12 connectivity"});
+  write_bytes(dir / "offsets_down.vtp", tetra_vtp(48, {3, 9, 6, 12}));
+  expect_error<FormatError>(dir / "offsets_down.vtp", {"offsets value 6 decreases"});
+  // ASCII offsets beyond the connectivity.
+  const std::string asc = "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"0.1\" byte_order=\"LittleEndian\">"
+                          "<PolyData><Piece NumberOfPoints=\"3\" NumberOfPolys=\"1\"><Points>"
+                          "<DataArray type=\"Float32\" NumberOfComponents=\"3\" format=\"ascii\">0 0 0 1 0 0 0 1 0</DataArray>"
+                          "</Points><Polys><DataArray type=\"Int32\" Name=\"connectivity\" format=\"ascii\">0 1 2</DataArray>"
+                          "<DataArray type=\"Int32\" Name=\"offsets\" format=\"ascii\">";
+  const std::string tail = "</DataArray></Polys></Piece></PolyData></VTKFile>\n";
+  write_bytes(dir / "ascii_ok.vtp", asc + "3" + tail);
+  EXPECT_EQ(read_mesh(dir / "ascii_ok.vtp").triangle_count(), 1u);
+  write_bytes(dir / "ascii_huge.vtp", asc + "2147483647" + tail);
+  expect_error<FormatError>(dir / "ascii_huge.vtp", {"offsets value 2147483647"});
+  // Appended offset beyond the appended block.
+  write_mesh(make_icosphere(Vec3d(0, 0, 0), 5, 1), dir / "app.vtp");
+  std::string app = file_bytes(dir / "app.vtp");
+  const auto at = app.find("offset=\"", app.find("<DataArray"));
+  ASSERT_NE(at, std::string::npos) << "our writer writes appended data";
+  const auto e = app.find('"', at + 8);
+  app.replace(at + 8, e - at - 8, "99999999");
+  write_bytes(dir / "app_bad.vtp", app);
+  expect_error<FormatError>(dir / "app_bad.vtp", {"offset=\"99999999\"", "appended data block"});
 }

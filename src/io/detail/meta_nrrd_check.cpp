@@ -1058,16 +1058,29 @@ void check_pieces(const fs::path& file, const CheckedHeader& h, const char* form
 
 } // namespace
 
+/// The file's first bytes, enough to hold its header: 64 KiB when `header_end` is found in them
+/// (most headers are a few hundred bytes), else up to 16 MiB (the parsers refuse a longer header).
+static std::string header_prefix(const fs::path& file, std::uint64_t size, std::string_view header_end) {
+  std::string bytes = read_prefix(file, 64u << 10);
+  if (bytes.size() < size && bytes.find(header_end) == std::string::npos)
+    bytes = read_prefix(file, 16u << 20);
+  return bytes;
+}
+
 void check_metaimage_file(const fs::path& file, const ImageReadOptions& opt) {
   const std::uint64_t size = size_or_zero(file);
-  const std::string bytes = read_prefix(file, 16u << 20);
+  // ElementDataFile is the last field; the line that holds it ends the header.
+  std::string bytes = read_prefix(file, 64u << 10);
+  if (const auto at = bytes.find("ElementDataFile");
+      bytes.size() < size && (at == std::string::npos || bytes.find('\n', at) == std::string::npos))
+    bytes = read_prefix(file, 16u << 20);
   const CheckedHeader h = parse_metaimage_header(bytes, size, quoted_path(file), file_env(file, opt));
   check_pieces(file, h, "MetaImage");
 }
 
 void check_nrrd_file(const fs::path& file, const ImageReadOptions& opt) {
   const std::uint64_t size = size_or_zero(file);
-  const std::string bytes = read_prefix(file, 16u << 20);
+  const std::string bytes = header_prefix(file, size, "\n\n"); // a blank line ends the header
   const CheckedHeader h = parse_nrrd_header(bytes, size, quoted_path(file), file_env(file, opt));
   check_pieces(file, h, "NRRD");
 }

@@ -797,8 +797,10 @@ template <class S> AnyImage decode_scaled_integral(const NiftiHeader& h, NiftiSo
         out = p;
         break;
       }
-  // Integer results need no rounding: in 32-bit integers when every product fits (faster).
-  const bool int32 = std::abs(a) * std::max(std::abs(lo), std::abs(hi)) + std::abs(b) < 2147483647.0;
+  // Integer results need no rounding: in 32-bit integers when every product fits (faster). The
+  // slope and intercept must fit too (all-zero samples bound nothing).
+  const bool int32 = std::abs(a) * std::max(std::abs(lo), std::abs(hi)) + std::abs(b) < 2147483647.0 &&
+                     std::abs(a) < 2147483647.0 && std::abs(b) < 2147483647.0;
   return with_pixel_type(out, [&](auto tag) -> AnyImage {
     using Out = decltype(tag);
     auto run = [&](std::byte* to, auto f) { convert<Out, S>(raw, to, n, f); };
