@@ -3,6 +3,9 @@ anatomesh_module(core DEPS anatomesh_eigen PRIVATE_DEPS TBB::tbb OpenSSL::Crypto
 target_compile_definitions(anatomesh_core PRIVATE ANATOMESH_VERSION="${PROJECT_VERSION}")
 anatomesh_module(image DEPS anatomesh_core)
 anatomesh_module(mesh DEPS anatomesh_core)
+# Exact predicates (intersect.cpp): the floating-point filters' error bounds assume every product
+# is rounded on its own, so no contraction into fused multiply-adds there.
+set_source_files_properties(mesh/intersect.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 
 # io: the only module that includes ITK (images) and, with report, VTK (meshes).
 anatomesh_module(io DEPS anatomesh_image anatomesh_mesh nlohmann_json::nlohmann_json

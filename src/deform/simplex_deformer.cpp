@@ -2,6 +2,7 @@
 
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/parallel.hpp"
+#include "anatomesh/deform/simplex_collision.hpp"
 #include "anatomesh/mesh/measures.hpp"
 #include "deform/detail/internal_forces.hpp"
 #include "deform/detail/simd2.hpp"
@@ -79,6 +80,8 @@ SimplexDeformer::SimplexDeformer(SimplexMesh mesh, const ExternalForce* search,
   if (opt_.iterations < 1 || opt_.iterations > 1000000)
     throw ParameterError("--iterations: must be in [1, 1000000]");
   if (!(opt_.max_step_mm > 0)) throw ParameterError("max step must be positive (mm)");
+  if (opt_.collision_halvings < 0 || opt_.collision_halvings > 30)
+    throw ParameterError("collision halvings: must be in [0, 30]");
   if (!(opt_.tolerance_mm >= 0) || !(opt_.mean_tolerance_mm >= 0))
     throw ParameterError("--tolerance: must be >= 0 mm");
   if (opt_.schedule.empty()) throw ParameterError("--schedule: empty");
@@ -447,6 +450,21 @@ DeformIteration SimplexDeformer::step() {
           x.b = std::max(x.b, y.b);
           return x;
         });
+  }
+  // Self-intersection prevention (simplex_collision.hpp): step halving against this
+  // iteration's positions (prev_); the displacement statistics then follow the limited moves.
+  if (opt_.prevent_self_intersection) {
+    const CollisionLimit cl = limit_self_intersections(mesh_, prev_, opt_.collision_halvings);
+    rec.collisions_halved = cl.halved;
+    rec.collisions_frozen = cl.frozen;
+    if (cl.halved + cl.frozen > 0) {
+      moved = ChunkSums{};
+      for (std::size_t i = 0; i < n; ++i) {
+        const double l = (mesh_.points[i] - prev_[i]).norm();
+        moved.a += l;
+        moved.b = std::max(moved.b, l);
+      }
+    }
   }
   const auto nfound = static_cast<std::size_t>(found.count);
   rec.found_fraction = n ? static_cast<double>(nfound) / static_cast<double>(n) : 0.0;

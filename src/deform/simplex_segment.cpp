@@ -1,6 +1,7 @@
 #include "anatomesh/deform/simplex_segment.hpp"
 
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/deform/simplex_collision.hpp"
 #include "anatomesh/image/filters.hpp"
 
 #include <algorithm>
@@ -36,11 +37,32 @@ SimplexSegmentResult simplex_segment(const Image<float>& image, SimplexMesh mesh
   if (o.levels < 1 || o.levels > 4) throw ParameterError("--levels: must be in [1, 4]");
   if (!(o.sigma_mm > 0) || !std::isfinite(o.sigma_mm)) throw ParameterError("--sigma: must be > 0 mm");
   check_adapt(o.adapt);
+  if (o.intersection_check_every < 0 || o.intersection_check_every > 1000000)
+    throw ParameterError("--check-every: must be in [0, 1000000] iterations");
   if (image.geometry().dimension < 3 || image.size(2) < 2)
     throw InputError("simplex segmentation needs a 3D image");
   const bool adapting = o.adapt.target_edge_mm > 0;
   const bool during = adapting && o.adapt.every > 0 && o.adapt.rounds > 0;
   SimplexSegmentResult res;
+  // Exact self-intersection checks: true (and the result says where) when the surface of `m`
+  // intersects itself.
+  std::size_t last_clean = 0;
+  auto intersects = [&](const SimplexMesh& m, int level) {
+    if (!o.check_self_intersection) return false;
+    const SelfIntersections si = simplex_self_intersections(m, 0);
+    if (si.count == 0) {
+      last_clean = res.trace.size();
+      return false;
+    }
+    res.self_intersection = {.found = true,
+                             .initial = res.trace.empty() && level == o.levels - 1,
+                             .level = level,
+                             .iteration = res.trace.size(),
+                             .last_clean = last_clean,
+                             .pairs = si.count,
+                             .triangles = si.faces};
+    return true;
+  };
   for (int l = o.levels - 1; l >= 0; --l) {
     progress.check();
     const double scale = std::pow(2.0, l);
@@ -80,6 +102,10 @@ SimplexSegmentResult simplex_segment(const Image<float>& image, SimplexMesh mesh
     if (adapting && o.adapt.at_levels) adapt_now(true);
     res.deform_seconds += seconds_since(t0);
     ls.vertices_start = mesh.vertex_count();
+    if (intersects(mesh, l)) {
+      res.mesh = std::move(mesh);
+      return res;
+    }
 
     GradientSearchOptions so = o.search;
     so.range_mm *= scale;
@@ -134,8 +160,13 @@ SimplexSegmentResult simplex_segment(const Image<float>& image, SimplexMesh mesh
       const bool fin = local_only || rec.stage == last;
       if (local_only) rec.stage = last;
       rec.iteration = level_iters++;
+      res.collisions_frozen += rec.collisions_frozen;
       res.trace.push_back(rec);
       res.trace_level.push_back(l);
+      if (o.check_self_intersection && o.intersection_check_every > 0 &&
+          res.trace.size() % static_cast<std::size_t>(o.intersection_check_every) == 0 &&
+          intersects(def->mesh(), l))
+        break;
       if (fin) {
         ++final_iters;
         ++since;
@@ -150,6 +181,12 @@ SimplexSegmentResult simplex_segment(const Image<float>& image, SimplexMesh mesh
     res.converged = def->converged();
     mesh = def->mesh();
     def.reset();
+    if (res.self_intersection.found || intersects(mesh, l)) {
+      res.deform_seconds += seconds_since(t0);
+      res.converged = false;
+      res.mesh = std::move(mesh);
+      return res;
+    }
     res.deform_seconds += seconds_since(t0);
     ls.vertices_end = mesh.vertex_count();
     ls.iterations = level_iters;

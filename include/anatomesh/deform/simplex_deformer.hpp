@@ -85,6 +85,10 @@ struct SimplexDeformOptions {
   /// Also stop when the mean displacement (mm) stays below this for 3 iterations; 0 = off.
   double mean_tolerance_mm = 0.0;
   double max_step_mm = 1.0;
+  /// Prevent self-intersections of the surface (to_triangles) by step halving after every step
+  /// (simplex_collision.hpp); the initial mesh must be free of them.
+  bool prevent_self_intersection = false;
+  int collision_halvings = 5; ///< halvings of a colliding vertex's move before it is frozen, [0, 30]
   std::vector<DeformStage> schedule{{std::nullopt, 1.0}}; ///< default: local only
 };
 
@@ -94,6 +98,8 @@ struct DeformIteration {
   double external_energy = 0;   ///< mean |f_ext|² over vertices that found a boundary (mm²)
   double found_fraction = 0;
   Mat4d transform = Mat4d::Identity(); ///< the global fit of this iteration (identity if none)
+  std::int64_t collisions_halved = 0; ///< moves halved by self-intersection prevention
+  std::int64_t collisions_frozen = 0; ///< vertices it kept in place
 };
 
 class SimplexDeformer {

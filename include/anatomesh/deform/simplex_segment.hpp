@@ -90,6 +90,13 @@ struct SimplexSegmentOptions {
   SimplexDeformOptions deform{};   ///< schedule, forces, iterations per level
   std::size_t target_vertices = 0; ///< globally refine between levels up to about this many (0 = never)
   SimplexSegmentAdapt adapt{};     ///< adaptive refinement (off by default)
+  /// Check the surface (to_triangles, simplex_collision.hpp) for self-intersections, exactly,
+  /// at the start of every level, every `intersection_check_every` iterations and at the end;
+  /// the segmentation stops at the first check that finds one (`self_intersection` says where).
+  /// Default off (the CLI turns it on).
+  bool check_self_intersection = false;
+  /// Iterations between checks, [0, 1000000]; 0 = at level starts and ends only. Default 50.
+  int intersection_check_every = 50;
   /// Observer called after every topology change (adaptation or global refinement) with the new
   /// mesh, before the deformation goes on; empty = none. For tests and displays.
   std::function<void(const SimplexMesh&, const SimplexTopologyEvent&)> on_topology;
@@ -106,6 +113,18 @@ struct SimplexLevelSummary {
   EdgeLengthStats edges{}; ///< at the end of the level
 };
 
+/// Where a self-intersection of the surface was first found (SimplexSegmentOptions::
+/// intersection_check_every).
+struct SimplexIntersectionFound {
+  bool found = false;
+  bool initial = false;          ///< the initial mesh already intersects itself
+  int level = 0;
+  std::size_t iteration = 0;     ///< iterations done (all levels) at the check that found it
+  std::size_t last_clean = 0;    ///< iterations done at the last check that found none
+  std::int64_t pairs = 0;        ///< intersecting triangle pairs then
+  std::int64_t triangles = 0;    ///< triangles involved
+};
+
 struct SimplexSegmentResult {
   SimplexMesh mesh;
   std::vector<DeformIteration> trace; ///< all levels; `level` below gives the level of each
@@ -115,11 +134,15 @@ struct SimplexSegmentResult {
   int iterations = 0;
   bool converged = false;
   double deform_seconds = 0; ///< the deformation loops and adaptations (no gradient computation)
+  /// Set when a check found a self-intersection; the deformation stopped there and `mesh` is
+  /// the mesh of that check.
+  SimplexIntersectionFound self_intersection;
+  std::int64_t collisions_frozen = 0; ///< sum of DeformIteration::collisions_frozen
 };
 
 /// Segments `image` (3D) starting from `initial`. Throws ParameterError for bad options
 /// (naming the CLI option: --levels, --sigma, --target-edge, --adapt-every, --adapt-rounds,
-/// --adapt-curvature, --adapt-elongation).
+/// --adapt-curvature, --adapt-elongation, --check-every).
 SimplexSegmentResult simplex_segment(const Image<float>& image, SimplexMesh initial,
                                      const SimplexSegmentOptions& options,
                                      Progress& progress = Progress::none());
