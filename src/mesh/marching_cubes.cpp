@@ -13,6 +13,7 @@
 #include <bit>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <mutex>
 #include <new>
 #include <string>
@@ -42,6 +43,16 @@ void check_iso_input(const ImageGeometry& g, double iso, bool cap, const char* w
     throw ParameterError(std::string(what) + ": image must have at least 2 samples along each " +
                          "axis without cap (size " + std::to_string(g.size[0]) + "x" +
                          std::to_string(g.size[1]) + "x" + std::to_string(g.size[2]) + ")");
+}
+
+float float_cut(double iso) {
+  constexpr double fmax = static_cast<double>(std::numeric_limits<float>::max());
+  if (std::isnan(iso)) return std::numeric_limits<float>::quiet_NaN();
+  if (iso >= fmax) return std::numeric_limits<float>::max();
+  if (iso < -fmax) return -std::numeric_limits<float>::infinity();
+  float f = static_cast<float>(iso);
+  if (static_cast<double>(f) > iso) f = std::nextafter(f, -std::numeric_limits<float>::infinity());
+  return f;
 }
 
 WorkBuffer::WorkBuffer(std::size_t bytes) : size_(bytes) {
@@ -545,8 +556,9 @@ template <class T> void ensure_headroom(std::vector<T>& v, std::size_t headroom)
 
 class SlabExtractor {
 public:
-  SlabExtractor(SliceSource& src, float iso, const WorldMap& world, bool normals)
-      : src_(src), iso_(iso), world_(world), normals_(normals), nx_(src.nx), ny_(src.ny),
+  SlabExtractor(SliceSource& src, double iso, const WorldMap& world, bool normals)
+      : src_(src), iso_(iso), cut_(detail::float_cut(iso)), world_(world), normals_(normals),
+        nx_(src.nx), ny_(src.ny),
         nz_(src.nz), words_((src.nx + 63) / 64) {
     // the five edge-id caches and the two sign-bit slices in one block (huge pages when large);
     // entries are only read where the same slice wrote them, so nothing is initialised
@@ -680,14 +692,14 @@ private:
   std::int32_t edge_vertex(bool owned, std::int64_t i, std::int64_t j, std::int64_t s, int axis,
                            float va, float vb) {
     if (!owned) return -(++foreign_);
-    const float t = (iso_ - va) / (vb - va);
+    const double t = detail::edge_parameter(iso_, va, vb);
     Vec3d p(static_cast<double>(i), static_cast<double>(j), static_cast<double>(s));
     p[axis] += t;
     Vec3d g = Vec3d::Zero();
     if (normals_) {
       std::int64_t d[3] = {0, 0, 0};
       d[axis] = 1;
-      g = (1.0 - t) * grad(i, j, s) + double(t) * grad(i + d[0], j + d[1], s + d[2]);
+      g = (1.0 - t) * grad(i, j, s) + t * grad(i + d[0], j + d[1], s + d[2]);
     }
     return add_vertex(p, g);
   }
@@ -704,7 +716,7 @@ private:
   void signs(std::int64_t s, int slot) {
     const float* c = src_.slice(s);
     std::uint64_t* sg = signs_[slot].data();
-    for (std::int64_t j = 0; j < ny_; ++j) row_signs(c + j * nx_, nx_, iso_, sg + j * words_, nan_);
+    for (std::int64_t j = 0; j < ny_; ++j) row_signs(c + j * nx_, nx_, cut_, sg + j * words_, nan_);
   }
 
   // The vertices of the crossed x- and y-edges of slice s in scan order (set bits of sign
@@ -758,7 +770,7 @@ private:
     const auto& tab = detail::mc33::tables();
     const float* c0 = src_.slice(s);
     const float* c1 = src_.slice(s + 1);
-    const float iso = iso_;
+    const double iso = iso_;
     const std::int32_t* xb = xid_[bot].data();
     const std::int32_t* yb = yid_[bot].data();
     const std::int32_t* xt = xid_[top].data();
@@ -812,7 +824,7 @@ private:
 
   void emit_cell(int cc, const detail::mc33::Tables& tab, std::int64_t i, std::int64_t j,
                  std::int64_t s, const float* r00, const float* r10, const float* r01,
-                 const float* r11, const std::int32_t* const* ebase, float iso) {
+                 const float* r11, const std::int32_t* const* ebase, double iso) {
     const LocalTri* tb;
     const LocalTri* te;
     float v[8] = {}; // sample values, read only for the tested (ambiguous) cases
@@ -826,7 +838,7 @@ private:
       double b[8];
       for (int k = 0; k < 8; ++k) {
         v[k] = vv[k];
-        b[k] = double(v[k]) - double(iso);
+        b[k] = double(v[k]) - iso;
         if (b[k] == 0) b[k] = -kTiny;
       }
       scratch_.clear();
@@ -874,7 +886,8 @@ private:
   }
 
   SliceSource& src_;
-  float iso_;
+  double iso_; // the extraction's iso (interpolation, face and interior tests)
+  float cut_;  // float_cut(iso_): classifies the float samples exactly as iso_ does
   const WorldMap& world_;
   bool normals_;
   std::int64_t nx_, ny_, nz_;
@@ -966,7 +979,7 @@ std::vector<std::int64_t> balanced_parts(const std::vector<double>& est, std::in
 } // namespace
 
 namespace detail {
-TriMesh marching_cubes_parts(ImageView<const float> image, float iso,
+TriMesh marching_cubes_parts(ImageView<const float> image, double iso,
                              const MarchingCubesOptions& opt, std::int64_t want_parts,
                              std::int64_t bottom_slabs) {
   detail::check_iso_input(image.geometry, iso, opt.cap, "marching_cubes");
@@ -995,7 +1008,8 @@ TriMesh marching_cubes_parts(ImageView<const float> image, float iso,
   // address space (1.4 M vertices) anyway, and they regrow through huge pages beyond.
   const bool static_parts = parts > 2;
   const std::vector<double> est =
-      static_parts ? layer_vertex_estimate(image, iso, pad, layers) : std::vector<double>{};
+      static_parts ? layer_vertex_estimate(image, detail::float_cut(iso), pad, layers)
+                   : std::vector<double>{};
   const std::vector<std::int64_t> bounds = static_parts
                                                ? balanced_parts(est, slab, parts, voxels_per_layer)
                                                : std::vector<std::int64_t>{};
@@ -1033,7 +1047,7 @@ TriMesh marching_cubes_parts(ImageView<const float> image, float iso,
       // static parts: the slabs of [bounds[p], bounds[p + 1])
       std::int64_t m = static_parts ? bounds[ps] / slab : 0;
       const std::int64_t m_end = static_parts ? (bounds[ps + 1] + slab - 1) / slab : 0;
-      SliceSource src(image, iso, opt.cap);
+      SliceSource src(image, detail::float_cut(iso), opt.cap);
       SlabExtractor ex(src, iso, world, opt.compute_normals);
       // Part 0 writes into the arrays that become the mesh's; before each slab it faults in the
       // room behind its own output that the others' output so far will be copied into, so that
@@ -1084,7 +1098,7 @@ TriMesh marching_cubes_parts(ImageView<const float> image, float iso,
 }
 } // namespace detail
 
-TriMesh marching_cubes(ImageView<const float> image, float iso, const MarchingCubesOptions& opt) {
+TriMesh marching_cubes(ImageView<const float> image, double iso, const MarchingCubesOptions& opt) {
   return detail::marching_cubes_parts(image, iso, opt, thread_count(), -1);
 }
 
@@ -1092,8 +1106,21 @@ TriMesh marching_cubes(ImageView<const double> image, double iso,
                        const MarchingCubesOptions& options) {
   std::vector<float> copy(static_cast<std::size_t>(image.count()));
   for (std::size_t n = 0; n < copy.size(); ++n) copy[n] = static_cast<float>(image.data[n]);
-  return marching_cubes(ImageView<const float>{copy.data(), image.geometry},
-                        static_cast<float>(iso), options);
+  return marching_cubes(ImageView<const float>{copy.data(), image.geometry}, iso, options);
+}
+
+double iso_between_samples(double iso, bool integer_samples) {
+  if (!std::isfinite(iso))
+    throw ParameterError("iso-value must be finite (got " + error_number(iso) + ")");
+  if (integer_samples) return std::floor(iso) == iso ? iso - 0.5 : iso;
+  constexpr double fmax = static_cast<double>(std::numeric_limits<float>::max());
+  if (std::abs(iso) > fmax) return iso;
+  const auto f = static_cast<float>(iso);
+  if (static_cast<double>(f) != iso) return iso; // no float sample equals it
+  const float below = std::nextafter(f, -std::numeric_limits<float>::infinity());
+  const double gap = std::isfinite(below) ? iso - static_cast<double>(below)
+                                          : static_cast<double>(std::nextafter(f, 0.0f)) - iso;
+  return iso - 0.5 * std::abs(gap);
 }
 
 namespace detail {

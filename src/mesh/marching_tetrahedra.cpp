@@ -71,9 +71,10 @@ int direction_slot(int dx, int dy, int dz) {
 
 class TetExtractor {
 public:
-  TetExtractor(detail::SliceSource& src, float iso, const detail::WorldMap& world, bool normals,
+  TetExtractor(detail::SliceSource& src, double iso, const detail::WorldMap& world, bool normals,
                int split)
-      : src_(src), iso_(iso), world_(world), normals_(normals), split_(split), nx_(src.nx),
+      : src_(src), iso_(iso), cut_(detail::float_cut(iso)), world_(world), normals_(normals),
+        split_(split), nx_(src.nx),
         ny_(src.ny), nz_(src.nz) {
     for (auto& c : cache_) c.assign(static_cast<std::size_t>(13 * nx_ * ny_), -1);
   }
@@ -93,7 +94,7 @@ public:
           int cc = 0;
           for (int k = 0; k < 8; ++k) {
             if (v[k] != v[k]) nan_ = true;
-            cc |= (v[k] > iso_ ? 1 : 0) << k;
+            cc |= (v[k] > cut_ ? 1 : 0) << k;
           }
           if (cc == 0 || cc == 255) continue;
           const int which = split_ == 6 ? 0 : (((i + j + s) & 1) ? 2 : 1);
@@ -176,14 +177,14 @@ private:
     std::int32_t& id = cache_[static_cast<std::size_t>(layer)][key];
     if (id >= 0) return id;
     const float va = v[a], vb = v[b];
-    const float t = (iso_ - va) / (vb - va);
+    const double t = detail::edge_parameter(iso_, va, vb);
     const Vec3d pa(double(pi), double(pj), double(s + layer));
     const Vec3d d(dx, dy, dz);
-    const Vec3d p = pa + double(t) * d;
+    const Vec3d p = pa + t * d;
     out_.points.push_back(world_.origin + world_.m * p);
     if (normals_) {
       const Vec3d g = (1.0 - t) * grad(pi, pj, s + layer) +
-                      double(t) * grad(pi + dx, pj + dy, s + layer + dz);
+                      t * grad(pi + dx, pj + dy, s + layer + dz);
       Vec3d n = -(world_.gradient * g);
       const double len = n.norm();
       if (len > 0) n /= len;
@@ -194,7 +195,8 @@ private:
   }
 
   detail::SliceSource& src_;
-  float iso_;
+  double iso_; // interpolation
+  float cut_;  // classification of the float samples (float_cut(iso_))
   const detail::WorldMap& world_;
   bool normals_;
   int split_;
@@ -206,7 +208,7 @@ private:
 
 } // namespace
 
-TriMesh marching_tetrahedra(ImageView<const float> image, float iso,
+TriMesh marching_tetrahedra(ImageView<const float> image, double iso,
                             const MarchingTetrahedraOptions& opt) {
   detail::check_iso_input(image.geometry, iso, opt.cap, "marching_tetrahedra");
   if (opt.split != 5 && opt.split != 6)
@@ -214,7 +216,7 @@ TriMesh marching_tetrahedra(ImageView<const float> image, float iso,
                          std::to_string(opt.split) + ")");
   const int pad = opt.cap ? 1 : 0;
   const detail::WorldMap world(image.geometry, pad);
-  detail::SliceSource src(image, iso, opt.cap);
+  detail::SliceSource src(image, detail::float_cut(iso), opt.cap);
   TetExtractor ex(src, iso, world, opt.compute_normals, opt.split);
   std::vector<detail::SlabMesh> slabs;
   slabs.push_back(ex.run(opt.progress ? *opt.progress : Progress::none()));

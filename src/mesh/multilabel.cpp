@@ -332,7 +332,10 @@ MultiLabelSurfaces multilabel_surfaces(ImageView<const T> labels,
       throw InputError("multilabel: label " + std::to_string(l) + " is not in the label image");
   out.labels = wanted;
   out.surfaces.resize(wanted.size());
+  Progress& progress = options.progress ? *options.progress : Progress::none();
+  progress.report(0.0, "label surfaces");
   for (std::size_t w = 0; w < wanted.size(); ++w) {
+    progress.report(double(w) / double(wanted.size()), "label surfaces");
     const std::int64_t l = wanted[w];
     const BoxI& b = present.at(l);
     const std::int64_t lo[3] = {b.lo[0], b.lo[1], b.lo[2]},
@@ -370,6 +373,7 @@ MultiLabelSurfaces multilabel_surfaces(ImageView<const T> labels,
                  });
     out.surfaces[w] = std::move(s);
   }
+  progress.report(1.0, "label surfaces");
   return out;
 }
 

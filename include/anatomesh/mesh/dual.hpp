@@ -15,8 +15,24 @@
 ///    index space and each time clamped to the vertex's cell (±0.5 voxel on every axis around its
 ///    start). A vertex therefore never leaves its cell, and never lies more than
 ///    ½·|spacing| (half the voxel diagonal) from the block surface;
-/// 3. split each quad into two triangles along its shorter diagonal (measured in world mm).
+/// 3. restore the volume (`preserve_volume`, default): the relaxation is a Laplacian smoothing
+///    and shrinks convex parts (a sphere of radius 5 voxels loses 14 % of its volume after 10
+///    steps, one of radius 3 voxels 39 %); each connected component is moved back to the volume
+///    of its block form (its voxel count × the voxel volume) by Newton steps along the volume
+///    gradient (the smallest least-squares move for a volume change), every vertex still clamped
+///    to its cell. A component that touches itself or another one along a voxel edge or at a
+///    corner (where cuberille split a vertex) keeps its relaxed volume: pushed out, the touching
+///    sheets would cross (on random 16³ masks they did in 79 of 100);
+/// 4. split each quad into two triangles along its shorter diagonal (measured in world mm; with
+///    `preserve_volume` the split and the volume step are done twice, so the volume is the
+///    block's to within the change of a diagonal).
 /// Quads that `cuberille` fanned around a centre (18/26 joined edges) keep their fans.
+///
+/// **Volume bias** (phantom spheres, exact labels, against the analytic volume 4/3 π r³): with
+/// `preserve_volume` the bias is that of the voxel count, within 0.05 % of it (r = 3.15 voxels:
+/// −6 %, r = 5.25: +2.1 %, r = 10.5: −1.5 %, r ≥ 14: < 0.6 %); without it, after 10 steps,
+/// −39 %, −14 %, −6 %, −2.2 %, and −0.4 % at r = 30. Marching cubes of the same masks at 0.5:
+/// −11.5 %, +0.2 %, −2.0 %, and < 0.5 % for r ≥ 14.
 ///
 /// **Output.** World mm (origin, spacing, direction; winding reversed when det < 0 so normals
 /// point out), face attribute "quad" (1 × i32) as in cuberille.
@@ -49,6 +65,8 @@ struct DualOptions {
   int iterations = 10;
   /// Step λ of each relaxation, range (0, 1], default 0.5.
   double relaxation = 0.5;
+  /// Move each component back to its block form's volume after the relaxation (see step 3).
+  bool preserve_volume = true;
 };
 
 /// Surface-nets surface of the foreground of `mask`: closed oriented 2-manifold.

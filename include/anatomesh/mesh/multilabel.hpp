@@ -42,6 +42,7 @@
 /// and corners) plus O(N_L / 64 + F_L) per label L on its bounding box; memory: three bits per
 /// voxel and the output. Identical for any thread count.
 
+#include "anatomesh/core/progress.hpp"
 #include "anatomesh/image/image.hpp"
 #include "anatomesh/mesh/trimesh.hpp"
 
@@ -56,6 +57,8 @@ struct MultiLabelOptions {
   /// Labels to extract surfaces for (empty: every nonzero label present). The complex always
   /// holds every interface.
   std::vector<std::int64_t> labels;
+  /// Progress (stage "label surfaces", once per label) and cancellation; null: none.
+  Progress* progress = nullptr;
 };
 
 struct MultiLabelSurfaces {

@@ -3,6 +3,7 @@
 // virtually padded) field, index → world map, per-slab partial meshes and their ordered merge.
 
 #include "anatomesh/image/image.hpp"
+#include "anatomesh/mesh/marching.hpp"
 #include "anatomesh/mesh/trimesh.hpp"
 
 #include <algorithm>
@@ -90,10 +91,22 @@ template <class T> void release_unused_capacity(std::vector<T>& v) {
   release_unused_pages(v.data(), v.size() * sizeof(T), v.capacity() * sizeof(T));
 }
 
+/// The float threshold that classifies float samples as `iso` does: v > result ⇔ double(v) > iso
+/// (the largest float ≤ iso; −inf below the float range, the largest float above it).
+float float_cut(double iso);
+
+/// Crossing parameter of iso on the edge from value va to value vb (which lie on either side),
+/// in double, clamped to [kMinEdgeT, 1 − kMinEdgeT] so that no vertex lands on a sample.
+inline double edge_parameter(double iso, float va, float vb) {
+  const double t = (iso - double(va)) / (double(vb) - double(va));
+  return t < kMinEdgeT ? kMinEdgeT : (t > 1.0 - kMinEdgeT ? 1.0 - kMinEdgeT : t);
+}
+
 /// Slices of the effective grid: the image itself, or (cap) the image with one virtual voxel of
 /// padding on every side. A pad sample next to an in-image sample v takes 2·iso − v when v > iso
 /// (so the crossing lies half a voxel outside) and iso otherwise; pad samples with no in-image
-/// neighbour take iso. Values equal to iso count as below, so the pad is always outside.
+/// neighbour take iso. Values equal to iso count as below, so the pad is always outside. `iso`
+/// here is the float classification threshold (`float_cut` of the extraction's iso).
 /// With cap, slices are materialised in a ring of 4 (s−1 … s+2 may be live at once) held in one
 /// WorkBuffer.
 class SliceSource {
@@ -171,7 +184,7 @@ void merge_slabs(std::vector<SlabMesh>& slabs, bool normals, TriMesh& mesh);
 /// ≥ 0, part 0 takes only the lowest `bottom_slabs` slabs and part 1 the rest from the top
 /// down (when the parts run one after the other: set_threads(1)), so that tests can put the
 /// meeting point anywhere; −1: they share the slabs out as they go.
-TriMesh marching_cubes_parts(ImageView<const float> image, float iso,
+TriMesh marching_cubes_parts(ImageView<const float> image, double iso,
                              const MarchingCubesOptions& opt, std::int64_t parts,
                              std::int64_t bottom_slabs);
 

@@ -3,6 +3,7 @@
 #include "mesh/detail/mc33_tables.hpp"
 
 #include "anatomesh/mesh/intersect.hpp"
+#include "anatomesh/mesh/marching.hpp"
 
 #include <algorithm>
 #include <array>
@@ -643,10 +644,11 @@ double norm2(const P3& a) { return a.x * a.x + a.y * a.y + a.z * a.z; }
 
 constexpr int kIds = 12 + kMaxDerived; // local ids: 12 cube edges, then interior vertices
 
-/// Crossing of edge e in local cell coordinates (b = value − iso at the corners).
+/// Crossing of edge e in local cell coordinates (b = value − iso at the corners), clamped off the
+/// corners as the extractors' edge vertices are (kMinEdgeT).
 P3 edge_point(const double b[8], int e) {
   const int c0 = edge_corners[e][0], c1 = edge_corners[e][1];
-  const double t = b[c0] / (b[c0] - b[c1]);
+  const double t = std::clamp(b[c0] / (b[c0] - b[c1]), kMinEdgeT, 1.0 - kMinEdgeT);
   return {corner_x[c0] + t * (corner_x[c1] - corner_x[c0]),
           corner_y[c0] + t * (corner_y[c1] - corner_y[c0]),
           corner_z[c0] + t * (corner_z[c1] - corner_z[c0])};
