@@ -1,6 +1,7 @@
 #include "anatomesh/core/fs.hpp"
 
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/core/hash_prefetch.hpp"
 
 #include <openssl/evp.h>
 
@@ -84,6 +85,7 @@ void hash_file_into(EVP_MD_CTX* ctx, const fs::path& path) {
 } // namespace
 
 std::string sha256_file(const fs::path& path) {
+  if (auto h = detail::prefetched_sha256(path)) return *h; // started by prefetch_sha256
   std::unique_ptr<EVP_MD_CTX, decltype(&EVP_MD_CTX_free)> ctx(EVP_MD_CTX_new(), EVP_MD_CTX_free);
   if (!ctx || EVP_DigestInit_ex(ctx.get(), EVP_sha256(), nullptr) != 1)
     throw Error("SHA-256 is unavailable");

@@ -1,5 +1,7 @@
 #include "anatomesh/image/image.hpp"
 
+#include "anatomesh/core/memory.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -44,6 +46,9 @@ std::size_t pixel_type_size(PixelType t) {
 template <class T> Image<T>::Image(const ImageGeometry& g, T fill) : geometry_(g) {
   std::string why;
   if (!g.valid(&why)) throw ParameterError("invalid image geometry: " + why);
+  // Volume-sized buffers are advised for huge pages before their first touch (memory.hpp): with
+  // 4 KiB pages, filling a fresh 512³ float image costs 131 k page faults, several times the fill.
+  huge_reserve(data_, static_cast<std::size_t>(g.voxel_count()));
   data_.assign(static_cast<std::size_t>(g.voxel_count()), fill);
 }
 
