@@ -38,3 +38,18 @@ foreach(dir ${test_dirs})
   gtest_discover_tests(anatomesh_tests_${name} DISCOVERY_TIMEOUT 120
                        PROPERTIES LABELS ${name} TIMEOUT 600)
 endforeach()
+
+# Mesh checks: CGAL (Debian libcgal-dev, header-only) as an in-test reference when installed;
+# tests/mesh/mesh_check_cgal_test.cpp skips without it.
+set(CGAL_DO_NOT_WARN_ABOUT_CMAKE_BUILD_TYPE TRUE)
+find_package(CGAL QUIET)
+if(CGAL_FOUND AND TARGET anatomesh_tests_mesh)
+  target_link_libraries(anatomesh_tests_mesh PRIVATE CGAL::CGAL)
+  target_compile_definitions(anatomesh_tests_mesh PRIVATE ANATOMESH_HAVE_CGAL=1)
+endif()
+
+# Reader robustness (tests/fuzz/): the CLI sweep over a malformed-input corpus, the fuzz targets'
+# replay drivers, and with ANATOMESH_FUZZ=ON the libFuzzer targets.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/CMakeLists.txt)
+  add_subdirectory(fuzz)
+endif()

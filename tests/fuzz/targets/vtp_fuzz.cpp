@@ -1,0 +1,9 @@
+// Element-count check of VTK XML polydata headers (.vtp) from memory.
+#include "fuzz_common.hpp"
+
+#include "detail/mesh_io_detail.hpp"
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  using namespace anatomesh;
+  return fuzz::guarded([&] { detail::check_vtp_counts(fuzz::as_text(data, size), size, "fuzz.vtp"); });
+}
