@@ -1,5 +1,6 @@
 #include "command.hpp"
 
+#include "anatomesh/mesh/mesh_check.hpp" // mesh checks in the summary
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/core/fs.hpp"
 #include "anatomesh/core/parallel.hpp"
@@ -81,7 +82,8 @@ std::string help_footer(const CommandInfo& info) {
 // ---------------------------------------------------------------------------------------------
 // CliProgress
 
-CliProgress::CliProgress(bool quiet, bool tty) : quiet_(quiet), tty_(tty) {}
+CliProgress::CliProgress(bool quiet, bool tty)
+    : quiet_(quiet), tty_(tty), throttle_(1.0, tty ? 0.5 : 5.0) {}
 
 CliProgress::~CliProgress() { finish_line(); }
 
@@ -103,8 +105,8 @@ void CliProgress::on_progress(double fraction, const std::string& stage) {
     if (line_open_) std::fputc('\n', stderr);
     line_open_ = false;
     last_stage_ = name;
-    last_plain_ = -1;
   }
+  if (!throttle_.show(fraction, name)) return;
   if (tty_) {
     constexpr int width = 30;
     const int filled = pct * width / 100;
@@ -116,11 +118,7 @@ void CliProgress::on_progress(double fraction, const std::string& stage) {
       line_open_ = false;
     }
   } else {
-    const int step = pct / 10 * 10; // plain lines every 10%
-    if (step > last_plain_) {
-      last_plain_ = step;
-      std::fprintf(stderr, "%s: %d%%\n", name.c_str(), step);
-    }
+    std::fprintf(stderr, "%s: %d%%\n", name.c_str(), pct);
   }
   std::fflush(stderr);
 }
@@ -279,6 +277,18 @@ MeshReadOptions mesh_read_options(bool assume_ras) {
   return {.assume = assume_ras ? CoordinateSystem::RAS : CoordinateSystem::LPS};
 }
 
+void add_allow_external_data_flag(CLI::App& app, bool& flag) {
+  app.add_flag("--allow-external-data", flag,
+               "let a MetaImage or NRRD header name a data file outside its own folder (an "
+               "absolute path or one through '..'); refused by default");
+}
+
+ImageReadOptions image_read_options(bool allow_external_data) {
+  ImageReadOptions o;
+  o.allow_external_data = allow_external_data;
+  return o;
+}
+
 CLI::Validator real_range(double lo, double hi) {
   const std::string bounds = "[" + error_number(lo) + ", " + error_number(hi) + "]";
   return CLI::Validator(
@@ -399,6 +409,10 @@ int run_main(int argc, char** argv) {
       return 1;
     }
     return 0;
+  } catch (const UsageError& e) { // options that do not go together: exit 2, one line
+    std::cerr << "anatomesh: usage error: " << e.what() << " (see 'anatomesh "
+              << chosen->info->name << " --help')\n";
+    return 2;
   } catch (const std::bad_alloc&) {
     std::cerr << "anatomesh: error: out of memory\n";
   } catch (const std::exception& e) {
@@ -434,6 +448,74 @@ nlohmann::json enclosed_volume(const TriMesh& mesh, const MeshTopology& topo) {
 std::string volume_text(const nlohmann::json& volume_mm3, std::string_view unit) {
   return volume_mm3.is_null() ? std::string("undefined")
                               : fmt::format("{:.6g} {}", volume_mm3.get<double>(), unit);
+}
+
+MeshCheck mesh_check(const TriMesh& mesh) { return check_mesh(mesh, {.max_listed = 20}); }
+
+nlohmann::json enclosed_volume(const TriMesh& mesh, const MeshCheck& check) {
+  if (!check.volume_defined()) return nullptr;
+  return mesh_volume(mesh);
+}
+
+nlohmann::json mesh_check_json(const MeshCheck& c) {
+  const auto& si = c.intersections;
+  nlohmann::json first = nlohmann::json::array();
+  for (std::size_t k = 0; k < si.pairs.size(); ++k)
+    first.push_back({si.pairs[k][0], si.pairs[k][1], intersection_kind_name(si.kinds[k])});
+  nlohmann::json kinds = nlohmann::json::object();
+  for (int k = 0; k < 4; ++k)
+    kinds[intersection_kind_name(static_cast<IntersectionKind>(k))] = si.by_kind[std::size_t(k)];
+  const MeshTopology& t = c.topology;
+  return {{"self_intersections", c.intersections_checked ? nlohmann::json(si.count) : nullptr},
+          {"self_intersecting_triangles", si.faces},
+          {"intersection_kinds", kinds},
+          {"first_pairs", first},
+          {"degenerate_triangles", c.degenerate_triangles},
+          {"first_degenerate", c.degenerate},
+          {"duplicate_vertices", c.duplicate_vertices},
+          {"duplicate_triangles", c.duplicate_triangles},
+          {"nonmanifold_edges", t.nonmanifold_edges},
+          {"nonmanifold_vertices", t.nonmanifold_vertices},
+          {"boundary_edges", t.boundary_edges},
+          {"components", t.components},
+          {"closed", t.closed},
+          {"oriented", t.oriented},
+          {"genus", t.genus < 0 ? nlohmann::json(nullptr) : nlohmann::json(t.genus)},
+          {"volume_defined", c.volume_defined()}};
+}
+
+std::vector<std::string> mesh_check_warnings(const nlohmann::json& c, const std::string& what,
+                                             bool split_vertices_expected) {
+  std::vector<std::string> w;
+  const auto n = [&](const char* key) {
+    return c.contains(key) && c[key].is_number() ? c[key].get<std::int64_t>() : 0;
+  };
+  if (n("self_intersections") > 0) {
+    std::string first;
+    if (!c["first_pairs"].empty())
+      first = fmt::format(" (first: triangles {} and {}, {})", c["first_pairs"][0][0].get<int>(),
+                          c["first_pairs"][0][1].get<int>(),
+                          c["first_pairs"][0][2].get<std::string>());
+    w.push_back(fmt::format("{} intersects itself: {} triangle pairs, {} triangles{}; its enclosed "
+                            "volume is undefined",
+                            what, n("self_intersections"), n("self_intersecting_triangles"), first));
+  }
+  if (n("degenerate_triangles") > 0)
+    w.push_back(fmt::format("{} has {} degenerate (zero-area) triangles", what,
+                            n("degenerate_triangles")));
+  if (n("duplicate_vertices") > 0 && !split_vertices_expected)
+    w.push_back(fmt::format("{} has {} duplicate vertices (same coordinates, another index)", what,
+                            n("duplicate_vertices")));
+  if (n("duplicate_triangles") > 0)
+    w.push_back(fmt::format("{} has {} duplicate triangles", what, n("duplicate_triangles")));
+  if (n("nonmanifold_edges") > 0 || n("nonmanifold_vertices") > 0)
+    w.push_back(fmt::format("{} is not manifold: {} non-manifold edges, {} non-manifold vertices",
+                            what, n("nonmanifold_edges"), n("nonmanifold_vertices")));
+  return w;
+}
+
+void warn_mesh_check(const Context& ctx, const MeshCheck& check, const std::string& what) {
+  for (const auto& line : mesh_check_warnings(mesh_check_json(check), what)) ctx.warn(line);
 }
 
 nlohmann::json slice_view_metrics(const report::SliceView& view, const ImageGeometry& g) {

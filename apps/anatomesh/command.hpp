@@ -63,6 +63,7 @@
 
 #include "anatomesh/core/progress.hpp"
 #include "anatomesh/image/image.hpp"
+#include "anatomesh/io/image_io.hpp"
 #include "anatomesh/io/mesh_io.hpp"
 #include "anatomesh/io/provenance.hpp"
 #include "anatomesh/mesh/measures.hpp"
@@ -82,6 +83,9 @@
 namespace anatomesh::report {
 struct SliceView;
 }
+namespace anatomesh {
+struct MeshCheck; // anatomesh/mesh/mesh_check.hpp
+}
 
 namespace anatomesh::cli {
 
@@ -99,8 +103,10 @@ enum class Phase { read = 0, compute = 1, write = 2 };
 
 class Context;
 
-/// Progress renderer on stderr: a redrawn bar when stderr is a terminal, plain lines
-/// "stage: 40%" (every 10%) otherwise, nothing with --quiet. SIGINT cancels it.
+/// Progress renderer on stderr, rate-limited (ProgressThrottle): nothing for a stage shorter than
+/// a second, then a redrawn bar at most twice a second when stderr is a terminal, or a plain line
+/// "stage: 40%" at most every 5 s otherwise (and the stage's 100% once something was shown);
+/// nothing with --quiet. SIGINT cancels it.
 class CliProgress final : public Progress {
 public:
   CliProgress(bool quiet, bool tty);
@@ -114,7 +120,7 @@ protected:
 private:
   bool quiet_, tty_;
   bool line_open_ = false;
-  int last_plain_ = -1;
+  ProgressThrottle throttle_;
   std::string last_stage_;
 };
 
@@ -245,6 +251,13 @@ void add_assume_ras_flag(CLI::App& app, bool& flag);
 /// The mesh read options of `--assume-ras`.
 MeshReadOptions mesh_read_options(bool assume_ras);
 
+/// Adds `--allow-external-data` to a command that reads images: a MetaImage or NRRD header may
+/// then name its data file by an absolute path or through `..` (refused by default, since a
+/// header could otherwise make the command read any file on the machine).
+void add_allow_external_data_flag(CLI::App& app, bool& flag);
+/// The image read options of `--allow-external-data` (everything else at its default).
+ImageReadOptions image_read_options(bool allow_external_data);
+
 /// A CLI11 check that a number lies in [lo, hi], whose message prints the bounds and the value
 /// in their shortest form ("must be in [0, 1000], got -1"; CLI::Range prints doubles with six
 /// decimals, and its open-ended checks print the largest double in full).
@@ -267,6 +280,27 @@ Vec3d parse_world_point(const Context& ctx, const std::string& text, const Image
 nlohmann::json enclosed_volume(const TriMesh& mesh, const MeshTopology& topo);
 /// "V mm3" (or another spelling of the unit), or "undefined" for a null enclosed_volume.
 std::string volume_text(const nlohmann::json& volume_mm3, std::string_view unit = "mm3");
+
+// ---- mesh checks (mesh_check.hpp) for every command that writes or inspects a mesh ----------
+/// `check_mesh` with the listing the summaries show (the first 20 pairs and degenerate faces).
+MeshCheck mesh_check(const TriMesh& mesh);
+/// The enclosed volume given a full check: null also when the mesh intersects itself (the
+/// divergence theorem's sum then counts the overlap twice or cancels it).
+nlohmann::json enclosed_volume(const TriMesh& mesh, const MeshCheck& check);
+/// The check as a summary object: "self_intersections" (pairs), "self_intersecting_triangles",
+/// "intersection_kinds" {crossing, coplanar_overlap, fold, via_vertex}, "first_pairs"
+/// [[i, j, kind], ...] (sorted, at most 20), "degenerate_triangles", "first_degenerate",
+/// "duplicate_vertices", "duplicate_triangles", "nonmanifold_edges", "nonmanifold_vertices",
+/// "boundary_edges", "components", "closed", "oriented", "genus" (null when undefined),
+/// "volume_defined".
+nlohmann::json mesh_check_json(const MeshCheck& check);
+/// One warning line per defect the check found, naming `what` (the file or "the surface").
+void warn_mesh_check(const Context& ctx, const MeshCheck& check, const std::string& what);
+/// The warning text of `warn_mesh_check` for a summary made by mesh_check_json.
+/// With `split_vertices_expected` (per-label block surfaces, which duplicate a vertex where the
+/// label touches itself along a voxel edge or at a corner), duplicate vertices are not warned of.
+std::vector<std::string> mesh_check_warnings(const nlohmann::json& check, const std::string& what,
+                                             bool split_vertices_expected = false);
 
 /// Runs the CLI (what main does): returns the process exit code.
 int run_main(int argc, char** argv);

@@ -3,7 +3,9 @@
 #include "anatomesh/core/error.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <utility>
 
 namespace anatomesh {
 
@@ -32,6 +34,34 @@ void Progress::check() const {
 Progress& Progress::none() {
   static Progress p;
   return p;
+}
+
+ProgressThrottle::ProgressThrottle(double delay_s, double interval_s, Clock clock)
+    : delay_(delay_s), interval_(interval_s), clock_(std::move(clock)) {
+  if (!clock_)
+    clock_ = [] {
+      return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
+          .count();
+    };
+}
+
+bool ProgressThrottle::show(double fraction, const std::string& stage) {
+  const double now = clock_();
+  if (!started_ || stage != stage_) {
+    stage_ = stage;
+    started_ = true;
+    shown_ = false;
+    start_ = now;
+  }
+  if (fraction >= 1.0) { // complete a line that was started, else stay silent; the next report
+    started_ = false;    // (even of a stage of the same name) starts a new stage
+    return shown_;
+  }
+  if (now - start_ < delay_) return false;
+  if (shown_ && now - last_ < interval_) return false;
+  shown_ = true;
+  last_ = now;
+  return true;
 }
 
 } // namespace anatomesh

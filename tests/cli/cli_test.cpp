@@ -85,6 +85,19 @@ void expect_refused(const std::string& args, const fs::path& in, const fs::path&
   EXPECT_FALSE(fs::exists(out)) << args;
 }
 
+/// The same for options that do not go together: a usage error (exit 2).
+void expect_usage(const std::string& args, const fs::path& in, const fs::path& out,
+                  const std::vector<std::string>& shown) {
+  const std::string verb = args.substr(0, args.find(" --"));
+  const auto r = run_cli(verb + " --quiet " + q(in) + " " + q(out) + args.substr(verb.size()));
+  EXPECT_EQ(r.exit_code, 2) << args << ": " << r.err;
+  EXPECT_EQ(r.err.rfind("anatomesh: usage error: ", 0), 0u) << args << ": " << r.err;
+  for (const auto& s : shown)
+    EXPECT_NE(r.err.find(s), std::string::npos) << args << ": " << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << args << ": " << r.err;
+  EXPECT_FALSE(fs::exists(out)) << args;
+}
+
 void expect_timing_keys(const nlohmann::json& j) {
   ASSERT_TRUE(j.contains("seconds"));
   for (const char* k : {"read", "compute", "write"}) {
@@ -413,7 +426,7 @@ TEST(CliBadInput, AbsurdNumbersAreRefusedInOneLineNamingTheOption) {
   EXPECT_FALSE(fs::exists(dir / "p.nrrd"));
   // an option of another phantom kind was ignored, unchecked
   const auto frames = run_cli("phantom sphere --quiet --size 16 --frames 5 " + q(dir / "p.nrrd"));
-  EXPECT_EQ(frames.exit_code, 1) << frames.err;
+  EXPECT_EQ(frames.exit_code, 2) << frames.err; // options that do not go together
   EXPECT_NE(frames.err.find("--frames: only applies to the beating phantom"), std::string::npos)
       << frames.err;
   EXPECT_FALSE(fs::exists(dir / "p.nrrd"));
@@ -469,18 +482,18 @@ TEST(CliBadInput, OptionsOfAnotherMethodAreRefusedNotIgnored) {
              "--assume-ras applies to the file of --init-mesh only"},
         Case{"convert --allow-irregular", "c.nii.gz", "--allow-irregular applies to DICOM"},
         Case{"convert --assume-ras", "c.nii.gz", "--assume-ras applies to mesh inputs only"}}) {
-    expect_refused(c.args, in, dir / c.output, {c.shown});
+    expect_usage(c.args, in, dir / c.output, {c.shown});
   }
   // two label images have no mesh to read nor triangles to sample
   for (const std::string opt : {"--subdivision 4", "--assume-ras"}) {
     const auto r = run_cli("compare " + opt + " " + q(in) + " " + q(in));
-    EXPECT_EQ(r.exit_code, 1) << opt << ": " << r.err;
+    EXPECT_EQ(r.exit_code, 2) << opt << ": " << r.err;
     EXPECT_NE(r.err.find(opt.substr(0, opt.find(' ')) + " applies when A or B is a mesh"),
               std::string::npos)
         << r.err;
   }
   const auto info = run_cli("info --assume-ras " + q(in));
-  EXPECT_EQ(info.exit_code, 1) << info.err;
+  EXPECT_EQ(info.exit_code, 2) << info.err; // a usage error
   EXPECT_NE(info.err.find("--assume-ras applies to mesh files only"), std::string::npos)
       << info.err;
   // where they apply they are taken
@@ -558,7 +571,7 @@ TEST(CompareCli, LabelSelectsOneLabelOfTwoLabelImages) {
   const auto m = dir / "s.stl";
   write_mesh(make_icosphere(Vec3d(6, 6, 6), 3.0, 2), m);
   const auto meshes = run_cli("compare --label 1 " + q(m) + " " + q(m));
-  EXPECT_EQ(meshes.exit_code, 1) << meshes.err;
+  EXPECT_EQ(meshes.exit_code, 2) << meshes.err; // a usage error
   EXPECT_NE(meshes.err.find("--label"), std::string::npos) << meshes.err;
   const auto ml = run_cli("compare --label 7 " + q(m) + " " + q(pa));
   EXPECT_EQ(ml.exit_code, 1) << ml.err;
@@ -695,7 +708,7 @@ TEST(CliConvert, RefusesImageToMeshAndMeshOptionsOnImages) {
   EXPECT_NE(r.err.find("in.nrrd"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(dir / "out.vtp"));
   r = run_cli("convert --ras " + q(in) + " " + q(dir / "out.nii"));
-  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.exit_code, 2); // a usage error
   EXPECT_NE(r.err.find("--ras"), std::string::npos) << r.err;
   r = run_cli("convert --pixel-type u7 " + q(in) + " " + q(dir / "out.nii"));
   EXPECT_EQ(r.exit_code, 1);

@@ -113,7 +113,13 @@ TEST(SegmentCli, BadInputGivesOneLineErrors) {
   expect_fail(run_cli("segment confidence " + q(b.image) + " " + q(out) +
                       " --seed 0,0,999 --multiplier 2 --iterations 2 --radius 1"),
               "--seed");
-  expect_fail(run_cli("segment threshold " + q(b.image) + " " + q(out)), "--otsu");
+  { // no threshold mode: a usage error (exit 2)
+    const auto r = run_cli("segment threshold " + q(b.image) + " " + q(out));
+    EXPECT_EQ(r.exit_code, 2) << r.err;
+    EXPECT_NE(r.err.find("anatomesh: usage error:"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("--otsu"), std::string::npos) << r.err;
+    EXPECT_LE(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  }
   Image<std::uint8_t> empty(b.ph.labels.geometry(), 0);
   const fs::path em = b.dir / "empty.nii.gz";
   write_image(AnyImage(empty), em);

@@ -99,7 +99,10 @@ TEST(SegmentSimplexForceCli, BadForceOptionsExitOneWithOneLineErrors) {
   for (const auto& [args, names] : cases) {
     const auto r = run_cli("segment simplex " + q(c.image) + " " + q(out) + " --init " + c.init +
                            " " + args + " --quiet");
-    EXPECT_EQ(r.exit_code, 1) << args << ": " << r.err;
+    // an option of another force is a usage error (exit 2), a bad value an input error (1)
+    const bool usage = args == "--external-force region --window 1,2" ||
+                       args == "--external-force gradient --edges " + q(small);
+    EXPECT_EQ(r.exit_code, usage ? 2 : 1) << args << ": " << r.err;
     EXPECT_NE(r.err.find(names), std::string::npos) << args << ": " << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << args << ": " << r.err;
     EXPECT_FALSE(fs::exists(out)) << args;
@@ -173,7 +176,8 @@ TEST(SegmentSimplexAdaptCli, BadAdaptOptionsExitOneWithOneLineErrors) {
   for (const auto& [args, names] : cases) {
     const auto r = run_cli("segment simplex " + q(c.image) + " " + q(out) + " --init " + c.init +
                            " " + args + " --quiet");
-    EXPECT_EQ(r.exit_code, 1) << args << ": " << r.err;
+    // 'adapt' without adaptation is a usage error (exit 2), a bad value an input error (1)
+    EXPECT_EQ(r.exit_code, args == "--refine-levels adapt" ? 2 : 1) << args << ": " << r.err;
     EXPECT_NE(r.err.find(names), std::string::npos) << args << ": " << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << args << ": " << r.err;
     EXPECT_FALSE(fs::exists(out)) << args;

@@ -1,7 +1,7 @@
 // `anatomesh surface` end to end: label methods against an analytic volume, --merge-faces against
 // the voxel count of the label, --labels (interface complex + per-label surfaces) against the
 // label map itself on the brain3 phantom and on an oblique, left-handed map with triple junctions,
-// and one-line errors (exit 1, no output) for every bad combination.
+// and one-line errors with no output for every bad input (exit 1) or combination (exit 2).
 #include "support/paths.hpp"
 
 #include "anatomesh/image/image.hpp"
@@ -237,6 +237,16 @@ void expect_fail(const test::RunResult& r, const std::string& word, const fs::pa
   EXPECT_FALSE(fs::exists(out.string() + ".json")) << out;
 }
 
+/// A refused combination of options: a usage error (exit 2), one line, no output.
+void expect_usage(const test::RunResult& r, const std::string& word, const fs::path& out) {
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("anatomesh: usage error:"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(word), std::string::npos) << "expected '" << word << "' in: " << r.err;
+  EXPECT_LE(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_FALSE(fs::exists(out)) << out;
+  EXPECT_FALSE(fs::exists(out.string() + ".json")) << out;
+}
+
 } // namespace
 
 TEST(SurfaceCli, LabelMethodsGiveClosedSurfacesNearTheAnalyticVolume) {
@@ -272,7 +282,7 @@ TEST(SurfaceCli, LabelMethodsGiveClosedSurfacesNearTheAnalyticVolume) {
   }
   // Voxel methods need a label input.
   r = test::run_cli("surface '" + img + "' '" + (dir / "x.vtp").string() + "' --method dual");
-  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.exit_code, 2); // a usage error
   EXPECT_NE(r.err.find("--method dual"), std::string::npos) << r.err;
 }
 
@@ -398,15 +408,15 @@ TEST(SurfaceCli, OptionsThatDoNotApplyGiveOneLineErrorsAndNoOutput) {
   const std::string base = "surface " + q(lab) + " " + q(out) + " ";
   expect_fail(test::run_cli(base + "--label 9"), "--label 9", out);
   expect_fail(test::run_cli(base + "--labels 1,9"), "label 9 is not in", out);
-  expect_fail(test::run_cli(base + "--label 1 --merge-faces --method mc"), "--merge-faces", out);
-  expect_fail(test::run_cli(base + "--label 1 --merge-faces --method dual"), "--merge-faces", out);
-  expect_fail(test::run_cli("surface " + q(img) + " " + q(out) + " --iso 50 --merge-faces"),
+  expect_usage(test::run_cli(base + "--label 1 --merge-faces --method mc"), "--merge-faces", out);
+  expect_usage(test::run_cli(base + "--label 1 --merge-faces --method dual"), "--merge-faces", out);
+  expect_usage(test::run_cli("surface " + q(img) + " " + q(out) + " --iso 50 --merge-faces"),
               "--merge-faces", out);
-  expect_fail(test::run_cli(base + "--labels all --merge-faces --connectivity 18"),
+  expect_usage(test::run_cli(base + "--labels all --merge-faces --connectivity 18"),
               "--connectivity 6", out);
-  expect_fail(test::run_cli(base + "--labels all --method mc"), "--labels", out);
-  expect_fail(test::run_cli(base + "--labels all --largest"), "--largest", out);
-  expect_fail(test::run_cli(base + "--label 1 --split " + q(dir / "d")), "--split", out);
+  expect_usage(test::run_cli(base + "--labels all --method mc"), "--labels", out);
+  expect_usage(test::run_cli(base + "--labels all --largest"), "--largest", out);
+  expect_usage(test::run_cli(base + "--label 1 --split " + q(dir / "d")), "--split", out);
   expect_fail(test::run_cli(base + "--labels 1 --split " + q(img)), "--split", out);
   EXPECT_FALSE(fs::exists(dir / "d"));
 }

@@ -63,6 +63,7 @@ TEST(FilterCli, BadParametersNameTheParameter) {
   write_image(AnyImage(empty), dir / "empty.nii.gz");
   struct Case {
     std::string args, expect;
+    int exit_code = 1; ///< 2 for an option that the chosen method does not take (usage error)
   };
   const std::string in = q(dir / "in.nii.gz"), out = q(dir / "out.nii.gz");
   const Case cases[] = {
@@ -76,22 +77,22 @@ TEST(FilterCli, BadParametersNameTheParameter) {
       {"filter gvf " + in + " " + out + " --solver mgcg --tolerance -1e-3", "tolerance"},
       {"filter gvf " + in + " " + out + " --solver multigrid --cycles 0", "cycles"},
       {"filter gvf " + in + " " + out + " --solver mgcg --cycles -4", "cycles"},
-      {"filter gvf " + in + " " + out + " --tolerance 1e-4", "--tolerance"},
-      {"filter gvf " + in + " " + out + " --solver cg --cycles 5", "--cycles"},
-      {"filter gvf " + in + " " + out + " --solver multigrid --time-step 0.1", "--time-step"},
-      {"filter gvf " + in + " " + out + " --solver mgcg --iterations 50", "--cycles"},
-      {"filter gaussian " + in + " " + out + " --cycles 3", "--cycles"},
-      {"filter resample " + in + " " + out, "--spacing"},
+      {"filter gvf " + in + " " + out + " --tolerance 1e-4", "--tolerance", 2},
+      {"filter gvf " + in + " " + out + " --solver cg --cycles 5", "--cycles", 2},
+      {"filter gvf " + in + " " + out + " --solver multigrid --time-step 0.1", "--time-step", 2},
+      {"filter gvf " + in + " " + out + " --solver mgcg --iterations 50", "--cycles", 2},
+      {"filter gaussian " + in + " " + out + " --cycles 3", "--cycles", 2},
+      {"filter resample " + in + " " + out, "--spacing", 2},
       {"filter resample " + in + " " + out + " --spacing 1,0,1", "spacing"},
       {"filter distance " + q(dir / "empty.nii.gz") + " " + out, "empty"},
-      {"filter gaussian " + in + " " + out + " --signed", "--signed"},
-      {"morph dilate " + in + " " + out, "--radius"},
+      {"filter gaussian " + in + " " + out + " --signed", "--signed", 2},
+      {"morph dilate " + in + " " + out, "--radius", 2},
       {"morph erode " + in + " " + out + " --radius -2", "radius"},
       {"filter gaussian " + q(dir / "missing.nii.gz") + " " + out, "missing.nii.gz"},
   };
   for (const auto& c : cases) {
     const RunResult r = run_cli(c.args);
-    EXPECT_EQ(r.exit_code, 1) << c.args << "\n" << r.err;
+    EXPECT_EQ(r.exit_code, c.exit_code) << c.args << "\n" << r.err;
     EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.args << "\n" << r.err;
     EXPECT_FALSE(std::filesystem::exists(dir / "out.nii.gz")) << c.args;
   }

@@ -38,8 +38,8 @@ Kind kind_of(const std::string& p) {
                     "label images: .nii .nii.gz .nrrd .mha .mhd ...)");
 }
 
-Image<std::int32_t> read_labels(const std::string& p) {
-  AnyImage img = read_image(p);
+Image<std::int32_t> read_labels(const std::string& p, const ImageReadOptions& ro) {
+  AnyImage img = read_image(p, ro);
   const PixelType t = pixel_type(img);
   if (t == PixelType::f32 || t == PixelType::f64) {
     const Image<double> d = to_double(img);
@@ -59,6 +59,7 @@ public:
     app.add_option("A", a_, "first mesh or label image (the reference)")->required();
     app.add_option("B", b_, "second mesh or label image")->required();
     add_assume_ras_flag(app, assume_ras_);
+    add_allow_external_data_flag(app, allow_external_data_);
     app.add_option("--label", label_,
                    "the label compared (0 = all, the default): mesh + label image, the label "
                    "whose boundary the mesh is compared with (0 = every nonzero voxel); two label "
@@ -79,8 +80,8 @@ public:
     if (ka == Kind::image && kb == Kind::image) {
       // two label images are compared voxel by voxel: no triangles to sample, no mesh to read
       if (subdivision_opt_->count() > 0)
-        throw ParameterError("--subdivision applies when A or B is a mesh");
-      if (assume_ras_) throw ParameterError("--assume-ras applies when A or B is a mesh");
+        throw UsageError("--subdivision applies when A or B is a mesh");
+      if (assume_ras_) throw UsageError("--assume-ras applies when A or B is a mesh");
       compare_images(ctx, j);
     } else {
       compare_meshes(ctx, j, ka, kb);
@@ -90,9 +91,10 @@ public:
 
 private:
   bool assume_ras_ = false; ///< --assume-ras
+  bool allow_external_data_ = false; ///< --allow-external-data
   void compare_meshes(Context& ctx, nlohmann::json& j, Kind ka, Kind kb) {
     if (ka == Kind::mesh && kb == Kind::mesh && label_ != 0)
-      throw ParameterError("--label: only applies when one of A and B is a label image");
+      throw UsageError("--label: only applies when one of A and B is a label image");
     TriMesh ma, mb;
     Image<std::uint8_t> mask;
     const bool with_image = ka == Kind::image || kb == Kind::image;
@@ -104,7 +106,7 @@ private:
         if (k == Kind::mesh && m->triangles.empty())
           throw InputError("'" + *path + "' has no triangles: there is no surface to measure");
       if (with_image) {
-        const Image<std::int32_t> l = read_labels(ka == Kind::image ? a_ : b_);
+        const Image<std::int32_t> l = read_labels(ka == Kind::image ? a_ : b_, image_read_options(allow_external_data_));
         mask = Image<std::uint8_t>(l.geometry(), 0);
         std::int64_t in = 0;
         for (std::int64_t n = 0; n < l.count(); ++n) {
@@ -152,8 +154,8 @@ private:
     Image<std::int32_t> la, lb;
     {
       auto t = ctx.time(Phase::read);
-      la = read_labels(a_);
-      lb = read_labels(b_);
+      la = read_labels(a_, image_read_options(allow_external_data_));
+      lb = read_labels(b_, image_read_options(allow_external_data_));
     }
     if (!la.geometry().same_grid(lb.geometry(), 1e-4)) {
       const auto grid = [](const ImageGeometry& g) {

@@ -18,6 +18,7 @@ class ComponentsCommand final : public Command {
 public:
   void add_options(CLI::App& app) override {
     app.add_option("IN", in_, "input mask (voxels != 0 are foreground)")->required();
+    add_allow_external_data_flag(app, allow_external_data_);
     app.add_option("OUT", out_, "output label image (i32: 1 = largest)")->required();
     app.add_option("--connectivity", connectivity_, "6, 18 or 26 (4/8 in 2D)")->default_val(26);
     app.add_flag("--fill-holes", fill_holes_, "fill enclosed background cavities first");
@@ -32,7 +33,7 @@ public:
     Image<float> in;
     {
       auto t = ctx.time(Phase::read);
-      in = to_float(read_image(in_));
+      in = to_float(read_image(in_, image_read_options(allow_external_data_)));
     }
     Image<std::uint8_t> mask(in.geometry(), 0);
     for (std::int64_t i = 0; i < in.count(); ++i) mask[i] = in[i] != 0 && !std::isnan(in[i]);
@@ -84,6 +85,7 @@ public:
 
 private:
   std::string in_, out_;
+  bool allow_external_data_ = false; ///< --allow-external-data
   int connectivity_ = 26, max_table_ = 20;
   bool fill_holes_ = false, largest_ = false;
 };

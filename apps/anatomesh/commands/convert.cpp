@@ -2,6 +2,7 @@
 // (optionally writing RAS coordinates for 3D Slicer).
 #include "command.hpp"
 
+#include "anatomesh/mesh/mesh_check.hpp" // mesh checks in the summary
 #include "anatomesh/core/error.hpp"
 #include "anatomesh/io/image_io.hpp"
 #include "anatomesh/io/mesh_io.hpp"
@@ -23,6 +24,7 @@ public:
   void add_options(CLI::App& app) override {
     app.add_option("IN", in_, "input image (file or DICOM folder) or mesh")->required();
     add_assume_ras_flag(app, assume_ras_);
+    add_allow_external_data_flag(app, allow_external_data_);
     app.add_option("OUT", out_, "output image or mesh; the format follows the extension")
         ->required();
     app.add_option("--pixel-type", pixel_type_,
@@ -51,15 +53,15 @@ public:
       throw ParameterError("cannot convert mesh '" + in_ + "' to image '" + out_ +
                            "': use a mesh extension (.vtp .vtk .stl .ply .obj .off)");
     if (in_image && ras_)
-      throw ParameterError("--ras applies to mesh outputs only (image files keep their own "
+      throw UsageError("--ras applies to mesh outputs only (image files keep their own "
                            "orientation header)");
     if (in_mesh && !pixel_type_.empty())
-      throw ParameterError("--pixel-type applies to images only");
+      throw UsageError("--pixel-type applies to images only");
     if (in_image && assume_ras_)
-      throw ParameterError("--assume-ras applies to mesh inputs only (image files say their "
+      throw UsageError("--assume-ras applies to mesh inputs only (image files say their "
                            "orientation)");
     if (allow_irregular_ && !is_dicom_path(in_))
-      throw ParameterError("--allow-irregular applies to DICOM series only (a folder or a .dcm, "
+      throw UsageError("--allow-irregular applies to DICOM series only (a folder or a .dcm, "
                            ".dicom or .ima file)");
     std::optional<PixelType> target;
     if (!pixel_type_.empty()) target = parse_pixel_type(pixel_type_, "--pixel-type");
@@ -77,8 +79,9 @@ public:
       AnyImage img;
       {
         auto t = ctx.time(Phase::read);
-        ImageReadResult rr = read_image_ex(in_, {.max_bytes = 0, .allow_irregular_slices = allow_irregular_});
+        ImageReadResult rr = read_image_ex(in_, {.max_bytes = 0, .allow_irregular_slices = allow_irregular_, .allow_external_data = allow_external_data_});
         for (const auto& w : rr.dicom.warnings) ctx.warn("'" + in_ + "': " + w);
+        for (const auto& w : rr.warnings) ctx.warn("'" + in_ + "': " + w);
         img = std::move(rr.image);
       }
       const PixelType from = pixel_type(img);
@@ -105,7 +108,9 @@ public:
         auto t = ctx.time(Phase::read);
         r = read_mesh_ex(in_, mesh_read_options(assume_ras_));
       }
-      if (r.mesh.empty()) ctx.warn("'" + in_ + "' has no triangles");
+      if (r.mesh.empty()) // every mesh output format holds triangles
+        throw InputError("'" + in_ + "' has no triangles (" + std::to_string(r.mesh.vertex_count()) +
+                         " vertices): nothing to convert");
       const CoordinateSystem cs = ras_ ? CoordinateSystem::RAS : CoordinateSystem::LPS;
       coords = std::string(coordinate_system_name(cs));
       {
@@ -117,8 +122,17 @@ public:
       j["triangles"] = static_cast<std::int64_t>(r.mesh.triangle_count());
       j["coordinate_system_in"] = std::string(coordinate_system_name(r.file_coordinates));
       j["coordinate_system"] = coords;
+      // mesh check (command.hpp): the volume only where it is defined, the defects reported
+      const MeshCheck check = mesh_check(r.mesh);
       metrics = {{"vertices", j["vertices"]}, {"triangles", j["triangles"]},
-                 {"area_mm2", mesh_area(r.mesh)}, {"volume_mm3", mesh_volume(r.mesh)}};
+                 {"area_mm2", mesh_area(r.mesh)}, {"volume_mm3", enclosed_volume(r.mesh, check)},
+                 {"check", mesh_check_json(check)}};
+      j["check"] = metrics["check"];
+      warn_mesh_check(ctx, check, "'" + in_ + "'");
+      if (!r.source_space.empty()) { // FreeSurfer, GIFTI: the space the points were read in
+        j["source_space"] = r.source_space;
+        metrics["source_space"] = r.source_space;
+      }
       if (!ctx.json())
         std::cout << fmt::format("wrote {} ({} vertices, {} triangles, {})\n", out_,
                                  r.mesh.vertex_count(), r.mesh.triangle_count(), coords);
@@ -133,6 +147,7 @@ public:
 
 private:
   bool assume_ras_ = false; ///< --assume-ras
+  bool allow_external_data_ = false; ///< --allow-external-data
   std::string in_, out_, pixel_type_;
   bool ras_ = false, allow_irregular_ = false;
 };

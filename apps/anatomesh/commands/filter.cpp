@@ -35,6 +35,7 @@ Image<float> stack_components(const VectorImage& v) {
 class Filter final : public Command {
 public:
   void add_options(CLI::App& app) override {
+    add_allow_external_data_flag(app, allow_external_data_);
     app.add_option("OPERATION", op_,
                    "gaussian | gradient | edge-potential | diffuse | distance | gvf | resample")
         ->required()
@@ -82,7 +83,7 @@ public:
     AnyImage img;
     {
       auto t = ctx.time(Phase::read);
-      img = read_image(in_);
+      img = read_image(in_, image_read_options(allow_external_data_));
     }
     const ImageGeometry& g = geometry(img);
     if (g.size[3] > 1)
@@ -113,7 +114,7 @@ private:
       if (!given) return;
       for (const char* o : ops)
         if (op_ == o) return;
-      throw ParameterError(std::string(opt) + " does not apply to 'filter " + op_ + "'");
+      throw UsageError(std::string(opt) + " does not apply to 'filter " + op_ + "'");
     };
     only(sigma_.has_value(), "--sigma", {"gaussian", "gradient", "edge-potential"});
     only(vector_, "--vector", {"gradient"});
@@ -130,19 +131,19 @@ private:
     if (op_ == "gvf") {
       const bool steady = solver_ == "cg" || solver_ == "multigrid" || solver_ == "mgcg";
       if (tolerance_ && !steady)
-        throw ParameterError("--tolerance needs --solver cg, multigrid or mgcg");
+        throw UsageError("--tolerance needs --solver cg, multigrid or mgcg");
       if (cycles_ && solver_ != "multigrid" && solver_ != "mgcg")
-        throw ParameterError("--cycles needs --solver multigrid or mgcg");
+        throw UsageError("--cycles needs --solver multigrid or mgcg");
       if (time_step_ && steady)
-        throw ParameterError("--time-step applies to --solver explicit only");
+        throw UsageError("--time-step applies to --solver explicit only");
       if (iterations_ && (solver_ == "multigrid" || solver_ == "mgcg"))
-        throw ParameterError("--iterations does not apply to --solver " + solver_ +
+        throw UsageError("--iterations does not apply to --solver " + solver_ +
                              "; its cap is --cycles");
     }
     only(!spacing_.empty(), "--spacing", {"resample"});
     only(nearest_, "--nearest", {"resample"});
     if (op_ == "resample" && spacing_.empty())
-      throw ParameterError("filter resample needs --spacing x,y,z (mm)");
+      throw UsageError("filter resample needs --spacing x,y,z (mm)");
   }
 
   AnyImage compute(Context& ctx, const AnyImage& img, nlohmann::json& params,
@@ -255,6 +256,7 @@ private:
   }
 
   std::string op_, in_, out_, solver_, spacing_;
+  bool allow_external_data_ = false; ///< --allow-external-data
   std::optional<double> sigma_, conductance_, time_step_, mu_, tolerance_;
   std::optional<int> iterations_, cycles_;
   bool vector_ = false, normalize_ = false, curvature_ = false, signed_ = false, nearest_ = false;

@@ -20,6 +20,7 @@ namespace {
 class Morph final : public Command {
 public:
   void add_options(CLI::App& app) override {
+    add_allow_external_data_flag(app, allow_external_data_);
     app.add_option("OPERATION", op_, "erode | dilate | open | close | fill-holes | largest")
         ->required()
         ->check(CLI::IsMember({"erode", "dilate", "open", "close", "fill-holes", "largest"}));
@@ -35,15 +36,15 @@ public:
     std::error_code ec;
     if (!fs::exists(in_, ec)) throw IoError("'" + in_ + "' does not exist");
     const bool ball = op_ != "fill-holes" && op_ != "largest";
-    if (ball && !radius_) throw ParameterError("morph " + op_ + " needs --radius MM");
-    if (!ball && radius_) throw ParameterError("--radius does not apply to 'morph " + op_ + "'");
+    if (ball && !radius_) throw UsageError("morph " + op_ + " needs --radius MM");
+    if (!ball && radius_) throw UsageError("--radius does not apply to 'morph " + op_ + "'");
     if (ball && connectivity_)
-      throw ParameterError("--connectivity does not apply to 'morph " + op_ + "'");
+      throw UsageError("--connectivity does not apply to 'morph " + op_ + "'");
     ctx.check_image_output(out_, true);
     AnyImage img;
     {
       auto t = ctx.time(Phase::read);
-      img = read_image(in_);
+      img = read_image(in_, image_read_options(allow_external_data_));
     }
     if (geometry(img).size[3] > 1)
       throw InputError("'" + in_ + "' is 4D: morph needs a 2D or 3D mask");
@@ -85,6 +86,7 @@ public:
 
 private:
   std::string op_, in_, out_;
+  bool allow_external_data_ = false; ///< --allow-external-data
   std::optional<double> radius_;
   std::optional<int> connectivity_;
 };

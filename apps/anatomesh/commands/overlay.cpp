@@ -27,6 +27,7 @@ public:
         ->required();
     app.add_option("OUT", out_, "output picture (.png)")->required();
     add_assume_ras_flag(app, assume_ras_);
+    add_allow_external_data_flag(app, allow_external_data_);
     app.add_option("--labels", labels_, "label map blended in colour under the contour");
     app.add_option("--reference", reference_,
                    "second mesh drawn in another colour (e.g. a reference surface)");
@@ -52,11 +53,11 @@ public:
     TriMesh mesh, ref;
     {
       auto t = ctx.time(Phase::read);
-      img = to_float(read_image(image_));
+      img = to_float(read_image(image_, image_read_options(allow_external_data_)));
       mesh = read_mesh(mesh_, mesh_read_options(assume_ras_));
       if (!reference_.empty()) ref = read_mesh(reference_, mesh_read_options(assume_ras_));
       if (!labels_.empty())
-        lab = std::get<Image<std::int32_t>>(cast_image(read_image(labels_), PixelType::i32));
+        lab = std::get<Image<std::int32_t>>(cast_image(read_image(labels_, image_read_options(allow_external_data_)), PixelType::i32));
     }
     if (mesh.empty()) throw InputError("'" + mesh_ + "' has no triangles");
     {
@@ -137,6 +138,7 @@ public:
 
 private:
   bool assume_ras_ = false; ///< --assume-ras
+  bool allow_external_data_ = false; ///< --allow-external-data
   std::string image_, mesh_, out_, labels_, reference_, world_, window_;
 };
 

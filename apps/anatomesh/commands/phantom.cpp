@@ -61,7 +61,7 @@ public:
           std::tuple{frames_opt_, PhantomKind::beating, "beating"},
           std::tuple{planes_opt_, PhantomKind::ultrasound, "ultrasound"}})
       if (opt->count() > 0 && kind != owner)
-        throw ParameterError(opt->get_name() + ": only applies to the " + name + " phantom");
+        throw UsageError(opt->get_name() + ": only applies to the " + name + " phantom");
     PhantomOptions o;
     o.size = size_;
     if (!spacing_.empty()) {

@@ -50,8 +50,8 @@ Index3 parse_seed(const std::string& text, const ImageGeometry& g, bool world) {
   return {std::llround(idx[0]), std::llround(idx[1]), std::llround(idx[2])};
 }
 
-Image<std::uint8_t> read_mask(const std::string& path, const ImageGeometry& g) {
-  const Image<float> m = to_float(read_image(path));
+Image<std::uint8_t> read_mask(const std::string& path, const ImageGeometry& g, const ImageReadOptions& ro) {
+  const Image<float> m = to_float(read_image(path, ro));
   if (!m.geometry().same_grid(g, 1e-4))
     throw InputError("--mask: '" + path + "' is not on the grid of the input image");
   Image<std::uint8_t> out(g, 0);
@@ -74,6 +74,7 @@ std::int64_t count_nonzero(const Image<std::uint8_t>& m) {
 class SegmentCommand final : public Command {
 public:
   void add_options(CLI::App& app) override {
+    add_allow_external_data_flag(app, allow_external_data_);
     app.require_subcommand(1, 1);
     auto io = [&](CLI::App* s) {
       s->add_option("IN", in_, "input image")->required();
@@ -152,7 +153,7 @@ public:
     Image<float> img;
     {
       auto t = ctx.time(Phase::read);
-      img = to_float(read_image(in_));
+      img = to_float(read_image(in_, image_read_options(allow_external_data_)));
     }
     nlohmann::json params, metrics;
     Image<std::uint8_t> out;
@@ -184,14 +185,14 @@ private:
     const int modes = (otsu_ ? 1 : 0) + (multi_otsu_ ? 1 : 0) +
                       (!std::isnan(lower_) || !std::isnan(upper_) ? 1 : 0);
     if (modes != 1)
-      throw ParameterError("segment threshold: give exactly one of --lower/--upper, --otsu, "
+      throw UsageError("segment threshold: give exactly one of --lower/--upper, --otsu, "
                            "--multi-otsu K");
     if (bins_opt_->count() > 0 && !otsu_ && !multi_otsu_)
-      throw ParameterError("--bins: only applies to --otsu and --multi-otsu");
+      throw UsageError("--bins: only applies to --otsu and --multi-otsu");
     Image<std::uint8_t> mask;
     if (!mask_.empty()) {
       auto t = ctx.time(Phase::read);
-      mask = read_mask(mask_, img.geometry());
+      mask = read_mask(mask_, img.geometry(), image_read_options(allow_external_data_));
       inputs.push_back(mask_);
     }
     auto t = ctx.time(Phase::compute);
@@ -266,13 +267,13 @@ private:
     if (no_bias_)
       for (const char* name : {"--bias-smoothness", "--bias-field", "--corrected"})
         if (em_->get_option(name)->count() > 0)
-          throw ParameterError(std::string(name) + ": there is no gain field with --no-bias");
+          throw UsageError(std::string(name) + ": there is no gain field with --no-bias");
     if (mrf_ == 0 && em_->get_option("--mrf-iterations")->count() > 0)
-      throw ParameterError("--mrf-iterations: only applies with --mrf > 0");
+      throw UsageError("--mrf-iterations: only applies with --mrf > 0");
     Image<std::uint8_t> mask;
     if (!mask_.empty()) {
       auto t = ctx.time(Phase::read);
-      mask = read_mask(mask_, img.geometry());
+      mask = read_mask(mask_, img.geometry(), image_read_options(allow_external_data_));
       inputs.push_back(mask_);
     }
     EmResult r;
@@ -332,6 +333,7 @@ private:
   std::vector<std::string> seeds_;
   double lower_ = NAN, upper_ = NAN, multiplier_ = 2.5, smoothness_ = 30;
   bool otsu_ = false, seed_world_ = false, no_bias_ = false;
+  bool allow_external_data_ = false; ///< --allow-external-data
   CLI::Option* bins_opt_ = nullptr;
   int multi_otsu_ = 0, bins_ = 128, connectivity_ = 6, iterations_ = 4, radius_ = 1;
   int classes_ = 3, em_iterations_ = 30, mrf_iterations_ = 3;
@@ -342,7 +344,8 @@ const Registrar reg{{
     .name = "segment",
     .synopsis = "segmentation: threshold, grow, confidence, em (voxels); simplex (deformable mesh)",
     .description =
-        "Pixel-based segmentation (lecture seed 001). 'threshold': a band [--lower, --upper], "
+        "Voxel segmentation (threshold, grow, confidence, em) and a deformable surface (simplex). "
+        "'threshold': a band [--lower, --upper], "
         "Otsu, or multi-level Otsu (K classes). 'grow': connected threshold from seeds (voxel "
         "indices; --seed-world for mm). 'confidence': ITK's confidence-connected region growing "
         "(mean +- k sigma around the seeds, re-estimated N times). 'em': Gaussian tissue classes "

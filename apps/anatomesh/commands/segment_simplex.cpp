@@ -1,6 +1,8 @@
 #include "segment_simplex.hpp"
 
+#include "anatomesh/mesh/mesh_check.hpp" // mesh checks in the summary
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/deform/simplex_collision.hpp"
 #include "anatomesh/deform/simplex_segment.hpp"
 #include "anatomesh/deform/simplex_topology.hpp"
 #include "anatomesh/image/filters.hpp"
@@ -34,7 +36,7 @@ int level_for_vertices(int n) {
 SimplexMesh initial_mesh(const SimplexArgs& a, const ImageGeometry& g, int level) {
   const int modes = (!a.init.empty()) + (!a.init_mesh.empty()) + (!a.init_mask.empty());
   if (modes != 1)
-    throw ParameterError("segment simplex: give exactly one of --init sphere:X,Y,Z,R, "
+    throw UsageError("segment simplex: give exactly one of --init sphere:X,Y,Z,R, "
                          "--init-mesh FILE, --init-mask LABELS");
   if (!a.init.empty()) {
     if (a.init.rfind("sphere:", 0) != 0)
@@ -55,7 +57,7 @@ SimplexMesh initial_mesh(const SimplexArgs& a, const ImageGeometry& g, int level
   if (!a.init_mesh.empty()) {
     t = read_mesh(a.init_mesh, mesh_read_options(a.assume_ras));
   } else {
-    const Image<float> m = to_float(read_image(a.init_mask));
+    const Image<float> m = to_float(read_image(a.init_mask, image_read_options(a.allow_external_data)));
     Image<std::uint8_t> mask(m.geometry(), 0);
     std::int64_t n = 0;
     for (std::int64_t i = 0; i < m.count(); ++i) n += (mask[i] = m[i] != 0 && !std::isnan(m[i]));
@@ -72,6 +74,28 @@ SimplexMesh initial_mesh(const SimplexArgs& a, const ImageGeometry& g, int level
   }
 }
 
+/// Refuses a result whose surface intersects itself (exit 1, nothing written), naming where the
+/// checks found it.
+[[noreturn]] void refuse_self_intersection(const SimplexIntersectionFound& f, const SimplexArgs& a) {
+  if (f.initial)
+    throw InputError("segment simplex: the initial mesh intersects itself (" +
+                     std::to_string(f.pairs) + " triangle pairs); nothing written");
+  const std::string where =
+      f.last_clean + 1 >= f.iteration
+          ? "at iteration " + std::to_string(f.iteration)
+          : "between iterations " + std::to_string(f.last_clean + 1) + " and " +
+                std::to_string(f.iteration) + " (checked " +
+                (a.check_every > 0 ? "every " + std::to_string(a.check_every) + " iterations"
+                                   : std::string("at the start and end of each level")) +
+                "; --check-every 1 finds the first)";
+  throw TopologyError("segment simplex: the surface began to intersect itself " + where + ": " +
+                      std::to_string(f.pairs) + " triangle pairs, " + std::to_string(f.triangles) +
+                      " triangles; nothing written" +
+                      (a.self_intersection == "refuse"
+                           ? " (--self-intersection prevent avoids it)"
+                           : " (lower --balloon or --beta, or raise --alpha)"));
+}
+
 } // namespace
 
 void add_simplex_options(CLI::App* s, SimplexArgs& a) {
@@ -80,9 +104,13 @@ void add_simplex_options(CLI::App* s, SimplexArgs& a) {
   s->add_option("--init", a.init, "initial sphere sphere:X,Y,Z,R (world LPS mm)");
   s->add_option("--init-mesh", a.init_mesh, "initial closed triangle mesh (its dual is used)");
   add_assume_ras_flag(*s, a.assume_ras);
+  add_allow_external_data_flag(*s, a.allow_external_data);
   s->add_option("--init-mask", a.init_mask, "initial label image (its block surface is used)");
-  s->add_option("--vertices", a.vertices, "vertices of the initial sphere (80..400000)")
-      ->check(CLI::Range(80, 400000))->default_val(2000);
+  s->add_option("--vertices", a.vertices,
+                "vertices of the --init sphere (80..400000): it is the dual of an icosphere, "
+                "so it has 20*4^k (80, 320, 1280, 5120, 20480, ...) vertices, the largest such "
+                "count up to 1.5 x N; a count that differs is reported")
+      ->check(CLI::Range(80, 400000))->default_val(1280);
   s->add_option("--external-force", a.external,
                 "external force along the normals: gradient (nearest gradient maximum of the "
                 "right polarity), region (where the inside/outside intensity likelihood ratio "
@@ -156,6 +184,16 @@ void add_simplex_options(CLI::App* s, SimplexArgs& a) {
                 "mesh levels of coarse-to-fine: global (dual, 1-to-4 subdivision, dual: x4 "
                 "vertices per level up to --vertices), adapt (adapt to 2^l x the target edge at "
                 "the start of level l) or off; default adapt with --adapt, else global");
+  s->add_option("--self-intersection", a.self_intersection,
+                "prevent (halve, then cancel, the moves of vertices whose faces would intersect "
+                "another part of the surface, after every step) or refuse (only check; exit 1 "
+                "without output when the surface intersects itself)")
+      ->default_val("prevent");
+  s->add_option("--check-every", a.check_every,
+                "exact self-intersection check of the whole surface every N iterations "
+                "(0..1000000; 0 = at the start and end of each level only); the first check that "
+                "finds one stops the command (exit 1, no output) naming the iterations")
+      ->default_val(50);
   s->add_option("--labels-out", a.labels_out, "voxelise the result on the image grid");
   s->add_option("--trace", a.trace, "per-iteration trace (JSON)");
 }
@@ -165,20 +203,25 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
   if (!a.labels_out.empty()) ctx.check_image_output(a.labels_out);
   if (!a.trace.empty()) ctx.check_output(a.trace);
   const ExternalForceKind force = parse_external_force(a.external);
+  if (a.self_intersection != "prevent" && a.self_intersection != "refuse")
+    throw ParameterError("--self-intersection: '" + a.self_intersection +
+                         "' (allowed: prevent, refuse)");
+  if (a.check_every < 0 || a.check_every > 1000000)
+    throw ParameterError("--check-every: must be in [0, 1000000] iterations");
   if (a.polarity != "bright" && a.polarity != "dark")
     throw ParameterError("--polarity: '" + a.polarity + "' (allowed: bright, dark)");
   if (!a.window.empty() && force != ExternalForceKind::gradient)
-    throw ParameterError("--window: only applies to --external-force gradient");
+    throw UsageError("--window: only applies to --external-force gradient");
   if ((!a.inside.empty() || !a.outside.empty() || a.band != 0) && force != ExternalForceKind::region)
-    throw ParameterError("--inside/--outside/--band: only apply to --external-force region");
+    throw UsageError("--inside/--outside/--band: only apply to --external-force region");
   if (a.assume_ras && a.init_mesh.empty())
-    throw ParameterError("--assume-ras applies to the file of --init-mesh only");
+    throw UsageError("--assume-ras applies to the file of --init-mesh only");
   if (!a.edge_option.empty() && force == ExternalForceKind::region)
-    throw ParameterError(a.edge_option +
+    throw UsageError(a.edge_option +
                          ": only applies to the gradient and distance forces "
                          "(the region force compares intensities with --inside/--outside)");
   if (!a.edges.empty() && force != ExternalForceKind::distance)
-    throw ParameterError("--edges: only applies to --external-force distance");
+    throw UsageError("--edges: only applies to --external-force distance");
   std::vector<double> window;
   if (!a.window.empty()) {
     window = parse_numbers(a.window, 2, "--window");
@@ -197,7 +240,7 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
     throw ParameterError("--band: must be >= 0 mm");
   const bool adapt = a.adapt || a.target_edge != 0;
   if (!adapt && !a.adapt_tuning.empty())
-    throw ParameterError(a.adapt_tuning + ": only applies with --adapt or --target-edge");
+    throw UsageError(a.adapt_tuning + ": only applies with --adapt or --target-edge");
   if (!(a.target_edge >= 0) || !std::isfinite(a.target_edge))
     throw ParameterError("--target-edge: must be > 0 mm");
   if (a.adapt_every < 0 || a.adapt_every > 100000)
@@ -212,7 +255,7 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
   if (refine != "global" && refine != "adapt" && refine != "off")
     throw ParameterError("--refine-levels: '" + a.refine_levels + "' (allowed: global, adapt, off)");
   if (refine == "adapt" && !adapt)
-    throw ParameterError("--refine-levels: 'adapt' needs --adapt or --target-edge");
+    throw UsageError("--refine-levels: 'adapt' needs --adapt or --target-edge");
   SimplexDeformOptions opt;
   opt.scheme = parse_scheme(a.scheme);
   opt.internal.regularity = parse_regularity(a.regularity);
@@ -221,6 +264,7 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
   opt.damping = a.damping;
   opt.rigidity = a.rigidity;
   opt.iterations = a.iterations;
+  opt.prevent_self_intersection = a.self_intersection == "prevent";
   if (!a.schedule.empty()) opt.schedule = parse_schedule(a.schedule);
   else if (a.locality)
     opt.schedule = {{TransformClass::affine, *a.locality}};
@@ -229,7 +273,7 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
   Image<float> img;
   {
     auto t = ctx.time(Phase::read);
-    img = to_float(read_image(a.image));
+    img = to_float(read_image(a.image, image_read_options(a.allow_external_data)));
   }
   if (img.geometry().size[3] > 1)
     throw InputError("segment simplex: '" + a.image + "' is 4D (" +
@@ -243,7 +287,7 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
   Image<std::uint8_t> edges;
   if (!a.edges.empty()) {
     auto t = ctx.time(Phase::read);
-    const Image<float> e = to_float(read_image(a.edges));
+    const Image<float> e = to_float(read_image(a.edges, image_read_options(a.allow_external_data)));
     if (!e.geometry().same_grid(img.geometry(), 1e-4))
       throw InputError("--edges: '" + a.edges + "' is not on the grid of '" + a.image + "'");
     edges = Image<std::uint8_t>(img.geometry(), 0);
@@ -253,6 +297,10 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
   }
   const int fine_level = level_for_vertices(a.vertices);
   const int coarse = std::max(0, fine_level - (a.levels - 1));
+  const auto sphere_vertices = static_cast<std::int64_t>(20 * std::pow(4.0, fine_level) + 0.5);
+  if (!a.init.empty() && sphere_vertices != a.vertices) // the icosphere has 20·4^k vertices
+    ctx.info("--vertices " + std::to_string(a.vertices) + ": the initial sphere has " +
+             std::to_string(sphere_vertices) + " vertices (an icosphere dual has 20*4^k)");
   SimplexMesh mesh;
   {
     auto t = ctx.time(Phase::read);
@@ -304,6 +352,8 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
     so.region = {.inside = inside, .outside = outside, .band_mm = a.band};
     so.distance.edges = a.edges.empty() ? nullptr : &edges;
     so.deform = opt;
+    so.check_self_intersection = true;
+    so.intersection_check_every = a.check_every;
     so.target_vertices = refine == "global" ? static_cast<std::size_t>(a.vertices) : 0;
     if (adapt)
       so.adapt = {.target_edge_mm = target_edge,
@@ -314,6 +364,8 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
                   .max_elongation = a.adapt_elongation};
     res = simplex_segment(img, std::move(mesh), so, ctx.progress());
   }
+  ctx.progress().finish_line();
+  if (res.self_intersection.found) refuse_self_intersection(res.self_intersection, a);
   auto edge_json = [](const EdgeLengthStats& e) {
     return nlohmann::json{{"min", e.min},       {"p05", e.p05}, {"median", e.median},
                           {"mean", e.mean},     {"p95", e.p95}, {"max", e.max}};
@@ -354,7 +406,9 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
   const double deform_seconds = res.deform_seconds;
   ctx.progress().finish_line();
   const TriMesh out = mesh.to_triangles();
-  const auto topo = mesh_topology(out);
+  const MeshCheck check = mesh_check(out); // command.hpp
+  const MeshTopology& topo = check.topology;
+  warn_mesh_check(ctx, check, "the surface");
   nlohmann::json levels = nlohmann::json::array();
   int adaptations = 0, splits = 0, merges = 0, exchanges = 0;
   for (const auto& l : res.levels) {
@@ -377,11 +431,17 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
   for (const auto& e : res.topology) global_refinements += e.global_refinement;
   nlohmann::json metrics = {{"vertices", mesh.vertex_count()},
                             {"vertices_initial", vertices_initial},
+                            {"vertices_requested", a.vertices},
                             {"iterations", iterations},
                             {"converged", converged},
                             {"area_mm2", mesh_area(out)},
-                            {"volume_mm3", mesh_volume(out)},
+                            {"volume_mm3", enclosed_volume(out, check)},
                             {"genus", topo.genus},
+                            {"check", mesh_check_json(check)},
+                            {"self_intersection",
+                             {{"mode", a.self_intersection},
+                              {"check_every", a.check_every},
+                              {"frozen_vertex_moves", res.collisions_frozen}}},
                             {"mesh_levels", levels},
                             {"adaptation",
                              {{"enabled", adapt},
@@ -409,7 +469,9 @@ void run_simplex(Context& ctx, const SimplexArgs& a) {
                              {"sigma_mm", a.sigma},  {"range_mm", a.range},
                              {"levels", a.levels},   {"iterations", a.iterations},
                              {"polarity", a.polarity}, {"external_force", a.external},
-                             {"adapt", adapt},       {"refine_levels", refine}};
+                             {"adapt", adapt},       {"refine_levels", refine},
+                             {"self_intersection", a.self_intersection},
+                             {"check_every", a.check_every}};
     if (adapt) {
       params["target_edge_mm"] = target_edge;
       params["adapt_every"] = a.adapt_every;

@@ -18,6 +18,7 @@ namespace {
 class Slices final : public Command {
 public:
   void add_options(CLI::App& app) override {
+    add_allow_external_data_flag(app, allow_external_data_);
     app.add_option("IMAGE", image_, "input image (frame 0 of a 4D image is drawn)")->required();
     app.add_option("OUT", out_, "output picture (.png)")->required();
     app.add_option("--labels", labels_, "label map drawn in colour on top (any grid: sampled in "
@@ -62,9 +63,9 @@ public:
     Image<std::int32_t> lab;
     {
       auto t = ctx.time(Phase::read);
-      img = to_float(read_image(image_));
+      img = to_float(read_image(image_, image_read_options(allow_external_data_)));
       if (!labels_.empty()) {
-        AnyImage l = read_image(labels_);
+        AnyImage l = read_image(labels_, image_read_options(allow_external_data_));
         const PixelType pt = pixel_type(l);
         if (pt == PixelType::f32 || pt == PixelType::f64)
           ctx.warn("'" + labels_ + "' has floating-point samples: rounded to integer labels");
@@ -113,6 +114,7 @@ public:
 
 private:
   std::string image_, out_, labels_, window_, index_, world_;
+  bool allow_external_data_ = false; ///< --allow-external-data
   double pixel_mm_ = 0, opacity_ = 0.45;
 };
 

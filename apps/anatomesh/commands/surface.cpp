@@ -4,8 +4,12 @@
 // surfaces, in world coordinates with outward normals.
 #include "command.hpp"
 
+#include "anatomesh/mesh/mesh_check.hpp" // mesh checks in the summary
 #include "anatomesh/core/error.hpp"
+#include "anatomesh/core/hash_prefetch.hpp"
+#include "anatomesh/core/parallel.hpp"
 #include "anatomesh/io/image_io.hpp"
+#include "anatomesh/io/image_map.hpp"
 #include "anatomesh/io/mesh_io.hpp"
 #include "anatomesh/mesh/cuberille.hpp"
 #include "anatomesh/mesh/dual.hpp"
@@ -143,6 +147,21 @@ std::string list_labels(const std::map<std::int32_t, std::int64_t>& present) {
   return s;
 }
 
+/// Samples whose value equals `iso` exactly (compared in double, as marching cubes does). A
+/// value that no float equals needs no pass; otherwise one parallel pass of float compares.
+std::int64_t count_equal(ImageView<const float> f, double iso) {
+  const auto x = static_cast<float>(iso);
+  if (static_cast<double>(x) != iso) return 0;
+  return parallel_reduce<std::int64_t>(
+      0, f.count(), std::int64_t{1} << 20, std::int64_t{0},
+      [&](std::int64_t b, std::int64_t e) {
+        std::int64_t n = 0;
+        for (std::int64_t v = b; v < e; ++v) n += f.data[v] == x;
+        return n;
+      },
+      [](std::int64_t a, std::int64_t b) { return a + b; });
+}
+
 bool keeps_attributes(const std::string& path) {
   const std::string e = fs::path(path).extension().string();
   return e == ".vtp" || e == ".vtk";
@@ -150,11 +169,13 @@ bool keeps_attributes(const std::string& path) {
 
 /// Measures of a surface (`volume_mm3` null for an open one: enclosed_volume).
 nlohmann::json mesh_metrics(const TriMesh& mesh) {
-  const MeshTopology topo = mesh_topology(mesh);
-  return {{"vertices", topo.vertices},
+  const MeshCheck check = mesh_check(mesh); // command.hpp: self-intersections, degenerate, ...
+  const MeshTopology& topo = check.topology;
+  return {{"check", mesh_check_json(check)},
+          {"vertices", topo.vertices},
           {"triangles", topo.triangles},
           {"area_mm2", mesh_area(mesh)},
-          {"volume_mm3", enclosed_volume(mesh, topo)},
+          {"volume_mm3", enclosed_volume(mesh, check)},
           {"components", topo.components},
           {"euler", topo.euler},
           {"genus", topo.genus},
@@ -169,9 +190,13 @@ class Surface final : public Command {
 public:
   void add_options(CLI::App& app) override {
     app.add_option("IN", in_, "input image (any format read_image accepts)")->required();
+    add_allow_external_data_flag(app, allow_external_data_);
     app.add_option("OUT", out_, "output mesh (.vtp .vtk .stl .ply .obj .off)")->required();
     auto* g = app.add_option_group("level", "what to extract (one of)");
-    g->add_option("--iso", iso_, "iso-value in image units (default: mid-range of the image)");
+    g->add_option("--iso", iso_,
+                 "iso-value in image units: samples >= it are inside (default: mid-range of "
+                 "the image); extracted just below it when samples equal it (see the "
+                 "description)");
     g->add_option("--label", label_, "extract the voxels equal to this label (1..2^31-1)")
         ->check(CLI::Range(1, 2147483647));
     g->add_option(
@@ -219,45 +244,52 @@ public:
     // Options that do not go together are refused before the image is read.
     if (labels_) {
       if (method_ && *method_ != "cuberille")
-        throw ParameterError("--labels builds the shared-interface complex from voxel faces: "
+        throw UsageError("--labels builds the shared-interface complex from voxel faces: "
                              "use --method cuberille (the default with --labels), or --label L "
                              "for one --method " + *method_ + " surface");
       if (merge_faces_ && connectivity_ != 6)
-        throw ParameterError("--merge-faces with --labels needs --connectivity 6 (got " +
+        throw UsageError("--merge-faces with --labels needs --connectivity 6 (got " +
                              std::to_string(connectivity_) + "): only then do neighbouring "
                              "labels share the merged triangles");
       if (largest_)
-        throw ParameterError("--largest applies to one surface (--iso or --label), not to "
+        throw UsageError("--largest applies to one surface (--iso or --label), not to "
                              "--labels");
     } else if (!split_.empty()) {
-      throw ParameterError("--split needs --labels");
+      throw UsageError("--split needs --labels");
     }
     if (merge_faces_) {
       if (!label_input)
-        throw ParameterError("--merge-faces merges voxel faces and needs --label L (it does not "
+        throw UsageError("--merge-faces merges voxel faces and needs --label L (it does not "
                              "apply to --iso)");
       if (method_ && *method_ != "cuberille")
-        throw ParameterError("--merge-faces needs --method cuberille (voxel faces), not --method " +
+        throw UsageError("--merge-faces needs --method cuberille (voxel faces), not --method " +
                              *method_);
     }
     const std::string method =
         method_ ? *method_ : (labels_ || merge_faces_ ? std::string("cuberille") : "mc");
     if ((method == "cuberille" || method == "dual") && !label_input)
-      throw ParameterError("--method " + method + " needs --label or --labels");
+      throw UsageError("--method " + method + " needs --label or --labels");
     // options of another method would be ignored without a word
     if (mt_split_opt_->count() > 0 && method != "mt")
-      throw ParameterError("--mt-split applies to --method mt only (the method is " + method + ")");
+      throw UsageError("--mt-split applies to --method mt only (the method is " + method + ")");
     if (connectivity_opt_->count() > 0 && (method == "mc" || method == "mt"))
-      throw ParameterError("--connectivity applies to the voxel-face methods (cuberille, dual) "
+      throw UsageError("--connectivity applies to the voxel-face methods (cuberille, dual) "
                            "and --labels: --method " +
                            method + " follows the interpolated image");
 
     AnyImage img;
+    // An uncompressed float file with --iso is used in place, mapped from the file cache (no
+    // volume-sized allocation or copy: docs/performance.md); anything else is read.
+    std::optional<MappedImage> mapped;
     {
       auto t = ctx.time(Phase::read);
-      img = read_image(in_);
+      if (iso_ && !label_input && !labels_) {
+        mapped = map_image(in_, image_read_options(allow_external_data_));
+        if (mapped && mapped->pixel_type() != PixelType::f32) mapped.reset();
+      }
+      if (!mapped) img = read_image(in_, image_read_options(allow_external_data_));
     }
-    const ImageGeometry& g = geometry(img);
+    const ImageGeometry& g = mapped ? mapped->geometry() : geometry(img);
     if (g.size[3] != 1)
       throw InputError("'" + in_ + "' is 4D (" + std::to_string(g.size[3]) +
                        " frames); extract a frame first");
@@ -275,19 +307,42 @@ public:
     {
       auto t = ctx.time(Phase::compute);
       if (!label_input) {
-        const Image<float> f = to_float(img);
-        float iso;
+        // A float image is extracted in place; other types are converted once.
+        std::optional<Image<float>> converted;
+        const auto* as_float = std::get_if<Image<float>>(&img);
+        const ImageView<const float> f = mapped     ? mapped->view<float>()
+                                         : as_float ? as_float->cview()
+                                                    : converted.emplace(to_float(img)).cview();
+        double iso;
         if (iso_) {
-          iso = static_cast<float>(*iso_);
+          iso = *iso_;
         } else {
           const ImageStats s = image_stats(img);
-          iso = static_cast<float>(0.5 * (s.min + s.max));
+          iso = 0.5 * (s.min + s.max);
           ctx.info(fmt::format("iso-value {} (mid-range)", iso));
         }
         if (!std::isfinite(iso)) throw ParameterError("--iso must be finite");
+        // Samples >= iso are inside; the value extracted is off every sample value, so that no
+        // vertex falls on a sample (zero-area triangles around it otherwise).
+        const PixelType pt = mapped ? PixelType::f32 : pixel_type(img);
+        const bool integer = pt != PixelType::f32 && pt != PixelType::f64;
+        const std::int64_t equal = count_equal(f, iso); // as marching cubes compares them
+        const double used = equal > 0 ? iso_between_samples(iso, integer) : iso;
         params["iso"] = iso;
+        params["iso_used"] = used;
+        params["samples_equal_iso"] = equal;
+        if (used != iso) {
+          iso_note_ = fmt::format("samples >= {} inside, extracted at {}", iso, used);
+          ctx.info(fmt::format(
+              "iso {}: {} samples equal it; samples >= {} are inside, extracted at {} ({}) so "
+              "that no vertex falls on a sample",
+              iso, equal, iso, used,
+              integer ? "half-way to the next lower integer"
+                      : "half a float step lower; triangles next to samples equal to the iso "
+                        "are slivers, an iso between sample values avoids them"));
+        }
         try {
-          mesh = extract(method, f, iso, cap, ctx);
+          mesh = extract(method, f, used, cap, ctx);
         } catch (const Error&) { // NaN samples, a single slice: the library cannot name the
           rethrow_with_context("'" + in_ + "'"); // file (the error keeps its type)
         }
@@ -305,6 +360,7 @@ public:
           throw InputError(fmt::format("--label {}: no voxel of '{}' has this label (labels "
                                        "present: {})",
                                        *label_, in_, list_labels(label_counts(lab))));
+        label_voxel_volume_ = static_cast<double>(n) * lab.geometry().voxel_volume();
         if (method != "mc" && method != "mt") params["connectivity"] = connectivity_;
         if (merge_faces_) {
           params["merge_faces"] = true;
@@ -320,7 +376,7 @@ public:
         } else {
           Image<float> f(lab.geometry(), 0.0f);
           for (std::int64_t v = 0; v < lab.count(); ++v) f[v] = mask[v];
-          mesh = extract(method, f, 0.5f, cap, ctx);
+          mesh = extract(method, f.cview(), 0.5, cap, ctx);
         }
       }
       if (largest_ && !mesh.empty()) mesh = largest_component(mesh);
@@ -328,11 +384,14 @@ public:
     if (mesh.empty())
       throw InputError("'" + in_ + "': the surface is empty (the level is outside the value "
                        "range of the image)");
+    prefetch_sha256(in_); // the sidecar's input hash, hashed while the mesh is measured and written
     {
       auto t = ctx.time(Phase::write);
       write_mesh(mesh, out_, {.force = ctx.force()});
     }
     nlohmann::json metrics = mesh_metrics(mesh);
+    for (const auto& w : mesh_check_warnings(metrics["check"], "the surface")) ctx.warn(w);
+    if (label_voxel_volume_) metrics["voxel_volume_mm3"] = *label_voxel_volume_;
     if (merged) {
       // After --largest the polygons are those of the kept component.
       std::set<std::int32_t> polys;
@@ -356,12 +415,13 @@ public:
     if (!ctx.json()) {
       std::cout << fmt::format(
           "wrote {}: {} vertices, {} triangles, area {:.6g} mm2, volume "
-          "{}, {} component(s), genus {}{}\n",
+          "{}, {} component(s), genus {}{}{}\n",
           out_, metrics["vertices"].get<std::int64_t>(), metrics["triangles"].get<std::int64_t>(),
           metrics["area_mm2"].get<double>(),
           volume_text(metrics["volume_mm3"]),
           metrics["components"].get<std::int64_t>(), metrics["genus"].get<std::int64_t>(),
-          metrics["closed"].get<bool>() ? "" : " (open at the border; use --cap)");
+          metrics["closed"].get<bool>() ? "" : " (open at the border; use --cap)",
+          iso_note_.empty() ? "" : " (" + iso_note_ + ")");
       if (merged)
         std::cout << fmt::format("merged faces: {} voxel faces ({} triangles) -> {} polygons "
                                  "({} triangles)\n",
@@ -373,13 +433,13 @@ public:
   }
 
 private:
-  TriMesh extract(const std::string& method, const Image<float>& f, float iso, bool cap,
+  TriMesh extract(const std::string& method, ImageView<const float> f, double iso, bool cap,
                   Context& ctx) {
     if (method == "mt")
-      return marching_tetrahedra(f.cview(), iso,
+      return marching_tetrahedra(f, iso,
                                  {.split = mt_split_, .compute_normals = !no_normals_,
                                   .cap = cap, .progress = &ctx.progress()});
-    return marching_cubes(f.cview(), iso,
+    return marching_cubes(f, iso,
                           {.compute_normals = !no_normals_, .cap = cap, .progress = &ctx.progress()});
   }
 
@@ -420,6 +480,7 @@ private:
       auto t = ctx.time(Phase::compute);
       MultiLabelOptions mo{.connectivity = connectivity_, .labels = {}};
       mo.labels.assign(want.begin(), want.end());
+      mo.progress = &ctx.progress();
       if (merge_faces_) r = std::move(merged_multilabel_surfaces(lab.cview(), mo).surfaces);
       else r = multilabel_surfaces(lab.cview(), mo);
       // The complex restricted to the interfaces of the requested labels, with one scalar
@@ -488,8 +549,12 @@ private:
     double volume_sum = 0;
     bool all_enclose = true; // no sum once one label's surface is open
     for (std::size_t i = 0; i < r.surfaces.size(); ++i) {
+      ctx.progress().report(double(i) / double(r.surfaces.size()), "measuring label surfaces");
       nlohmann::json m = mesh_metrics(r.surfaces[i]);
       const auto l = static_cast<std::int32_t>(r.labels[i]);
+      for (const auto& w :
+           mesh_check_warnings(m["check"], "the surface of label " + std::to_string(l), true))
+        ctx.warn(w);
       m["label"] = l;
       m["voxels"] = present.at(l);
       m["voxel_volume_mm3"] = static_cast<double>(present.at(l)) * g.voxel_volume();
@@ -500,6 +565,7 @@ private:
         volume_sum += m["volume_mm3"].get<double>();
       label_json.push_back(std::move(m));
     }
+    ctx.progress().report(1.0, "measuring label surfaces");
     nlohmann::json metrics = mesh_metrics(cx);
     metrics.erase("volume_mm3"); // not an enclosed volume: interior interfaces count once
     metrics.erase("genus");
@@ -524,11 +590,13 @@ private:
       if (!files.empty()) {
         fs::create_directories(split_);
         for (std::size_t i = 0; i < files.size(); ++i) {
+          ctx.progress().report(double(i) / double(files.size()), "writing label surfaces");
           write_mesh(r.surfaces[i], files[i], {.force = ctx.force()});
           nlohmann::json p = params;
           p["label"] = r.labels[i];
           ctx.write_sidecar(files[i], {fs::path(in_)}, p, label_json[i]);
         }
+        ctx.progress().report(1.0, "writing label surfaces");
       }
     }
     nlohmann::json j = ctx.summary();
@@ -604,12 +672,15 @@ private:
   }
 
   std::string in_, out_, split_;
+  bool allow_external_data_ = false; ///< --allow-external-data
   std::optional<std::string> labels_, method_;
   std::optional<double> iso_;
   std::optional<int> label_;
   int mt_split_ = 6, connectivity_ = 6;
   CLI::Option *mt_split_opt_ = nullptr, *connectivity_opt_ = nullptr;
   bool largest_ = false, cap_ = false, no_normals_ = false, merge_faces_ = false;
+  std::string iso_note_; ///< set when the iso extracted differs from the one asked for
+  std::optional<double> label_voxel_volume_; ///< --label: voxel count × voxel volume (mm³)
 };
 
 const Registrar reg{{
@@ -624,10 +695,24 @@ const Registrar reg{{
         "Cuberille (--method cuberille) emits the voxel faces of a label, edge and corner "
         "contacts resolved by --connectivity so that the result is a 2-manifold; --merge-faces "
         "merges its coplanar faces into planar polygons (exact block geometry, far fewer "
-        "triangles). Dual (--method dual) places one vertex per boundary cell (surface nets). "
+        "triangles). Dual (--method dual) places one vertex per boundary cell (surface nets), "
+        "relaxes the vertices within their cells (10 steps) and then moves each connected "
+        "piece back to the volume of its voxels (metrics.voxel_volume_mm3): without that step "
+        "the relaxation shrank small objects (-14 % for a sphere of radius 5 voxels, -39 % for "
+        "radius 3); a piece that touches itself or another one along a voxel edge or corner "
+        "keeps its relaxed, smaller volume. On phantom spheres of radius 3-30 voxels the dual "
+        "volume is then within the voxel count's own error of the true volume (-6 % at radius "
+        "3, under 0.6 % from radius 14); marching cubes at 0.5 is off by -11.5 % at radius 3 and "
+        "by -2 % to +1.4 % from radius 5. "
         "Output is in world millimetres (LPS), normals point towards lower values (outwards for "
-        "bright objects and labels). Values equal to the iso-value count as outside. With "
-        "--label the image is thresholded at the label and --cap is implied.\n\n"
+        "bright objects and labels). With --iso V, samples >= V are inside (as in VTK). When "
+        "samples equal V, the surface is extracted just off V, so that no vertex falls on a "
+        "sample and no triangle has zero area: at V - 0.5 on an integer image (half-way between "
+        "sample values), at V minus half a float step on a float image (the triangles next to "
+        "the samples equal to V are then slivers: an iso between sample values avoids them). "
+        "The value used is printed and stored with the count of such samples as "
+        "parameters.iso_used and parameters.samples_equal_iso in --json and the sidecar; this "
+        "holds for --method mc and mt. With --label the image is thresholded at the label and --cap is implied.\n\n"
         "Multi-label (--labels all|L1,L2,...): OUT is the interface complex of the label map: "
         "every voxel face between two different labels (one of them requested; 0 = background, "
         "also outside the image) appears once, as two triangles carrying the face attributes "

@@ -33,6 +33,14 @@ public:
   using Error::Error;
 };
 
+/// A combination of options that a command refuses: an option that the chosen method, force or
+/// kind does not use, two options that exclude each other, one that needs another. The CLI
+/// reports it as a usage error (exit code 2); a value outside its range stays a ParameterError.
+class UsageError : public ParameterError {
+public:
+  using ParameterError::ParameterError;
+};
+
 /// A mesh does not have the topology an algorithm needs (non-manifold, open, wrong genus).
 class TopologyError : public Error {
 public:

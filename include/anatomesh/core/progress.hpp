@@ -5,6 +5,7 @@
 /// The CLI subclasses it to draw a bar on stderr (terminal) or plain lines (pipes, logs).
 
 #include <atomic>
+#include <functional>
 #include <string>
 
 namespace anatomesh {
@@ -35,6 +36,30 @@ private:
   std::atomic<bool> cancelled_{false};
   std::atomic<int> last_percent_{-1};
   std::string stage_;
+};
+
+/// When a progress display shows an update (the CLI's rate limit, kept here so that it can be
+/// tested with an injected clock): nothing during the first `delay_s` seconds of a stage (work
+/// shorter than that shows nothing at all), then at most one update every `interval_s` seconds,
+/// and a stage's end (fraction 1) whenever something of that stage was shown, so that its line is
+/// completed. A stage starts at its first report, and again after its end. Not thread-safe: call
+/// it under the display's lock.
+class ProgressThrottle {
+public:
+  /// Monotone seconds (default: std::chrono::steady_clock).
+  using Clock = std::function<double()>;
+  ProgressThrottle(double delay_s, double interval_s, Clock clock = {});
+  /// Whether to show `fraction` of `stage` now.
+  bool show(double fraction, const std::string& stage);
+  /// Whether something of the current stage was shown.
+  bool shown() const { return shown_; }
+
+private:
+  double delay_, interval_;
+  Clock clock_;
+  std::string stage_;
+  bool started_ = false, shown_ = false;
+  double start_ = 0, last_ = 0;
 };
 
 } // namespace anatomesh
