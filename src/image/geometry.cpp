@@ -31,7 +31,12 @@ bool ImageGeometry::valid(std::string* why) const {
   for (int a = 0; a < 3; ++a)
     if (!(spacing[a] > 0) || !std::isfinite(spacing[a]))
       return fail("spacing must be positive and finite");
+  // Beyond a kilometre a voxel, or a thousand kilometres away, no image is medical, and the
+  // extent (spacing × size, up to 2^31 samples) would overflow the arithmetic of later steps.
+  for (int a = 0; a < 3; ++a)
+    if (spacing[a] > 1e6) return fail("spacing must be at most 1e6 mm");
   if (!origin.allFinite()) return fail("origin must be finite");
+  if (origin.cwiseAbs().maxCoeff() > 1e9) return fail("origin must lie within 1e9 mm");
   if (!direction.allFinite() ||
       !(direction.transpose() * direction).isApprox(Mat3d::Identity(), 1e-4))
     return fail("direction must be orthonormal");

@@ -30,6 +30,7 @@
 #include "detail/mgh.hpp" // MGH/MGZ: own decoder and encoder
 #include "detail/meta_nrrd_check.hpp" // MetaImage/NRRD pre-checks
 #include "detail/png_check.hpp"       // PNG pre-check
+#include "detail/tiff_check.hpp"      // TIFF pre-check
 
 #include <algorithm>
 #include <atomic>
@@ -259,33 +260,6 @@ void write_raw(const AnyImage& image, const fs::path& file, const fs::path& show
 
 namespace detail {
 
-const char* component_name(RawComponent c) {
-  switch (c) {
-  case RawComponent::u8: return "u8";
-  case RawComponent::i8: return "i8";
-  case RawComponent::u16: return "u16";
-  case RawComponent::i16: return "i16";
-  case RawComponent::u32: return "u32";
-  case RawComponent::i32: return "i32";
-  case RawComponent::u64: return "u64";
-  case RawComponent::i64: return "i64";
-  case RawComponent::f32: return "f32";
-  case RawComponent::f64: return "f64";
-  case RawComponent::f80: return "long double";
-  case RawComponent::unknown: break;
-  }
-  return "unknown";
-}
-
-std::string size_string(const ImageGeometry& g) {
-  std::string s;
-  for (int a = 0; a < g.dimension; ++a) {
-    if (a) s += "×";
-    s += std::to_string(g.size[static_cast<std::size_t>(a)]);
-  }
-  return s;
-}
-
 ImageGeometry to_geometry(const RawGeometry& r, const fs::path& file) {
   if (r.dimension < 2 || r.dimension > 4)
     throw FormatError(quoted(file) + ": " + std::to_string(r.dimension) +
@@ -488,6 +462,7 @@ ImageReadResult read_image_ex(const fs::path& path, const ImageReadOptions& opt)
     if (f == Format::mha || f == Format::mhd) detail::check_metaimage_file(path, opt);
     if (f == Format::nrrd || f == Format::nhdr) detail::check_nrrd_file(path, opt);
     if (f == Format::png) detail::check_png_file(path, opt);
+    if (f == Format::tiff) detail::check_tiff_file(path, opt); // IFD chain, strips, memory
     r.image = detail::read_with_itk(path, opt, io_class_of(f));
     return r;
   } catch (const std::bad_alloc&) {

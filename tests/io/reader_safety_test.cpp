@@ -7,6 +7,7 @@
 #include "anatomesh/io/image_io.hpp"
 #include "io/detail/meta_nrrd_check.hpp"
 #include "io/detail/png_check.hpp"
+#include "io/detail/tiff_check.hpp"
 #include "support/paths.hpp"
 
 #include <gtest/gtest.h>
@@ -16,7 +17,9 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <random>
+#include <vector>
 
 using namespace anatomesh;
 namespace fs = std::filesystem;
@@ -696,4 +699,276 @@ TEST(ReaderSafetyParsers, MemoryOnlyParsersSurviveMutatedHeaders) {
   }
   EXPECT_GT(errors, 0);
   EXPECT_GT(values, 0);
+}
+
+// ================================================================== DICOM pixel module, folders
+
+namespace {
+
+/// `bytes` with the first occurrence of `from` replaced by `to` (the test's own element bytes).
+std::string replaced(std::string bytes, const std::string& from, const std::string& to) {
+  const auto at = bytes.find(from);
+  EXPECT_NE(at, std::string::npos);
+  if (at != std::string::npos) bytes.replace(at, from.size(), to);
+  return bytes;
+}
+
+std::string us_el(std::uint32_t e, std::uint32_t v) { return el(0x0028, e, "US", us(v)); }
+
+} // namespace
+
+TEST(ReaderSafetyDicom, FolderWithASliceCutAfterTheMagicIsRefusedBeforeSeriesGrouping) {
+  // GDCM's series grouping parses every file and asserts on one cut inside its file meta group.
+  const auto dir = test::scratch_dir("rs_dicom_folder_cut");
+  for (const std::size_t cut : {132u, 200u, 409u}) {
+    const auto series = dir / ("cut" + std::to_string(cut));
+    fs::create_directories(series);
+    for (int k = 1; k <= 3; ++k) {
+      const std::string s = dicom_slice({.z = 2.0 * k, .instance = k});
+      ASSERT_GT(s.size(), cut);
+      spit(series / ("s" + std::to_string(k) + ".dcm"), k == 3 ? s.substr(0, cut) : s);
+    }
+    const auto msg = format_error("s3.dcm", [&] { read_image(series); });
+    EXPECT_TRUE(has(msg, "DICOM")) << msg;
+  }
+}
+
+TEST(ReaderSafetyDicom, PixelModuleFieldsGdcmAssertsOnAreRefused) {
+  const auto dir = test::scratch_dir("rs_dicom_fields");
+  struct Case {
+    const char* name;
+    std::uint32_t element, from, to;
+    const char* says;
+  };
+  const Case cases[] = {
+      {"spp0.dcm", 0x0002, 1, 0, "SamplesPerPixel"},   {"spp2.dcm", 0x0002, 1, 2, "SamplesPerPixel"},
+      {"ba12.dcm", 0x0100, 16, 12, "BitsAllocated"},   {"ba0.dcm", 0x0100, 16, 0, "BitsAllocated"},
+      {"bs17.dcm", 0x0101, 16, 17, "BitsStored"},      {"bs0.dcm", 0x0101, 16, 0, "BitsStored"},
+      {"hb16.dcm", 0x0102, 15, 16, "HighBit"},         {"rows0.dcm", 0x0010, 3, 0, "Rows"},
+      {"cols0.dcm", 0x0011, 4, 0, "Columns"},          {"pr2.dcm", 0x0103, 0, 2, "PixelRepresentation"},
+  };
+  const std::string good = dicom_slice({});
+  for (const Case& c : cases) {
+    spit(dir / c.name, replaced(good, us_el(c.element, c.from), us_el(c.element, c.to)));
+    const auto msg = format_error(c.name, [&] { read_image(dir / c.name); });
+    EXPECT_TRUE(has(msg, c.says)) << c.name << ": " << msg;
+  }
+  // The same field in one slice of a folder: refused naming that slice, before GDCM groups it.
+  fs::create_directories(dir / "series");
+  for (int k = 1; k <= 3; ++k) {
+    std::string s = dicom_slice({.z = 2.0 * k, .instance = k});
+    if (k == 2) s = replaced(s, us_el(0x0002, 1), us_el(0x0002, 0));
+    spit(dir / "series" / ("s" + std::to_string(k) + ".dcm"), s);
+  }
+  EXPECT_TRUE(has(format_error("s2.dcm", [&] { read_image(dir / "series"); }), "SamplesPerPixel"));
+}
+
+TEST(ReaderSafetyDicom, BrokenElementStructureIsRefused) {
+  const auto dir = test::scratch_dir("rs_dicom_structure");
+  const std::string good = dicom_slice({});
+  // A VR that is none of PS3.5's.
+  spit(dir / "vr.dcm", replaced(good, el(0x0008, 0x0060, "CS", "MR"), el(0x0008, 0x0060, "Cz", "MR")));
+  EXPECT_TRUE(has(format_error("vr.dcm", [&] { read_image(dir / "vr.dcm"); }), "VR"));
+  // Elements out of ascending order.
+  const std::string a = el(0x0008, 0x0060, "CS", "MR"), b = el(0x0018, 0x0050, "DS", "2");
+  spit(dir / "order.dcm", replaced(good, a + b, b + a));
+  EXPECT_TRUE(has(format_error("order.dcm", [&] { read_image(dir / "order.dcm"); }), "order"));
+  // A length running past the end of the file.
+  std::string longer = el(0x0008, 0x0060, "CS", "MR");
+  longer[6] = '\xf0';
+  longer[7] = '\x7f';
+  spit(dir / "len.dcm", replaced(good, a, longer));
+  EXPECT_TRUE(has(format_error("len.dcm", [&] { read_image(dir / "len.dcm"); }), "truncated"));
+  // A US field whose value is not 2 bytes.
+  spit(dir / "uslen.dcm", replaced(good, us_el(0x0002, 1), el(0x0028, 0x0002, "US", us(1) + us(1))));
+  EXPECT_TRUE(has(format_error("uslen.dcm", [&] { read_image(dir / "uslen.dcm"); }), "(0028,0002)"));
+}
+
+TEST(ReaderSafetyDicom, PixelSpacingBeyondOneKilometreIsRefused) {
+  // 1e308 mm is finite, but the image's extent (spacing × size) overflows to infinity.
+  const auto dir = test::scratch_dir("rs_dicom_spacing_huge");
+  spit(dir / "huge.dcm", dicom_slice({.spacing = "1e308\\3"}));
+  EXPECT_TRUE(has(format_error("huge.dcm", [&] { read_image(dir / "huge.dcm"); }), "PixelSpacing"));
+  spit(dir / "km.dcm", dicom_slice({.spacing = "1e6\\3"})); // the bound itself is accepted
+  EXPECT_NEAR(to_double(read_image(dir / "km.dcm")).geometry().spacing[0], 3, 1e-9);
+}
+
+TEST(ReaderSafetyDicom, DecodedSizeOverTheMemoryLimitIsRefused) {
+  const auto dir = test::scratch_dir("rs_dicom_memory");
+  spit(dir / "one.dcm", dicom_slice({}));
+  ImageReadOptions opt;
+  opt.max_bytes = 4 * 3 * 2 - 1; // one byte less than the 4×3 u16 slice
+  const auto msg = refused<InputError>("one.dcm", [&] { read_image(dir / "one.dcm", opt); });
+  EXPECT_TRUE(has(msg, "4×3×1")) << msg;
+  opt.max_bytes = 4 * 3 * 2 * 8; // the slice and ITK's copies fit
+  EXPECT_EQ(to_double(read_image(dir / "one.dcm", opt))[5], 105);
+}
+
+// ================================================================== TIFF
+
+namespace {
+
+struct TiffEntry {
+  std::uint16_t tag, type;
+  std::uint32_t count, value;
+};
+
+/// A little-endian TIFF: header, one IFD per page at the offsets given, each page's strip of
+/// `pixels` bytes after the IFDs. `next_of(k, offsets)` gives page k's next-IFD offset.
+std::string tiff_file(std::uint32_t w, std::uint32_t h, int pages,
+                      const std::function<std::uint32_t(int, const std::vector<std::uint32_t>&)>& next_of,
+                      const std::function<void(int, std::vector<TiffEntry>&)>& edit = {}) {
+  const std::uint32_t n_entries = 9, ifd_size = 2 + 12 * n_entries + 4;
+  std::vector<std::uint32_t> ifd_at, strip_at;
+  for (int k = 0; k < pages; ++k) ifd_at.push_back(8 + static_cast<std::uint32_t>(k) * ifd_size);
+  for (int k = 0; k < pages; ++k) strip_at.push_back(8 + static_cast<std::uint32_t>(pages) * ifd_size + static_cast<std::uint32_t>(k) * w * h);
+  std::string s = "II";
+  le16(s, 42);
+  le32(s, ifd_at[0]);
+  for (int k = 0; k < pages; ++k) {
+    std::vector<TiffEntry> e = {{256, 3, 1, w}, {257, 3, 1, h}, {258, 3, 1, 8},   {259, 3, 1, 1},
+                                {262, 3, 1, 1}, {273, 4, 1, strip_at[static_cast<std::size_t>(k)]},
+                                {277, 3, 1, 1}, {278, 3, 1, h}, {279, 4, 1, w * h}};
+    if (edit) edit(k, e);
+    le16(s, static_cast<std::uint32_t>(e.size()));
+    for (const auto& t : e) {
+      le16(s, t.tag);
+      le16(s, t.type);
+      le32(s, t.count);
+      le32(s, t.value); // SHORT values are left-justified: the low half, little endian
+    }
+    le32(s, next_of(k, ifd_at));
+  }
+  for (int k = 0; k < pages; ++k)
+    for (std::uint32_t i = 0; i < w * h; ++i) s += static_cast<char>((10 * k + i) & 0xff);
+  return s;
+}
+
+std::uint32_t chain(int k, const std::vector<std::uint32_t>& at) {
+  return static_cast<std::size_t>(k + 1) < at.size() ? at[static_cast<std::size_t>(k) + 1] : 0;
+}
+
+} // namespace
+
+TEST(ReaderSafetyTiff, WellFormedFilesReadTheValuesWritten) {
+  const auto dir = test::scratch_dir("rs_tiff_good");
+  spit(dir / "one.tif", tiff_file(5, 3, 1, chain));
+  const auto img = to_double(read_image(dir / "one.tif"));
+  ASSERT_EQ(img.count(), 15);
+  for (std::int64_t k = 0; k < 15; ++k) EXPECT_EQ(img[k], k);
+  spit(dir / "three.tif", tiff_file(5, 3, 3, chain));
+  const auto vol = to_double(read_image(dir / "three.tif"));
+  ASSERT_EQ(vol.count(), 45);
+  EXPECT_EQ(vol[15 + 4], 10 + 4);
+  EXPECT_EQ(vol[30], 20);
+  // What ITK itself writes passes the pre-check and reads back.
+  ImageGeometry g;
+  g.size = {7, 6, 4, 1};
+  Image<std::uint16_t> im(g);
+  for (std::int64_t k = 0; k < im.count(); ++k) im[k] = static_cast<std::uint16_t>(1000 + 3 * k);
+  write_image(im, dir / "itk.tiff", {.force = true, .allow_geometry_loss = true});
+  const auto back = to_double(read_image(dir / "itk.tiff"));
+  ASSERT_EQ(back.count(), im.count());
+  for (std::int64_t k = 0; k < im.count(); ++k) ASSERT_EQ(back[k], 1000 + 3 * k);
+}
+
+TEST(ReaderSafetyTiff, DirectoryChainLoopsAreRefusedAtOnce) {
+  // libtiff (and ITK's page count) follows a looping IFD chain forever.
+  const auto dir = test::scratch_dir("rs_tiff_loop");
+  spit(dir / "self.tif", tiff_file(5, 3, 1, [](int, const auto& at) { return at[0]; }));
+  spit(dir / "back.tif", tiff_file(5, 3, 3, [](int k, const auto& at) { return k == 2 ? at[1] : at[static_cast<std::size_t>(k) + 1]; }));
+  for (const char* name : {"self.tif", "back.tif"}) {
+    const auto t0 = std::chrono::steady_clock::now();
+    EXPECT_TRUE(has(format_error(name, [&] { read_image(dir / name); }), "loops")) << name;
+    EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 5.0) << name;
+  }
+}
+
+TEST(ReaderSafetyTiff, MalformedHeadersDirectoriesAndStripsAreRefused) {
+  const auto dir = test::scratch_dir("rs_tiff_bad");
+  const std::string good = tiff_file(5, 3, 1, chain);
+  const auto set = [](std::uint16_t tag, std::uint32_t value) {
+    return [=](int, std::vector<TiffEntry>& e) {
+      for (auto& t : e)
+        if (t.tag == tag) t.value = value;
+    };
+  };
+  const auto drop = [](std::uint16_t tag) {
+    return [=](int, std::vector<TiffEntry>& e) { std::erase_if(e, [&](const TiffEntry& t) { return t.tag == tag; }); };
+  };
+  struct Case {
+    const char* name;
+    std::string bytes;
+    const char* says;
+  };
+  std::string huge_count = good, past_end = good, zero_entries = good, big = good;
+  huge_count[8] = '\xff';
+  huge_count[9] = '\x7f';
+  past_end[4] = '\x00';
+  past_end[5] = '\x10';
+  zero_entries[8] = zero_entries[9] = '\0';
+  big[2] = 43; // BigTIFF, its offset size read from the classic first-IFD offset: 16
+  big[4] = 16;
+  const Case cases[] = {
+      {"magic.tif", "XX" + good.substr(2), "byte order"},
+      {"version.tif", good.substr(0, 2) + std::string("\x2b\x01", 2) + good.substr(4), "version"},
+      {"bigtiff.tif", big, "BigTIFF"},
+      {"first0.tif", good.substr(0, 4) + std::string(4, '\0') + good.substr(8), "first IFD offset is 0"},
+      {"entries.tif", huge_count, "entries"},
+      {"entries0.tif", zero_entries, "no entries"},
+      {"ifdpast.tif", past_end, "past the end"},
+      {"width0.tif", tiff_file(5, 3, 1, chain, set(256, 0)), "ImageWidth (256) = 0"},
+      {"height0.tif", tiff_file(5, 3, 1, chain, set(257, 0)), "ImageLength (257) = 0"},
+      {"nowidth.tif", tiff_file(5, 3, 1, chain, drop(256)), "no ImageWidth"},
+      {"spp0.tif", tiff_file(5, 3, 1, chain, set(277, 0)), "SamplesPerPixel"},
+      {"bps0.tif", tiff_file(5, 3, 1, chain, set(258, 0)), "BitsPerSample"},
+      {"rps0.tif", tiff_file(5, 3, 1, chain, set(278, 0)), "RowsPerStrip"},
+      {"nostrips.tif", tiff_file(5, 3, 1, chain, drop(273)), "no StripOffsets"},
+      {"strippast.tif", tiff_file(5, 3, 1, chain, set(273, 100000)), "past the end"},
+      {"stripbytes.tif", tiff_file(5, 3, 1, chain, set(279, 100000)), "past the end"},
+      {"truncated.tif", good.substr(0, 20), "past the end"},
+  };
+  for (const Case& c : cases) {
+    spit(dir / c.name, c.bytes);
+    const auto msg = format_error(c.name, [&] { read_image(dir / c.name); });
+    EXPECT_TRUE(has(msg, c.says)) << c.name << ": " << msg;
+  }
+}
+
+TEST(ReaderSafetyTiff, DecodedSizeIsCheckedAgainstTheMemoryLimitFirst) {
+  const auto dir = test::scratch_dir("rs_tiff_memory");
+  // 60000 × 50000 pixels of 8 bits, 3 pages: 9e9 bytes claimed by a file of a few hundred bytes.
+  const auto huge = [](int, std::vector<TiffEntry>& e) {
+    for (auto& t : e) {
+      if (t.tag == 256) t = {256, 4, 1, 60000};
+      if (t.tag == 257) t = {257, 4, 1, 50000};
+    }
+  };
+  spit(dir / "huge.tif", tiff_file(5, 3, 3, chain, huge));
+  std::uint64_t seen = 0;
+  const auto info = detail::check_tiff(dir / "huge.tif", "'huge.tif'", [&](std::uint64_t n, const std::string&) { seen = n; });
+  EXPECT_EQ(info.pages, 3u);
+  EXPECT_EQ(seen, std::uint64_t{60000} * 50000 * 3);
+  ImageReadOptions opt;
+  opt.max_bytes = std::uint64_t{1} << 30;
+  const auto msg = refused<InputError>("huge.tif", [&] { read_image(dir / "huge.tif", opt); });
+  EXPECT_TRUE(has(msg, "60000×50000×3")) << msg;
+}
+
+TEST(ReaderSafetyMeta, ElementNumberOfChannelsMustBeOneTo64) {
+  const auto dir = test::scratch_dir("rs_meta_channels");
+  // The field order of ITK's MetaImage writer, 4 × 5 × 6 MET_SHORT values.
+  const std::string head = "ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\n"
+                           "CompressedData = False\nTransformMatrix = 1 0 0 0 1 0 0 0 1\nOffset = 1 2 3\n"
+                           "ElementSpacing = 2 3 4\nDimSize = 4 5 6\nElementType = MET_SHORT\n";
+  const std::string data(4 * 5 * 6 * 2, '\1');
+  for (const char* n : {"0", "65", "-1", "1.5", "x"}) {
+    const std::string name = std::string("ch_") + n + ".mha";
+    spit(dir / name, head + "ElementNumberOfChannels = " + n + "\nElementDataFile = LOCAL\n" + data);
+    const auto msg = format_error(name, [&] { read_image(dir / name); });
+    EXPECT_TRUE(has(msg, "ElementNumberOfChannels = " + std::string(n))) << msg;
+    EXPECT_TRUE(has(msg, "1 to 64")) << msg;
+  }
+  spit(dir / "ch_1.mha", head + "ElementNumberOfChannels = 1\nElementDataFile = LOCAL\n" + data);
+  EXPECT_NO_THROW(read_image(dir / "ch_1.mha"));
 }

@@ -76,7 +76,8 @@ bool is_integral(double v) { return std::isfinite(v) && v == std::nearbyint(v); 
 /// What check_dicom_file found at the top level of a file's data set.
 struct DicomFacts {
   std::string transfer_syntax;
-  std::int64_t rows = -1, columns = -1, bits_allocated = -1, samples = 1, frames = 1;
+  std::int64_t rows = -1, columns = -1, bits_allocated = -1, samples = 1, frames = 1; ///< -1: absent
+  std::int64_t bits_stored = -1, high_bit = -1, pixel_representation = -1, planar = -1;
   std::string photometric;
   bool frames_given = false, frame_increment = false; ///< (0028,0008), (0028,0009) present
   std::vector<double> pixel_spacing, orientation, position;
@@ -101,10 +102,13 @@ public:
     in_.clear();
     std::uint64_t pos = 132;
     // File meta group (0002): explicit VR little endian.
+    if (size_ - pos < 8) fail("nothing but " + std::to_string(size_ - pos) + " bytes after the DICM magic");
     while (pos + 8 <= size_) {
       if (u16_at(pos, false) != 0x0002) break;
       pos = element(pos, 0, true);
     }
+    if (pos == 132) fail("no file meta group (0002,xxxx) after the DICM magic");
+    if (pos >= size_) fail("truncated: no data set after the file meta group");
     const std::string& ts = facts_.transfer_syntax;
     if (ts == "1.2.840.10008.1.2.1.99") return facts_; // deflated data set: GDCM's to read
     big_ = ts == "1.2.840.10008.1.2.2";
@@ -148,6 +152,19 @@ private:
     const std::string vr = bytes_at(pos + 4, 2);
     return std::isupper(static_cast<unsigned char>(vr[0])) && std::isupper(static_cast<unsigned char>(vr[1]));
   }
+  static bool known_vr(const std::string& vr) {
+    static const char* vrs[] = {"AE", "AS", "AT", "CS", "DA", "DS", "DT", "FL", "FD", "IS", "LO", "LT",
+                                "OB", "OD", "OF", "OL", "OV", "OW", "PN", "SH", "SL", "SQ", "SS", "ST",
+                                "SV", "TM", "UC", "UI", "UL", "UN", "UR", "US", "UT", "UV"};
+    for (const char* v : vrs)
+      if (vr == v) return true;
+    return false;
+  }
+  static std::string printable(const std::string& s) {
+    std::string o;
+    for (const char c : s) o += (c >= 32 && c < 127) ? c : '?';
+    return o;
+  }
   static std::string tag_name(std::uint32_t g, std::uint32_t e) {
     char b[16];
     std::snprintf(b, sizeof b, "(%04X,%04X)", g, e);
@@ -166,6 +183,9 @@ private:
       value = pos + 8;
     } else if (expl) {
       vr = bytes_at(pos + 4, 2);
+      if (!known_vr(vr))
+        fail("element " + tag_name(g, e) + " at byte " + std::to_string(pos) + " has the invalid VR '" +
+             printable(vr) + "'");
       static const char* long_vrs[] = {"OB", "OD", "OF", "OL", "OV", "OW", "SQ", "SV", "UC", "UN", "UR", "UT", "UV"};
       bool long_form = false;
       for (const char* l : long_vrs) long_form = long_form || vr == l;
@@ -181,6 +201,14 @@ private:
       value = pos + 8;
     }
     const bool pixel = depth == 0 && g == 0x7FE0 && e == 0x0010;
+    if (depth == 0 && !meta && g != 0xFFFE) { // PS3.5 §7.1: ascending tag order
+      const std::uint32_t tag = g << 16 | e;
+      if (last_tag_ != 0 && tag <= last_tag_)
+        fail("element " + tag_name(g, e) + " at byte " + std::to_string(pos) + " is out of order (after " +
+             tag_name(last_tag_ >> 16, last_tag_ & 0xFFFF) + ")");
+      last_tag_ = tag;
+    }
+    if (g == 0xFFFE && depth == 0) fail("item tag " + tag_name(g, e) + " outside a sequence at byte " + std::to_string(pos));
     if (len == 0xFFFFFFFFu) {
       if (pixel && !encapsulated_) fail("uncompressed pixel data of undefined length");
       const std::uint64_t end = undefined_length(value, depth, vr == "UN" || (!expl && !pixel));
@@ -229,7 +257,10 @@ private:
 
   void record(std::uint32_t g, std::uint32_t e, std::uint64_t value, std::uint64_t len, bool big) {
     const auto text = [&] { return len <= 1024 ? trimmed(bytes_at(value, len)) : std::string(); };
-    const auto us = [&]() -> std::int64_t { return len == 2 ? u16_at(value, big) : -1; };
+    const auto us = [&]() -> std::int64_t {
+      if (len != 2) fail(tag_name(g, e) + " has a value of " + std::to_string(len) + " bytes (an US of 2 bytes)");
+      return u16_at(value, big);
+    };
     const std::uint32_t tag = g << 16 | e;
     switch (tag) {
     case 0x00020010: facts_.transfer_syntax = text(); break;
@@ -237,6 +268,10 @@ private:
     case 0x00280011: facts_.columns = us(); break;
     case 0x00280100: facts_.bits_allocated = us(); break;
     case 0x00280002: facts_.samples = us(); break;
+    case 0x00280006: facts_.planar = us(); break;
+    case 0x00280101: facts_.bits_stored = us(); break;
+    case 0x00280102: facts_.high_bit = us(); break;
+    case 0x00280103: facts_.pixel_representation = us(); break;
     case 0x00280004: facts_.photometric = text(); break;
     case 0x00280009: facts_.frame_increment = true; break;
     case 0x00280008: {
@@ -253,44 +288,77 @@ private:
     }
   }
 
+public:
+  /// The image pixel module fields that GDCM asserts on (PixelFormat, RAWCodec), when present.
+  void check_fields() const {
+    const DicomFacts& f = facts_;
+    const auto bad = [&](const char* field, std::int64_t v, const std::string& rule) {
+      fail(std::string(field) + " = " + std::to_string(v) + " (" + rule + ")");
+    };
+    if (f.rows == 0) bad("Rows (0028,0010)", f.rows, "at least 1");
+    if (f.columns == 0) bad("Columns (0028,0011)", f.columns, "at least 1");
+    if (f.samples != 1 && f.samples != 3) bad("SamplesPerPixel (0028,0002)", f.samples, "1 or 3");
+    if (f.planar > 1) bad("PlanarConfiguration (0028,0006)", f.planar, "0 or 1");
+    const std::int64_t ba = f.bits_allocated;
+    if (ba != -1 && ba != 1 && ba != 8 && ba != 16 && ba != 32 && ba != 64) // 1: binary segmentations
+      bad("BitsAllocated (0028,0100)", ba, "1, 8, 16, 32 or 64");
+    const std::int64_t cap = ba > 0 ? ba : 64;
+    if (f.bits_stored == 0 || f.bits_stored > cap)
+      bad("BitsStored (0028,0101)", f.bits_stored, "1 to BitsAllocated = " + std::to_string(cap));
+    if (f.high_bit >= cap) bad("HighBit (0028,0102)", f.high_bit, "below BitsAllocated = " + std::to_string(cap));
+    if (f.high_bit >= 0 && f.bits_stored > 0 && f.high_bit + 1 < f.bits_stored)
+      bad("HighBit (0028,0102)", f.high_bit, "at least BitsStored - 1 = " + std::to_string(f.bits_stored - 1));
+    if (f.pixel_representation > 1) bad("PixelRepresentation (0028,0103)", f.pixel_representation, "0 or 1");
+  }
+
+private:
   void pixel_checks(std::uint64_t len, bool encapsulated) {
     facts_.has_pixel_data = true;
-    if (encapsulated || encapsulated_) return; // fragments were checked to lie in the file
+    check_fields();
     const DicomFacts& f = facts_;
-    if (f.rows < 1 || f.columns < 1 || f.bits_allocated < 1 || f.bits_allocated > 64 || f.samples < 1 ||
-        f.samples > 4)
-      fail("Rows, Columns, BitsAllocated or SamplesPerPixel missing or out of range (" + std::to_string(f.rows) +
-           ", " + std::to_string(f.columns) + ", " + std::to_string(f.bits_allocated) + ", " +
-           std::to_string(f.samples) + ")");
+    if (f.rows < 1 || f.columns < 1 || f.bits_allocated < 1)
+      fail("pixel data without Rows (0028,0010), Columns (0028,0011) or BitsAllocated (0028,0100)");
+    if (encapsulated || encapsulated_) return; // fragments were checked to lie in the file
     // YBR_FULL_422 / YBR_PARTIAL_422 store two samples per pixel (chroma shared by pixel pairs).
     const bool pairs = f.samples == 3 && f.photometric.size() > 4 &&
                        f.photometric.compare(f.photometric.size() - 4, 4, "_422") == 0;
-    const std::uint64_t bits = static_cast<std::uint64_t>(f.rows) * static_cast<std::uint64_t>(f.columns) *
-                               static_cast<std::uint64_t>(pairs ? 2 : f.samples) * static_cast<std::uint64_t>(f.frames) *
-                               static_cast<std::uint64_t>(f.bits_allocated);
-    const std::uint64_t need = (bits + 7) / 8;
-    if (len < need)
+    const double need = std::ceil(static_cast<double>(f.rows) * static_cast<double>(f.columns) *
+                                  static_cast<double>(pairs ? 2 : f.samples) * static_cast<double>(f.frames) *
+                                  static_cast<double>(f.bits_allocated) / 8.0);
+    if (static_cast<double>(len) < need)
       fail("truncated pixel data: " + std::to_string(len) + " bytes, Rows × Columns × BitsAllocated/8 × "
            "SamplesPerPixel × NumberOfFrames = " + std::to_string(f.rows) + " × " + std::to_string(f.columns) +
            " × " + std::to_string(f.bits_allocated) + "/8 × " + std::to_string(f.samples) + " × " +
-           std::to_string(f.frames) + " = " + std::to_string(need));
+           std::to_string(f.frames) + " = " + error_number(need));
   }
 
   std::ifstream in_;
   fs::path file_;
   std::uint64_t size_;
   bool explicit_ = true, big_ = false, encapsulated_ = false;
+  std::uint32_t last_tag_ = 0;
   DicomFacts facts_;
 };
 
 /// Checks one DICOM file's structure and geometry tags before GDCM reads it: FormatError naming
 /// the file for truncated elements or pixel data, and for a PixelSpacing, ImageOrientationPatient
 /// or ImagePositionPatient that is present but not usable (GDCM replaces a zero spacing by 1 mm).
-void check_dicom_file(const fs::path& file) {
+void check_dicom_file(const fs::path& file, const ImageReadOptions& opt) {
   std::error_code ec;
   const auto size = fs::file_size(file, ec);
   if (ec) throw IoError("cannot read " + quoted(file) + ": " + ec.message());
-  const DicomFacts f = DicomScanner(file, static_cast<std::uint64_t>(size)).scan();
+  DicomScanner scanner(file, static_cast<std::uint64_t>(size));
+  const DicomFacts f = scanner.scan();
+  scanner.check_fields();
+  if (f.rows > 0 && f.columns > 0 && f.bits_allocated > 0) { // GDCM's decoded frame buffer
+    const double bytes = static_cast<double>(f.rows) * static_cast<double>(f.columns) *
+                         static_cast<double>(f.samples) * static_cast<double>(std::max<std::int64_t>(f.frames, 1)) *
+                         static_cast<double>(f.bits_allocated) / 8.0;
+    check_memory(bytes > 1.8e19 ? std::numeric_limits<std::uint64_t>::max() : static_cast<std::uint64_t>(bytes), opt,
+                 file, std::to_string(f.columns) + "×" + std::to_string(f.rows) + "×" + std::to_string(f.frames) +
+                           " DICOM image (" + std::to_string(f.bits_allocated) + " bits × " +
+                           std::to_string(f.samples) + " samples)");
+  }
   if (!f.transfer_syntax.empty() && f.transfer_syntax == "1.2.840.10008.1.2.1.99") return;
   if (!f.has_pixel_data && f.rows > 0)
     throw FormatError(quoted(file) + ": corrupt DICOM file: no pixel data (7FE0,0010) (truncated?)");
@@ -303,9 +371,11 @@ void check_dicom_file(const fs::path& file) {
   };
   if (!f.pixel_spacing.empty()) {
     const auto& s = f.pixel_spacing;
-    if (s.size() != 2 || !(std::isfinite(s[0]) && s[0] > 0 && std::isfinite(s[1]) && s[1] > 0))
+    // Beyond 1 km a spacing is corrupt, and the image's extent would overflow later arithmetic.
+    constexpr double kMaxSpacing = 1e6;
+    if (s.size() != 2 || !(s[0] > 0 && s[0] <= kMaxSpacing && s[1] > 0 && s[1] <= kMaxSpacing))
       throw FormatError(quoted(file) + ": PixelSpacing (0028,0030) = " + list(s) +
-                        " (two positive, finite row and column spacings in mm)");
+                        " (two positive row and column spacings, at most 1e6 mm)");
   }
   if (!f.orientation.empty()) {
     const auto& o = f.orientation;
@@ -358,7 +428,7 @@ AnyImage choose_output(Image<float>&& f, bool integral_rescale) {
 }
 
 ImageReadResult read_single(const fs::path& file, const ImageReadOptions& opt) {
-  check_dicom_file(file);
+  check_dicom_file(file, opt);
   RawHeader h;
   AnyImage img = read_dicom_file(file, opt, h);
   ImageReadResult r;
@@ -372,10 +442,26 @@ ImageReadResult read_single(const fs::path& file, const ImageReadOptions& opt) {
   return r;
 }
 
+/// GDCM's series grouping parses every file of the folder (and asserts on a corrupt one), so each
+/// file of `dir` that carries the DICM magic is walked by check_dicom_file first, in name order.
+void check_folder_files(const fs::path& dir, const ImageReadOptions& opt) {
+  std::error_code ec;
+  std::vector<fs::path> entries;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    std::error_code ec2;
+    if (e.is_regular_file(ec2)) entries.push_back(e.path());
+  }
+  if (ec) throw IoError("cannot read the folder " + quoted(dir) + ": " + ec.message());
+  std::sort(entries.begin(), entries.end());
+  for (const auto& f : entries)
+    if (has_dicom_magic(f)) check_dicom_file(f, opt);
+}
+
 ImageReadResult read_dicom_impl(const fs::path& path, const ImageReadOptions& opt) {
   std::error_code ec;
   if (!fs::is_directory(path, ec)) return read_single(path, opt);
 
+  check_folder_files(path, opt);
   const auto series = itk_dicom_series(path.string());
   if (series.empty()) throw FormatError(quoted(path) + ": no DICOM series found in the folder");
   std::size_t pick = 0;
@@ -406,7 +492,7 @@ ImageReadResult read_dicom_impl(const fs::path& path, const ImageReadOptions& op
   bool integral_rescale = true;
   for (std::size_t k = 0; k < files.size(); ++k) {
     const fs::path f = files[k];
-    check_dicom_file(f); // before GDCM parses it (it asserts on truncated pixel data)
+    check_dicom_file(f, opt); // before GDCM parses it (it asserts on truncated pixel data)
     RawHeader h;
     itk_read(f.string(), [&](const RawHeader& hh) -> void* {
       h = hh;
