@@ -47,31 +47,7 @@
 namespace anatomesh {
 namespace fs = std::filesystem;
 
-std::string_view coordinate_system_name(CoordinateSystem c) {
-  return c == CoordinateSystem::RAS ? "RAS" : "LPS";
-}
-
 namespace detail {
-
-std::string space_tag(CoordinateSystem c) {
-  return "SPACE=" + std::string(coordinate_system_name(c));
-}
-
-std::optional<CoordinateSystem> find_space_tag(std::string_view text) {
-  std::string s(text);
-  std::transform(s.begin(), s.end(), s.begin(),
-                 [](unsigned char ch) { return static_cast<char>(std::toupper(ch)); });
-  for (std::size_t pos = s.find("SPACE"); pos != std::string::npos; pos = s.find("SPACE", pos + 1)) {
-    std::size_t i = pos + 5;
-    while (i < s.size() && s[i] == ' ') ++i;
-    if (i >= s.size() || (s[i] != '=' && s[i] != ':')) continue;
-    ++i;
-    while (i < s.size() && s[i] == ' ') ++i;
-    if (s.compare(i, 3, "RAS") == 0) return CoordinateSystem::RAS;
-    if (s.compare(i, 3, "LPS") == 0) return CoordinateSystem::LPS;
-  }
-  return std::nullopt;
-}
 
 void flip_lps_ras(TriMesh& mesh) {
   for (auto& p : mesh.points) {
@@ -88,15 +64,6 @@ void flip_lps_ras(TriMesh& mesh) {
             }
           },
           a->values);
-}
-
-std::string quoted(const fs::path& p) {
-  // Built by append: GCC 12 reports a false -Wrestrict for "'" + std::string&& (GCC bug 105329).
-  std::string out;
-  const std::string s = p.string();
-  out.reserve(s.size() + 2);
-  out.append(1, '\'').append(s).append(1, '\'');
-  return out;
 }
 
 } // namespace detail
@@ -691,7 +658,10 @@ void write_mesh(const TriMesh& mesh, const fs::path& path, const MeshWriteOption
       vtkNew<vtkXMLPolyDataWriter> w;
       w->SetInputData(pd);
       w->SetFileName(tmp.c_str());
-      if (options.binary) w->SetDataModeToAppended();
+      if (options.binary) {
+        w->SetDataModeToAppended();
+        w->SetCompressionLevel(1); // zlib, as VTK writes it, at its fastest level: every reader reads it
+      }
       else w->SetDataModeToAscii();
       run_writer(w.Get(), path);
     } else if (ext == ".vtk") {

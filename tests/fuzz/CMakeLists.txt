@@ -18,6 +18,7 @@ set(fuzz_io_sources
   src/image/image.cpp src/image/geometry.cpp src/mesh/trimesh.cpp
   src/io/detail/nifti.cpp src/io/detail/mgh.cpp src/io/detail/inr.cpp
   src/io/detail/meta_nrrd_check.cpp src/io/detail/png_check.cpp src/io/detail/gzip_reader.cpp
+  src/io/detail/io_text.cpp
   src/io/mesh_io_ply.cpp src/io/mesh_io_text.cpp src/io/mesh_io_vtk_legacy.cpp
   src/io/mesh_io_freesurfer.cpp src/io/mesh_io_gifti.cpp)
 set(fuzz_io_paths "")
