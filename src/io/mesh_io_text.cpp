@@ -356,6 +356,9 @@ void write_ply(const TriMesh& mesh, const fs::path& path, CoordinateSystem c, bo
   out += "element face " + std::to_string(mesh.triangles.size()) + "\n";
   out += "property list uchar int vertex_indices\nend_header\n";
   static_assert(std::endian::native == std::endian::little, "PLY writer assumes little endian");
+  if (binary) // the exact size: one allocation, not a doubling string
+    out.reserve(out.size() + mesh.points.size() * (3 * sizeof(double) + (normals ? 3 * sizeof(float) : 0)) +
+                mesh.triangles.size() * (1 + 3 * sizeof(std::int32_t)));
   auto put = [&out](const auto& v) {
     out.append(reinterpret_cast<const char*>(&v), sizeof v);
   };

@@ -25,6 +25,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <future>
 #include <iostream>
 #include <map>
 #include <optional>
@@ -385,12 +386,18 @@ public:
       throw InputError("'" + in_ + "': the surface is empty (the level is outside the value "
                        "range of the image)");
     prefetch_sha256(in_); // the sidecar's input hash, hashed while the mesh is measured and written
+    // The mesh check (most of the measuring) runs while the file is written: both only read it.
+    auto measuring = std::async(std::launch::async, [&mesh] { return mesh_metrics(mesh); });
     {
       auto t = ctx.time(Phase::write);
       write_mesh(mesh, out_, {.force = ctx.force()});
     }
-    nlohmann::json metrics = mesh_metrics(mesh);
-    for (const auto& w : mesh_check_warnings(metrics["check"], "the surface")) ctx.warn(w);
+    nlohmann::json metrics = measuring.get();
+    // Voxel-face surfaces duplicate a vertex where the label touches itself along an edge or at
+    // a corner (two sheets that touch): by design, not a defect to warn of.
+    const bool split_vertices = method == "cuberille" || method == "dual";
+    for (const auto& w : mesh_check_warnings(metrics["check"], "the surface", split_vertices))
+      ctx.warn(w);
     if (label_voxel_volume_) metrics["voxel_volume_mm3"] = *label_voxel_volume_;
     if (merged) {
       // After --largest the polygons are those of the kept component.
