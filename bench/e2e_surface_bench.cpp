@@ -2,7 +2,7 @@
 // (read + extract + measures + write, wall clock of the whole process) against the same pipeline
 // in VTK (vtkMetaImageReader → vtkFlyingEdges3D → vtkXMLPolyDataWriter / vtkPLYWriter, a child
 // process of this program), on the 512³ float field of the peers' mesh case (4 Gaussian blobs + a
-// Gaussian torus tube, spacing 0.5 mm, iso 0.5; surface_bench's synth_field), written once as raw
+// Gaussian torus tube, spacing 0.5 mm, iso 0.5; bench/synth_field.hpp), written once as raw
 // .mha, .nii and .nrrd. Also the read alone against read(2) of the same file, in the same run:
 //   read2_resident: read(2) of the whole file into a buffer that is already faulted in (the file
 //                   cache's copy bandwidth, the floor of any reader that copies);
@@ -20,6 +20,7 @@
 //   build/release/bench/e2e_surface_bench --benchmark_repetitions=1
 //   E2E_DIR=/some/dir: where the inputs and outputs go (default /tmp/anatomesh-e2e); the inputs
 //   (3 × 512 MiB) are written on the first run and reused.
+#include "synth_field.hpp"
 #include "anatomesh/core/parallel.hpp"
 #include "anatomesh/io/image_io.hpp"
 #include "anatomesh/io/image_map.hpp"
@@ -67,39 +68,9 @@ double since(clock_type::time_point t0) {
 
 fs::path work_dir() {
   const char* d = std::getenv("E2E_DIR");
-  return d && *d ? fs::path(d) : fs::path("/tmp/anatomesh-e2e");
+  return d && *d ? fs::path(d) : fs::temp_directory_path() / "anatomesh-e2e";
 }
 
-/// The peers' benchmark field (make_inputs.py synth_field) sampled n³ at 0.5 mm, origin 0.
-Image<float> synth_field(std::int64_t n) {
-  ImageGeometry g;
-  g.size = {n, n, n, 1};
-  g.spacing = anatomesh::Vec3d(0.5, 0.5, 0.5);
-  Image<float> img(g);
-  const double blobs[4][5] = {{-0.35, -0.20, 0.00, 0.28, 1.0},
-                              {0.30, 0.25, 0.10, 0.24, 1.0},
-                              {0.05, -0.10, 0.40, 0.18, 0.9},
-                              {0.10, 0.40, -0.35, 0.16, 1.0}};
-  anatomesh::parallel_for(0, n, 1, [&](std::int64_t k0, std::int64_t k1) {
-    for (std::int64_t k = k0; k < k1; ++k)
-      for (std::int64_t j = 0; j < n; ++j)
-        for (std::int64_t i = 0; i < n; ++i) {
-          const double x = -1 + 2.0 * double(i) / double(n - 1);
-          const double y = -1 + 2.0 * double(j) / double(n - 1);
-          const double z = -1 + 2.0 * double(k) / double(n - 1);
-          double f = 0;
-          for (const auto& b : blobs) {
-            const double r2 = (x - b[0]) * (x - b[0]) + (y - b[1]) * (y - b[1]) + (z - b[2]) * (z - b[2]);
-            f += b[4] * std::exp(-r2 / (2 * b[3] * b[3]));
-          }
-          const double rho = std::sqrt(x * x + y * y);
-          const double d2 = (rho - 0.55) * (rho - 0.55) + (z + 0.3) * (z + 0.3);
-          f += std::exp(-d2 / (2 * 0.09 * 0.09));
-          img(i, j, k) = static_cast<float>(f);
-        }
-  });
-  return img;
-}
 
 /// The inputs, written (uncompressed) when missing.
 fs::path input(const std::string& ext) {
@@ -107,7 +78,7 @@ fs::path input(const std::string& ext) {
   const fs::path p = dir / ("synth512" + ext);
   if (fs::exists(p)) return p;
   fs::create_directories(dir);
-  static Image<float> field = synth_field(512);
+  static Image<float> field = anatomesh::bench::synth_field(512);
   anatomesh::write_image(field, p, {.force = true, .compress = false});
   return p;
 }

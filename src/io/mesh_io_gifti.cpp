@@ -262,14 +262,6 @@ GiftiType gifti_type(std::string_view t) {
 }
 
 std::string base64_decode(std::string_view text, const std::string& what) {
-  auto value = [](char c) -> int {
-    if (c >= 'A' && c <= 'Z') return c - 'A';
-    if (c >= 'a' && c <= 'z') return c - 'a' + 26;
-    if (c >= '0' && c <= '9') return c - '0' + 52;
-    if (c == '+') return 62;
-    if (c == '/') return 63;
-    return -1;
-  };
   std::string out;
   out.reserve(text.size() / 4 * 3 + 3);
   std::uint32_t acc = 0;
@@ -280,7 +272,7 @@ std::string base64_decode(std::string_view text, const std::string& what) {
       ++pad;
       continue;
     }
-    const int v = value(c);
+    const int v = base64_value(c);
     if (v < 0 || pad > 0) throw FormatError(what + ": bad Base64 data");
     acc = (acc << 6) | static_cast<std::uint32_t>(v);
     bits += 6;

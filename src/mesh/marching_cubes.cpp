@@ -259,7 +259,7 @@ void release_unused_pages([[maybe_unused]] void* p, [[maybe_unused]] std::size_t
   if (capacity < (std::size_t{1} << 20)) return;
   const auto a = reinterpret_cast<std::uintptr_t>(p);
   // From 2 MiB used on, the partly used huge page stays whole: giving back its tail splits it,
-  // which cost 0.04–0.18 ms an array on the project's VM (3–6 % of an extraction of the real
+  // which cost 0.04–0.18 ms an array on the machines of docs/performance.md (3–6 % of an extraction of the real
   // MR), for less than the memory in use. Smaller arrays give back their tail page by page.
   const std::uintptr_t page = used >= kHugePage ? kHugePage : 4096;
   const std::uintptr_t begin = (a + used + page - 1) & ~(page - 1);
@@ -998,7 +998,7 @@ TriMesh marching_cubes_parts(ImageView<const float> image, double iso,
   // the arrays that become the mesh's (reserved for the whole surface), the others are then
   // copied behind it in parallel. Two parts share the slabs out as they go: part 0 takes them
   // from the bottom up and part 1 from the top down until they meet, so that a thread that runs
-  // slower (on this project's VM one of two threads often runs up to 1.4× slower) does less. More
+  // slower (on the 2-vCPU machines measured one of two threads often runs up to 1.4× slower) does less. More
   // parts are runs of whole slabs of about equal estimated cost.
   const std::int64_t slabs = (layers + slab - 1) / slab;
   const std::int64_t parts = std::clamp<std::int64_t>(want_parts, 1, slabs);

@@ -12,7 +12,7 @@
 /// rebuilds P from (ε, φ) and its neighbours; r is the radius of the neighbours' circumcircle
 /// (centre C), d = |F − C| and L the signed height. The mean-curvature estimate is
 /// H = sin φ / r = sgn(h) / R with R the circumsphere radius: exact for points on a sphere.
-/// See ../shared/ALGORITHMS.md §3 for the formulas, with their ambiguities resolved.
+/// The formulas are those of Delingette 1999 (§3 there: metric parameters, simplex angle).
 ///
 /// Layout (DESIGN.md §3): positions and neighbours in flat arrays indexed by vertex; faces as
 /// vertex cycles in CSR form; `face_of[i][k]` is the face between neighbours k and k+1 of i.

@@ -63,7 +63,7 @@
 /// crossings of about 33 sampled slices). So the output is identical for every thread count, and
 /// one thread copies nothing. The work arrays (edge caches, sign bits, the cap ring) are one
 /// 2 MiB-aligned block on transparent huge pages, cached per thread between calls, and the
-/// outputs are reserved on huge pages (detail/marching_common.hpp): on the project's VM a 4 KiB
+/// outputs are reserved on huge pages (detail/marching_common.hpp): on the machines measured in docs/performance.md a 4 KiB
 /// page fault costs about 12 µs of CPU, more than the extraction does on that page. The arrays
 /// of the parts that are copied come from, and go back to, a small pool. Cost O(N / 64) word
 /// operations plus O(surface cells) for N voxels; memory: input + output + about 5 slices per

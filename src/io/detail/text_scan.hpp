@@ -80,4 +80,14 @@ inline bool has_binary(std::string_view line) {
   return false;
 }
 
+/// The value of a base64 digit (RFC 4648 alphabet), or -1 for any other character.
+inline int base64_value(char c) {
+  if (c >= 'A' && c <= 'Z') return c - 'A';
+  if (c >= 'a' && c <= 'z') return c - 'a' + 26;
+  if (c >= '0' && c <= '9') return c - '0' + 52;
+  if (c == '+') return 62;
+  if (c == '/') return 63;
+  return -1;
+}
+
 } // namespace anatomesh::detail

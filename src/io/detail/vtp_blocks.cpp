@@ -4,6 +4,7 @@
 
 #include "anatomesh/core/error.hpp"
 #include "mesh_io_detail.hpp"
+#include "text_scan.hpp"
 
 #include <algorithm>
 #include <charconv>
@@ -38,15 +39,6 @@ std::optional<std::uint64_t> to_u64(std::string_view s) {
   const auto r = std::from_chars(s.data(), s.data() + s.size(), v);
   if (r.ec != std::errc{} || r.ptr != s.data() + s.size() || s.empty()) return std::nullopt;
   return v;
-}
-
-int base64_value(char c) {
-  if (c >= 'A' && c <= 'Z') return c - 'A';
-  if (c >= 'a' && c <= 'z') return c - 'a' + 26;
-  if (c >= '0' && c <= '9') return c - '0' + 52;
-  if (c == '+') return 62;
-  if (c == '/') return 63;
-  return -1;
 }
 
 /// Decodes base64 text (blanks skipped, stops at '=' or any other character).

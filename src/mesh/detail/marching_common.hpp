@@ -22,7 +22,7 @@ void check_iso_input(const ImageGeometry& g, double iso, bool cap, const char* w
 inline constexpr std::size_t kHugePage = std::size_t{2} << 20;
 
 /// Fresh memory for large work arrays. In this kind of pass a first touch of a 4 KiB page costs
-/// more than the work done on it (measured on the project's VM: 15–30 µs a fault, i.e. a 1 MiB
+/// more than the work done on it (measured on the machines of docs/performance.md: 15–30 µs a fault, i.e. a 1 MiB
 /// edge cache costs about 5 ms before the first vertex is written), so blocks of 256 KiB or more
 /// are mapped directly, aligned to 2 MiB and advised for transparent huge pages (Linux "madvise"
 /// mode; one fault and one 2 MiB clear per huge page). Smaller blocks come from the heap. The
@@ -161,7 +161,7 @@ struct SlabMesh {
 /// `reserve_huge(v, n)` through a small process-wide pool of the arrays that merge_slabs copies
 /// and drops (those of every slab but the first): the smallest pooled array of at least n
 /// elements is taken, emptied, when there is one. Repeated extractions then neither fault
-/// these arrays in again nor unmap them (on the project's VM an unmap with two threads costs
+/// these arrays in again nor unmap them (on the machines of docs/performance.md an unmap with two threads costs
 /// about 0.1 ms, the TLB shootdown on the other vCPU). The pool keeps at most 4 arrays of each
 /// kind, the largest offered, with the pages they touched.
 void reserve_pooled(std::vector<Vec3d>& v, std::size_t n);
